@@ -1,0 +1,2 @@
+"""jointdiag's model side: models, training, checkpoints, embeddings, the Rerun sink, batch
+analysis, benchmarks and the command line. It uses ``replay``'s public API only."""

@@ -1,0 +1,146 @@
+"""The ``jointdiag`` command line: one sub-command per verb, each with its own --help."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import textwrap
+
+import replay
+from replay import ConfigError, JointDiagError
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports a bad argument in one line (exit 2) instead of usage + error."""
+
+    def error(self, message: str):  # noqa: D401 - argparse API
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _formatter(prog):
+    return argparse.RawDescriptionHelpFormatter(prog, max_help_position=32)
+
+
+def _fault_joint(value: str) -> int:
+    """``--fault-joint``: a 1-based joint number or a name like joint_2; returns the 0-based index."""
+    text = value.strip()
+    if text.startswith("joint_"):
+        text = text[len("joint_"):]
+    try:
+        k = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a joint number (1, 2, ...) or name (joint_1), got {value!r}")
+    if k < 1:
+        raise argparse.ArgumentTypeError(f"joints are numbered from 1, got {value!r}")
+    return k - 1
+
+
+def _snr(value: str) -> float:
+    try:
+        return replay.runlog.check_snr(value)
+    except ConfigError as err:
+        raise argparse.ArgumentTypeError(str(err))
+
+
+def _add_simulation_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("simulation")
+    g.add_argument("--faults", default="all", metavar="all|F1,F3,...",
+                   help="fault classes to simulate (default: all ten)")
+    g.add_argument("--runs-per-fault", type=int, default=10, metavar="N", help="runs of each fault (default: 10)")
+    g.add_argument("--duration", type=float, default=40.0, metavar="S", help="run length in seconds (default: 40)")
+    g.add_argument("--rate", type=float, default=100.0, metavar="HZ", help="log rate in Hz (default: 100)")
+    g.add_argument("--snr-db", type=_snr, default=10.0, metavar="DB",
+                   help="signal-to-noise ratio of the recorded signals, in dB; inf for none (default: 10)")
+    g.add_argument("--onset", type=float, default=0.0, metavar="S",
+                   help="time the fault starts; 0 = the whole run is faulty, as in the paper (default: 0)")
+    g.add_argument("--joints", type=int, default=1, metavar="N", help="links of the planar arm (default: 1)")
+    g.add_argument("--fault-joint", type=_fault_joint, default=0, metavar="K",
+                   help="joint that gets the fault, 1-based or a name like joint_2 (default: 1)")
+    g.add_argument("--seed", type=int, default=0, metavar="S", help="seed; same arguments and seed give the same data")
+
+
+def _simulation_config(args) -> replay.SimulationConfig:
+    return replay.SimulationConfig(duration_s=args.duration, rate_hz=args.rate, snr_db=args.snr_db,
+                                   joints=args.joints)
+
+
+def cmd_simulate(args) -> int:
+    from replay.dataset_sim import simulate_folder
+
+    faults = replay.parse_faults(args.faults)
+    config = _simulation_config(args)
+    if args.fault_joint >= config.joints:
+        raise ConfigError(f"--fault-joint {args.fault_joint + 1}: the arm has {config.joints} joint(s)")
+    summary = simulate_folder(args.out, faults, args.runs_per_fault, config, onset_s=args.onset,
+                              fault_joint=args.fault_joint, seed=args.seed)
+    added = f" (the folder already held {summary.existing}; new runs are numbered after them)" if summary.existing else ""
+    print(f"wrote {len(summary.files)} logs to {summary.out_dir}{added}: {len(faults)} fault(s) x "
+          f"{args.runs_per_fault} run(s), {config.duration_s:g} s at {config.rate_hz:g} Hz, "
+          f"SNR {config.snr_db:g} dB, {summary.samples:,} samples in {summary.seconds:.1f} s")
+    return 0
+
+
+def cmd_demo(args) -> int:
+    from replay.dataset_sim import simulate_folder
+
+    config = replay.SimulationConfig()
+    summary = simulate_folder(args.out, list(replay.FAULTS), 4, config, seed=args.seed)
+    print(f"wrote {len(summary.files)} logs (10 faults x 4 runs, 40 s at 100 Hz, SNR 10 dB) to "
+          f"{summary.out_dir} in {summary.seconds:.1f} s; look inside one with: "
+          f"rerun mcap info {summary.files[0]}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="jointdiag", formatter_class=_formatter, description=textwrap.dedent("""\
+        Robot joint fault diagnosis from logs (Pan, Qu & Peng, Sci. Rep. 2022).
+
+        Simulate joint runs with the paper's ten health states into ros2 MCAP logs, replay
+        logs through a 1-D ResNet, and inspect the verdicts in Rerun recordings."""),
+        epilog="Run 'jointdiag VERB --help' for the options of each verb.")
+    parser.add_argument("--version", action="version", version=f"jointdiag {replay.__version__}")
+    verbs = parser.add_subparsers(dest="verb", metavar="VERB", parser_class=_Parser)
+
+    p = verbs.add_parser("simulate", help="simulate runs into ros2 MCAP logs", formatter_class=_formatter,
+                         description=textwrap.dedent("""\
+        Simulate a planar arm under PD + gravity-compensation control with one of the paper's
+        ten health states on one joint, and write one ros2 MCAP log per run into --out,
+        named after its fault, e.g. F3-actuator-stuck-0007.mcap.
+
+        Faults: """) + ", ".join(f"{f.id} {f.name}" for f in replay.FAULTS),
+                         epilog=textwrap.dedent("""\
+        examples:
+          jointdiag simulate --out recordings/train --runs-per-fault 20
+          jointdiag simulate --out recordings/test --faults F3,F8 --seed 7 --snr-db 0
+          jointdiag simulate --out recordings/arm --joints 3 --fault-joint 2 --onset 20"""))
+    p.add_argument("--out", default="recordings/sim", metavar="DIR",
+                   help="folder for the logs; an existing one is added to (default: recordings/sim)")
+    _add_simulation_args(p)
+    p.set_defaults(func=cmd_simulate)
+
+    p = verbs.add_parser("demo", help="the main job on built-in defaults", formatter_class=_formatter,
+                         description="Simulate a small data set (10 faults x 4 runs) into --out.")
+    p.add_argument("--out", default="recordings/demo", metavar="DIR", help="(default: recordings/demo)")
+    p.add_argument("--seed", type=int, default=0, metavar="S")
+    p.set_defaults(func=cmd_demo)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return args.func(args)
+    except JointDiagError as err:
+        print(f"jointdiag {args.verb}: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"jointdiag {args.verb}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

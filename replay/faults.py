@@ -1,0 +1,115 @@
+"""The fault catalogue: the ten health states of Pan, Qu & Peng (2022), Table 2.
+
+A fault acts inside the control loop (paper Eq. 5):
+
+    D(q) q'' + C(q, q') q' + G(q) = rho * tau + f_a      (actuator: gain rho, offset f_a)
+    y = lambda * x + f_b                                 (sensor:   gain lambda, offset f_b)
+
+``f_b`` is added to the position reading only: the velocity is what an encoder-derived
+velocity would read, ``lambda * q'`` (a constant offset has no derivative, a stuck or dead
+encoder reads zero velocity).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+
+@dataclass(frozen=True)
+class Fault:
+    """One health state: stable id, short name, description and its parameters."""
+
+    id: str
+    name: str
+    description: str
+    rho: float = 1.0
+    f_a: float = 0.0
+    lam: float = 1.0
+    f_b: float = 0.0
+
+    @property
+    def slug(self) -> str:
+        """File-name form, e.g. ``actuator-stuck``."""
+        return self.name.replace(" & ", "-").replace(" ", "-")
+
+    @property
+    def label(self) -> str:
+        """Display form, e.g. ``F3 actuator stuck``."""
+        return f"{self.id} {self.name}"
+
+    @property
+    def is_normal(self) -> bool:
+        return self.rho == 1.0 and self.f_a == 0.0 and self.lam == 1.0 and self.f_b == 0.0
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+FAULTS: tuple[Fault, ...] = (
+    Fault("F1", "actuator offset", "the actuator adds a constant torque (ErrA1)", f_a=5.0),
+    Fault("F2", "actuator gain", "the actuator delivers 80 % of the command (ErrA2)", rho=0.8),
+    Fault("F3", "actuator stuck", "the actuator delivers a constant torque, whatever the command (ErrA3)",
+          rho=0.0, f_a=30.0),
+    Fault("F4", "actuator broken", "the actuator delivers no torque (ErrA4)", rho=0.0),
+    Fault("F5", "actuator & sensor offset", "constant torque offset and constant position offset together",
+          f_a=5.0, f_b=0.1),
+    Fault("F6", "sensor offset", "the position sensor reads a constant 0.1 rad too high (ErrS1)", f_b=0.1),
+    Fault("F7", "sensor gain", "the sensor reads 80 % of the true value (ErrS2)", lam=0.8),
+    Fault("F8", "sensor stuck", "the sensor reads a constant 0.3 rad, whatever the motion (ErrS3)",
+          lam=0.0, f_b=0.3),
+    Fault("F9", "sensor zero", "the sensor reads zero (ErrS4)", lam=0.0),
+    Fault("F10", "normal", "no fault"),
+)
+
+FAULT_IDS: tuple[str, ...] = tuple(f.id for f in FAULTS)
+NORMAL: Fault = FAULTS[-1]
+_BY_ID = {f.id: f for f in FAULTS}
+
+
+def fault_catalog() -> tuple[Fault, ...]:
+    """All ten classes in class-id order (class index i is ``FAULTS[i]``)."""
+    return FAULTS
+
+
+def get_fault(fault_id: str) -> Fault:
+    """Look a fault up by id (case-insensitive, ``f3`` or ``F3``)."""
+    from .errors import ConfigError
+
+    fault = _BY_ID.get(fault_id.strip().upper())
+    if fault is None:
+        raise ConfigError(f"unknown fault id {fault_id!r}; known: {', '.join(FAULT_IDS)}")
+    return fault
+
+
+def class_index(fault_id: str) -> int:
+    """Class index 0..9 of a fault id (``F1`` -> 0, ``F10`` -> 9)."""
+    return FAULT_IDS.index(get_fault(fault_id).id)
+
+
+def parse_faults(spec: str) -> list[Fault]:
+    """``all`` or a comma-separated list of ids, in the order given, without repeats."""
+    if spec.strip().lower() == "all":
+        return list(FAULTS)
+    out: list[Fault] = []
+    for part in spec.split(","):
+        if part.strip():
+            fault = get_fault(part)
+            if fault not in out:
+                out.append(fault)
+    if not out:
+        from .errors import ConfigError
+
+        raise ConfigError(f"no fault ids in {spec!r}")
+    return out
+
+
+def custom_fault(rho: float = 1.0, f_a: float = 0.0, lam: float = 1.0, f_b: float = 0.0) -> Fault:
+    """A fault with user-given parameters (id ``custom``)."""
+    from .errors import ConfigError
+
+    for name, value in (("rho", rho), ("f_a", f_a), ("lambda", lam), ("f_b", f_b)):
+        if not math.isfinite(value):
+            raise ConfigError(f"custom fault parameter {name} must be a finite number, got {value}")
+    return Fault("custom", "custom", f"rho={rho:g}, f_a={f_a:g}, lambda={lam:g}, f_b={f_b:g}",
+                 rho=rho, f_a=f_a, lam=lam, f_b=f_b)

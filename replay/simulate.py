@@ -1,0 +1,241 @@
+"""The closed loop of the paper's Fig. 1, for many runs at once.
+
+    reference r(t) ──► PD + gravity compensation ──► saturation ──► actuator fault ──► arm
+         ▲                   ▲ (faulty reading y)                  rho*tau + f_a        │
+         └───────────────────┴──────────── sensor fault y = lambda*x + f_b ◄────────────┘
+
+Controller: PD with gravity compensation computed from the (possibly faulty) reading.
+With exact gravity compensation PD is asymptotically stable for set-points and, unlike PID,
+has no integrator that winds up when a stuck or dead sensor opens the loop (F8, F9): the
+signature of each fault stays the one the paper's equations give.
+
+Integration: semi-implicit (symplectic) Euler at ``integration_hz`` (>= 1 kHz), the control
+law held constant over each step, samples taken every ``integration_hz / rate_hz`` steps.
+Gains are tuned per joint on the inertia at the home pose: a critically damped 30 rad/s loop.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .dynamics import ArmParams, PlanarArm
+from .errors import ConfigError
+from .faults import NORMAL, Fault
+
+MULTISINE_COMPONENTS = 4
+MULTISINE_FREQ_HZ = (0.05, 0.5)
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    """Settings shared by every run of one batch."""
+
+    duration_s: float = 40.0
+    rate_hz: float = 100.0
+    snr_db: float = 10.0
+    joints: int = 1
+    integration_hz: float = 1000.0
+    joint_limit_rad: float = math.pi / 2
+    torque_limit: float = 60.0
+    bandwidth_rad_s: float = 30.0
+    start_time_ns: int = 1_700_000_000 * 10**9  # a fixed epoch keeps files byte-identical
+    arm: ArmParams | None = None  # None: ArmParams.uniform(joints)
+
+    def __post_init__(self) -> None:
+        for name in ("duration_s", "rate_hz", "integration_hz"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ConfigError(f"{name.replace('_', ' ')} must be a positive number, got {value}")
+        if self.rate_hz > self.integration_hz:
+            raise ConfigError(f"rate {self.rate_hz:g} Hz is above the integration rate {self.integration_hz:g} Hz")
+        if self.integration_hz < 1000:
+            raise ConfigError(f"integration rate must be >= 1000 Hz, got {self.integration_hz:g}")
+        if not isinstance(self.snr_db, (int, float)) or math.isnan(self.snr_db):
+            raise ConfigError(f"SNR must be a number in dB (or inf for no noise), got {self.snr_db!r}")
+        if int(self.joints) != self.joints or self.joints < 1:
+            raise ConfigError(f"joints must be a positive integer, got {self.joints}")
+        if self.samples < 2:
+            raise ConfigError(f"duration {self.duration_s:g} s at {self.rate_hz:g} Hz gives fewer than 2 samples")
+        if self.arm is not None and len(self.arm.mass) != self.joints:
+            raise ConfigError(f"arm has {len(self.arm.mass)} links but joints = {self.joints}")
+
+    @property
+    def samples(self) -> int:
+        return int(round(self.duration_s * self.rate_hz))
+
+    @property
+    def substeps(self) -> int:
+        """Integration steps per output sample."""
+        return int(math.ceil(self.integration_hz / self.rate_hz - 1e-9))
+
+    @property
+    def dt(self) -> float:
+        return 1.0 / (self.rate_hz * self.substeps)
+
+    @property
+    def arm_params(self) -> ArmParams:
+        return self.arm if self.arm is not None else ArmParams.uniform(self.joints)
+
+    @property
+    def joint_names(self) -> list[str]:
+        return [f"joint_{i + 1}" for i in range(self.joints)]
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """What makes one run: its fault, where and when it starts, and its seed."""
+
+    fault: Fault = NORMAL
+    fault_joint: int = 0  # 0-based joint index
+    onset_s: float = 0.0
+    seed: int = 0
+    index: int = 0  # the number in the file name
+
+    @property
+    def run_id(self) -> str:
+        return f"{self.fault.id}-{self.fault.slug}-{self.index:04d}"
+
+
+def run_seed(batch_seed: int, fault_id: str, index: int) -> int:
+    """The seed of one run, derived from the batch seed, its fault and its number."""
+    key = [int(batch_seed) & 0xFFFFFFFF, sum(ord(c) << (8 * i) for i, c in enumerate(fault_id)), int(index)]
+    return int(np.random.SeedSequence(key).generate_state(1, np.uint64)[0] >> np.uint64(1))
+
+
+@dataclass
+class SimulatedRuns:
+    """Recorded signals of B runs, each [B, N, J]; ``time_s`` is [N]."""
+
+    config: SimulationConfig
+    specs: list[RunSpec]
+    time_s: np.ndarray
+    position: np.ndarray  # sensor reading y_q (+ noise)
+    velocity: np.ndarray  # sensor reading y_qd (+ noise)
+    effort: np.ndarray  # delivered torque rho*tau + f_a (+ noise)
+    command: np.ndarray  # controller output tau after saturation (no noise: it is digital)
+    reference: np.ndarray
+    reference_velocity: np.ndarray
+    true_position: np.ndarray = field(repr=False, default=None)  # the arm's real angle, for tests and plots
+
+    def __len__(self) -> int:
+        return len(self.specs)
+
+
+def _reference_params(rng: np.random.Generator, joints: int, limit: float):
+    """Random multi-sine: centre, amplitudes, frequencies (Hz) and phases, [J] and [J, K]."""
+    k = MULTISINE_COMPONENTS
+    span = 0.8 * limit  # the reference never comes closer than 20 % of the range to a limit
+    centre = rng.uniform(-0.25, 0.25, joints) * span
+    weights = rng.dirichlet(np.ones(k), joints)
+    amplitude = weights * (span - np.abs(centre))[:, None]
+    freq = rng.uniform(*MULTISINE_FREQ_HZ, (joints, k))
+    phase = rng.uniform(0, 2 * np.pi, (joints, k))
+    return centre, amplitude, freq, phase
+
+
+def _reference(t: np.ndarray, centre, amplitude, freq, phase):
+    """r and r' at times t [T] for parameters [B, J, K]: arrays [T, B, J]."""
+    w = 2 * np.pi * freq
+    arg = w[None] * t[:, None, None, None] + phase[None]
+    r = centre[None] + (amplitude[None] * np.sin(arg)).sum(-1)
+    rd = (amplitude[None] * w[None] * np.cos(arg)).sum(-1)
+    return r, rd
+
+
+def _fault_arrays(specs: list[RunSpec], joints: int, active: np.ndarray):
+    """rho, f_a, lambda, f_b per run and joint, [B, J], with the fault where ``active``."""
+    arrays = {name: np.full((len(specs), joints), base) for name, base in
+              (("rho", 1.0), ("f_a", 0.0), ("lam", 1.0), ("f_b", 0.0))}
+    for b, spec in enumerate(specs):
+        if active[b]:
+            for name in arrays:
+                arrays[name][b, spec.fault_joint] = getattr(spec.fault, name)
+    return arrays["rho"], arrays["f_a"], arrays["lam"], arrays["f_b"]
+
+
+def simulate_runs(config: SimulationConfig, specs: list[RunSpec]) -> SimulatedRuns:
+    """Simulate every run in ``specs`` at once and return the recorded signals."""
+    for spec in specs:
+        if not 0 <= spec.fault_joint < config.joints:
+            raise ConfigError(f"fault joint {spec.fault_joint + 1} is not one of the {config.joints} joints")
+        if not (math.isfinite(spec.onset_s) and spec.onset_s >= 0):
+            raise ConfigError(f"onset must be >= 0 s, got {spec.onset_s}")
+    arm = PlanarArm(config.arm_params)
+    B, J, N, sub, dt = len(specs), config.joints, config.samples, config.substeps, config.dt
+    limit, tau_max = config.joint_limit_rad, config.torque_limit
+    d_home = arm.home_inertia()
+    kp = config.bandwidth_rad_s**2 * d_home
+    kd = 2 * config.bandwidth_rad_s * d_home
+
+    rngs = [np.random.default_rng(spec.seed) for spec in specs]
+    ref = [_reference_params(rng, J, limit) for rng in rngs]
+    centre, amplitude, freq, phase = (np.stack([p[i] for p in ref]) for i in range(4))
+
+    # Fault parameters change at most once per run (at its onset step): swap arrays then.
+    onset_step = np.array([int(math.ceil(s.onset_s / dt - 1e-9)) for s in specs])
+    change_steps = sorted(set(onset_step.tolist()))
+
+    out = {name: np.empty((N, B, J)) for name in
+           ("position", "velocity", "effort", "command", "reference", "reference_velocity", "true_position")}
+    r0, rd0 = _reference(np.zeros(1), centre, amplitude, freq, phase)
+    q, qd = r0[0].copy(), rd0[0].copy()
+    block = 100  # samples per block of precomputed reference
+    step = 0
+    params = _fault_arrays(specs, J, onset_step <= 0)
+    for j0 in range(0, N, block):
+        j1 = min(N, j0 + block)
+        t = np.arange(j0 * sub, j1 * sub) * dt
+        r_blk, rd_blk = _reference(t, centre, amplitude, freq, phase)
+        for i in range(len(t)):
+            if step in change_steps and step > 0:
+                params = _fault_arrays(specs, J, onset_step <= step)
+            rho, f_a, lam, f_b = params
+            yq = lam * q + f_b
+            yqd = lam * qd
+            r, rd = r_blk[i], rd_blk[i]
+            tau = kp * (r - yq) + kd * (rd - yqd) + arm.gravity(yq)
+            np.clip(tau, -tau_max, tau_max, out=tau)
+            delivered = rho * tau + f_a
+            if i % sub == 0:
+                k = j0 + i // sub
+                out["position"][k] = yq
+                out["velocity"][k] = yqd
+                out["effort"][k] = delivered
+                out["command"][k] = tau
+                out["reference"][k] = r
+                out["reference_velocity"][k] = rd
+                out["true_position"][k] = q
+            qdd = arm.forward_dynamics(q, qd, delivered)
+            qd = qd + dt * qdd
+            q = q + dt * qd
+            # Hard stops: the joint halts at its limit.
+            hit_hi, hit_lo = q > limit, q < -limit
+            if hit_hi.any() or hit_lo.any():
+                q = np.clip(q, -limit, limit)
+                qd = np.where(hit_hi, np.minimum(qd, 0.0), np.where(hit_lo, np.maximum(qd, 0.0), qd))
+            step += 1
+
+    arrays = {name: np.ascontiguousarray(a.transpose(1, 0, 2)) for name, a in out.items()}
+    _add_noise(arrays, rngs, config.snr_db)
+    return SimulatedRuns(config=config, specs=list(specs), time_s=np.arange(N) / config.rate_hz, **arrays)
+
+
+def _add_noise(arrays: dict, rngs: list[np.random.Generator], snr_db: float) -> None:
+    """White Gaussian noise on what the sensors and the actuator report, at ``snr_db``.
+
+    The signal power is the variance of the clean signal over the run (per run, joint and
+    channel): a constant signal (a stuck sensor, a dead actuator) gets no noise, so F8 reads
+    exactly 0.3, F9 exactly 0 and F3 delivers exactly 30 N m.
+    """
+    if math.isinf(snr_db) and snr_db > 0:
+        return
+    scale = 10.0 ** (-snr_db / 20.0)
+    for b, rng in enumerate(rngs):
+        for name in ("position", "velocity", "effort"):
+            clean = arrays[name][b]
+            std = clean.std(axis=0) * scale
+            std[std < 1e-12 * (1 + np.abs(clean).max(axis=0))] = 0.0  # constants stay exact
+            arrays[name][b] = clean + rng.standard_normal(clean.shape) * std

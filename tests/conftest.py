@@ -1,0 +1,28 @@
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("RERUN_ANALYTICS", "0")  # keep the rerun CLI from printing its first-run banner
+VENV_BIN = Path(sys.executable).parent
+
+
+def run_cli(*args, check_rc: int | None = None, cwd=None) -> subprocess.CompletedProcess:
+    """Run ``jointdiag`` as a user would, in a subprocess."""
+    proc = subprocess.run([sys.executable, "-m", "diagnose.cli", *map(str, args)], capture_output=True,
+                          text=True, cwd=cwd)
+    if check_rc is not None:
+        assert proc.returncode == check_rc, proc.stderr + proc.stdout
+    return proc
+
+
+@pytest.fixture
+def cli():
+    return run_cli
+
+
+@pytest.fixture(scope="session")
+def rerun_bin() -> str:
+    return str(VENV_BIN / "rerun")

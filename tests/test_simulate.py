@@ -1,0 +1,105 @@
+"""The closed loop: the fault signatures the paper's equations imply, timing, determinism."""
+
+import math
+
+import numpy as np
+import pytest
+
+from replay import ConfigError, RunSpec, SimulationConfig, get_fault, run_seed, simulate_runs
+
+CLEAN = SimulationConfig(duration_s=6.0, snr_db=math.inf)
+
+
+def _one(fault_id, config=CLEAN, **kw):
+    runs = simulate_runs(config, [RunSpec(get_fault(fault_id), seed=3, **kw)])
+    return runs, 0
+
+
+def test_sampling_count_and_timing():
+    runs = simulate_runs(SimulationConfig(duration_s=2.5, rate_hz=200.0), [RunSpec(seed=1)])
+    assert runs.position.shape == (1, 500, 1)
+    np.testing.assert_allclose(np.diff(runs.time_s), 1 / 200.0)
+    assert runs.config.substeps * runs.config.rate_hz >= 1000
+
+
+def test_sensor_faults_read_what_the_equations_say():
+    r, b = _one("F9")
+    assert np.all(r.position[b] == 0.0) and np.all(r.velocity[b] == 0.0)  # y = 0
+    r, b = _one("F8")
+    assert np.all(r.position[b] == 0.3) and np.all(r.velocity[b] == 0.0)  # y = 0.3, stuck
+    r, b = _one("F7")
+    np.testing.assert_allclose(r.position[b], 0.8 * r.true_position[b])
+    r, b = _one("F6")
+    np.testing.assert_allclose(r.position[b], r.true_position[b] + 0.1)
+
+
+def test_actuator_faults_deliver_what_the_equations_say():
+    r, b = _one("F4")
+    assert np.all(r.effort[b] == 0.0)  # broken: no torque
+    r, b = _one("F3")
+    assert np.all(r.effort[b] == 30.0)  # stuck: 30 N m whatever the command
+    r, b = _one("F2")
+    np.testing.assert_allclose(r.effort[b], 0.8 * r.command[b])
+    r, b = _one("F1")
+    np.testing.assert_allclose(r.effort[b], r.command[b] + 5.0)
+    r, b = _one("F10")
+    np.testing.assert_array_equal(r.effort[b], r.command[b])
+    np.testing.assert_array_equal(r.position[b], r.true_position[b])
+
+
+def test_normal_run_tracks_the_reference_inside_the_limits():
+    r, b = _one("F10", SimulationConfig(duration_s=20.0, snr_db=math.inf))
+    assert np.abs(r.reference[b]).max() < 0.8 * r.config.joint_limit_rad + 1e-9
+    assert np.abs(r.reference[b] - r.true_position[b]).max() < 0.05
+    assert np.abs(r.command[b]).max() <= r.config.torque_limit
+
+
+def test_joint_limits_hold_when_the_loop_is_open():
+    r, b = _one("F9", SimulationConfig(duration_s=10.0, snr_db=math.inf))  # sensor reads 0: controller pushes on
+    assert np.abs(r.true_position[b]).max() <= r.config.joint_limit_rad + 1e-12
+
+
+def test_onset_splits_the_run():
+    r, b = _one("F3", onset_s=3.0)
+    t = r.time_s
+    assert np.all(r.effort[b][t >= 3.0] == 30.0)
+    np.testing.assert_array_equal(r.effort[b][t < 3.0], r.command[b][t < 3.0])
+
+
+def test_fault_on_a_chosen_joint_of_a_three_link_arm():
+    config = SimulationConfig(duration_s=4.0, joints=3, snr_db=math.inf)
+    r = simulate_runs(config, [RunSpec(get_fault("F4"), fault_joint=1, seed=5)])
+    assert np.all(r.effort[0, :, 1] == 0.0)
+    assert np.any(r.effort[0, :, 0] != 0.0) and np.any(r.effort[0, :, 2] != 0.0)
+    tracking = np.abs(r.reference[0] - r.true_position[0]).mean(axis=0)
+    assert tracking[1] > 5 * tracking[0]
+
+
+def test_noise_at_the_given_snr():
+    clean = simulate_runs(SimulationConfig(duration_s=20.0, snr_db=math.inf), [RunSpec(seed=9)])
+    noisy = simulate_runs(SimulationConfig(duration_s=20.0, snr_db=10.0), [RunSpec(seed=9)])
+    for name in ("position", "velocity", "effort"):
+        signal, noise = getattr(clean, name)[0], getattr(noisy, name)[0] - getattr(clean, name)[0]
+        snr = 10 * np.log10(signal.var() / noise.var())
+        assert 9.5 < snr < 10.5, (name, snr)
+    np.testing.assert_array_equal(clean.command, noisy.command)  # the command is digital: no noise
+
+
+def test_same_seed_same_data_other_seed_other_data():
+    specs = [RunSpec(get_fault("F2"), seed=run_seed(0, "F2", i), index=i) for i in range(2)]
+    a = simulate_runs(SimulationConfig(duration_s=3.0), specs)
+    b = simulate_runs(SimulationConfig(duration_s=3.0), specs)
+    np.testing.assert_array_equal(a.position, b.position)
+    assert not np.array_equal(a.position[0], a.position[1])
+    assert run_seed(0, "F2", 0) != run_seed(1, "F2", 0) != run_seed(0, "F3", 0)
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"duration_s": 0}, "duration s must be a positive"),
+    ({"rate_hz": -5}, "rate hz must be a positive"),
+    ({"rate_hz": 2000}, "above the integration rate"),
+    ({"snr_db": float("nan")}, "SNR must be a number"),
+])
+def test_bad_config(kwargs, message):
+    with pytest.raises(ConfigError, match=message):
+        SimulationConfig(**kwargs)
