@@ -84,6 +84,12 @@ class JointStateLayout:
                 offsets.append(offset)
         return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": self.size})
 
+    def constant_spans(self) -> list[tuple[int, int]]:
+        """The [start, end) byte ranges every payload of this layout shares."""
+        m = np.concatenate([[False], self.constant_mask(), [False]])
+        edges = np.flatnonzero(m[1:] != m[:-1])
+        return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
+
     def constant_mask(self) -> np.ndarray:
         """True for the bytes every payload of this layout shares (all but stamp and values)."""
         mask = np.ones(self.size, bool)

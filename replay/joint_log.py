@@ -1,0 +1,374 @@
+"""``read_joint_log``: a joint log (ours or a robot's ROS 2 bag) as time-aligned numpy arrays.
+
+JointState payloads are decoded in bulk when they share a fixed layout (same joints, frame
+id and array lengths: the usual case), a few layouts at a time when joints come in several
+orders or subsets, and by the general ``mcap_ros2`` decoder otherwise; both paths give the
+same numbers (``fast=False`` forces the general one).
+
+Rules for what real robots write:
+- rows are messages in log-time order (``time_source="header"`` uses the header stamps);
+- a joint a message does not carry, and an empty velocity or effort array, read as NaN;
+- NaN and infinite samples are counted (``nonfinite``), stored as NaN and treated as
+  missing: resampling interpolates across them like any short hole and reports long ones
+  as gaps.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+from mcap_ros2._dynamic import generate_dynamic
+
+from .cdr import JointStateLayout
+from .errors import LogError, MissingJointError, MissingTopicError
+from .faults import FAULT_IDS
+from .mcap_scan import ChannelInfo, MessageBlock, ScanResult, scan_mcap
+from .runlog import COMMAND_TOPIC, GROUND_TRUTH_TOPIC, JOINT_STATES_TOPIC, RUN_METADATA
+
+MAX_LAYOUTS = 16  # distinct fixed layouts tried before the general decoder takes the rest
+FIELDS = ("position", "velocity", "effort")
+
+
+class TruncatedLogWarning(UserWarning):
+    """The log was cut off; it was read up to its last complete chunk."""
+
+
+@dataclass
+class GroundTruthEvent:
+    time_ns: int
+    joint: str
+    fault_id: str  # F1..F10, or the message text when it is not one of ours
+
+
+@dataclass
+class JointLog:
+    """One log as arrays; rows are samples in time order, columns follow ``names``."""
+
+    path: Path
+    time_ns: np.ndarray  # int64 [N]
+    names: list[str]
+    position: np.ndarray  # float64 [N, J]
+    velocity: np.ndarray
+    effort: np.ndarray
+    header_stamp_ns: np.ndarray  # int64 [N]
+    reference: np.ndarray | None = None  # from the command topic, on time_ns; None without one
+    reference_velocity: np.ndarray | None = None
+    command: np.ndarray | None = None
+    ground_truth: list[GroundTruthEvent] = field(default_factory=list)
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    topics: dict[str, tuple[str, int]] = field(default_factory=dict)
+    nonfinite: int = 0
+    decoded_bulk: int = 0
+    decoded_general: int = 0
+    warnings: list[str] = field(default_factory=list)
+
+    def __len__(self) -> int:
+        return len(self.time_ns)
+
+    @property
+    def run(self) -> dict[str, str]:
+        """Our simulation metadata (empty for logs from elsewhere)."""
+        return self.metadata.get(RUN_METADATA, {})
+
+    @property
+    def run_id(self) -> str:
+        return self.run.get("run_id") or self.path.stem
+
+    @property
+    def time_s(self) -> np.ndarray:
+        """Seconds since the first sample."""
+        return (self.time_ns - self.time_ns[0]) / 1e9 if len(self) else np.zeros(0)
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.time_ns[-1] - self.time_ns[0]) / 1e9 if len(self) > 1 else 0.0
+
+    @property
+    def rate_hz(self) -> float:
+        """Median sample rate."""
+        dt = np.diff(self.time_ns)
+        dt = dt[dt > 0]
+        return float(1e9 / np.median(dt)) if len(dt) else 0.0
+
+    def labels(self, time_ns: np.ndarray | None = None) -> np.ndarray:
+        """Ground-truth class index (0..9) per joint at ``time_ns`` [N, J]; -1 where unknown."""
+        t = self.time_ns if time_ns is None else np.asarray(time_ns)
+        out = np.full((len(t), len(self.names)), -1, np.int64)
+        for j, name in enumerate(self.names):
+            ev = [e for e in self.ground_truth if e.joint == name and e.fault_id in FAULT_IDS]
+            if not ev:
+                continue
+            times = np.array([e.time_ns for e in ev])
+            classes = np.array([FAULT_IDS.index(e.fault_id) for e in ev])
+            order = np.argsort(times, kind="stable")
+            times, classes = times[order], classes[order]
+            k = np.searchsorted(times, t, side="right") - 1
+            # Before the first event the state is the first event's (a log starts with one).
+            out[:, j] = classes[np.clip(k, 0, None)]
+        return out
+
+
+@dataclass
+class _Decoded:
+    time_ns: np.ndarray
+    stamp_ns: np.ndarray
+    names: list[str]
+    values: dict[str, np.ndarray]
+    nonfinite: int
+    bulk: int
+    general: int
+
+
+def _general_decoder(channel: ChannelInfo):
+    if channel.message_encoding != "cdr" or channel.schema_encoding != "ros2msg":
+        raise LogError(f"topic {channel.topic} is {channel.message_encoding}/{channel.schema_encoding}, "
+                       "not ros2 CDR")
+    return generate_dynamic(channel.schema_name, channel.schema_text)[channel.schema_name]
+
+
+def _decode_joint_states(channels: list[ChannelInfo], scan: ScanResult, fast: bool) -> _Decoded:
+    """All JointState messages of ``channels`` into row-aligned arrays (rows in scan order)."""
+    blocks: list[MessageBlock] = [b for c in channels for b in scan.blocks.get(c.id, [])]
+    decoders = {c.id: _general_decoder(c) for c in channels}
+    block_channel = [c.id for c in channels for _ in scan.blocks.get(c.id, [])]
+    total = sum(len(b.start) for b in blocks)
+    names: list[str] = []
+    col: dict[str, int] = {}
+    parts: list[tuple[np.ndarray, list[int], dict[str, np.ndarray], np.ndarray]] = []  # rows, cols, values, stamp
+    time_ns = np.concatenate([b.log_time for b in blocks]) if blocks else np.zeros(0, np.int64)
+    base = np.cumsum([0] + [len(b.start) for b in blocks])
+    nonfinite = bulk = general = 0
+
+    def columns(msg_names) -> list[int]:
+        for n in msg_names:
+            if n not in col:
+                col[n] = len(names)
+                names.append(n)
+        return [col[n] for n in msg_names]
+
+    for bi, blk in enumerate(blocks):
+        decode = decoders[block_channel[bi]]
+        left = np.arange(len(blk.start))
+        layouts = 0
+        while fast and len(left) and layouts < MAX_LAYOUTS:
+            first = decode(blk.payload(int(left[0])))
+            layout = JointStateLayout.build(first.name, first.header.frame_id, len(first.position),
+                                            len(first.velocity), len(first.effort))
+            layouts += 1
+            match = _match_layout(blk, left, layout)
+            if not match.any():
+                break  # not our CDR flavour (e.g. big-endian): the general decoder takes it
+            rows = left[match]
+            rec = _rows(blk, rows, layout)
+            values = {f: np.array(rec[f], np.float64) for f in FIELDS if f in rec.dtype.names}
+            stamp = rec["sec"].astype(np.int64) * 1_000_000_000 + rec["nanosec"]
+            parts.append((base[bi] + rows, columns(layout.names), values, stamp))
+            bulk += len(rows)
+            left = left[~match]
+        for i in left:
+            msg = decode(blk.payload(int(i)))
+            values = {f: np.asarray(getattr(msg, f), np.float64)[None] for f in FIELDS if len(getattr(msg, f))}
+            for f, v in values.items():
+                if v.shape[1] != len(msg.name):
+                    raise LogError(f"a JointState message has {len(msg.name)} names but {v.shape[1]} {f} values")
+            stamp = np.array([msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec], np.int64)
+            parts.append((np.array([base[bi] + i]), columns(msg.name), values, stamp))
+            general += 1
+
+    J = len(names)
+    full = list(range(J))
+    if parts and all(p[1] == full and set(p[2]) == set(parts[0][2]) for p in parts) and np.array_equal(
+            np.concatenate([p[0] for p in parts]), np.arange(total)):
+        # One layout for the whole topic, blocks in row order: concatenate, no re-assembly.
+        values = {f: np.concatenate([p[2][f] for p in parts]) if f in parts[0][2] else np.full((total, J), np.nan)
+                  for f in FIELDS}
+        for f in parts[0][2]:
+            bad = ~np.isfinite(values[f])
+            if bad.any():
+                nonfinite += int(bad.sum())
+                values[f][bad] = np.nan
+        return _Decoded(time_ns, np.concatenate([p[3] for p in parts]), names, values, nonfinite, bulk, general)
+    values = {f: np.full((total, J), np.nan) for f in FIELDS}
+    stamp_ns = np.zeros(total, np.int64)
+    for rows, cols, vals, stamp in parts:
+        stamp_ns[rows] = stamp
+        for f, v in vals.items():
+            bad = ~np.isfinite(v)
+            nonfinite += int(bad.sum())
+            values[f][rows[:, None], np.asarray(cols)[None, :]] = np.where(bad, np.nan, v)
+    return _Decoded(time_ns, stamp_ns, names, values, nonfinite, bulk, general)
+
+
+def _match_layout(blk: MessageBlock, rows: np.ndarray, layout: JointStateLayout) -> np.ndarray:
+    """Which ``rows`` of the block have exactly this layout's constant bytes."""
+    ok = blk.size[rows] == layout.size
+    idx = rows[ok]
+    if not len(idx):
+        return ok
+    template = np.frombuffer(layout.template, np.uint8)
+    view = _byte_rows(blk, idx, layout.size)
+    same = np.ones(len(idx), bool)
+    for a, b in layout.constant_spans():
+        same &= (view[:, a:b] == template[a:b]).all(axis=1)
+    ok[np.flatnonzero(ok)[~same]] = False
+    return ok
+
+
+def _byte_rows(blk: MessageBlock, rows: np.ndarray, size: int) -> np.ndarray:
+    """[n, size] bytes of the given payloads: a strided view when evenly spaced, else a gather."""
+    starts = blk.start[rows]
+    if len(starts) > 1:
+        step = np.diff(starts)
+        if step[0] > 0 and np.all(step == step[0]):
+            return np.lib.stride_tricks.as_strided(blk.buf[starts[0]:], shape=(len(starts), size),
+                                                   strides=(int(step[0]), 1), writeable=False)
+    return blk.buf[starts[:, None] + np.arange(size)]
+
+
+def _rows(blk: MessageBlock, rows: np.ndarray, layout: JointStateLayout) -> np.ndarray:
+    """The payloads as records of the layout's structured dtype."""
+    starts = blk.start[rows]
+    if len(starts) > 1:
+        step = np.diff(starts)
+        if step[0] >= layout.size and np.all(step == step[0]):
+            return np.ndarray(shape=(len(starts),), dtype=layout.dtype, buffer=blk.buf,
+                              offset=int(starts[0]), strides=(int(step[0]),))
+    return np.ascontiguousarray(_byte_rows(blk, rows, layout.size)).view(layout.dtype).reshape(-1)
+
+
+def _bag_files(path: Path) -> list[Path]:
+    """The .mcap files of a rosbag2 folder (from its metadata.yaml), or the file itself."""
+    if not path.is_dir():
+        return [path]
+    meta = path / "metadata.yaml"
+    if meta.exists():
+        try:
+            info = yaml.safe_load(meta.read_text())["rosbag2_bagfile_information"]
+            files = [path / p for p in info.get("relative_file_paths", [])]
+        except (yaml.YAMLError, KeyError, TypeError) as err:
+            raise LogError(f"metadata.yaml is not a rosbag2 description ({err})", path) from None
+        if info.get("storage_identifier", "mcap") != "mcap":
+            raise LogError(f"bag storage is {info.get('storage_identifier')!r}; only mcap is supported", path)
+    else:
+        files = sorted(path.glob("*.mcap"))
+    if not files:
+        raise LogError("folder holds no .mcap file", path)
+    return files
+
+
+def read_joint_log(path: str | Path, *, joint_topic: str = JOINT_STATES_TOPIC,
+                   command_topic: str | None = COMMAND_TOPIC, ground_truth_topic: str | None = GROUND_TRUTH_TOPIC,
+                   joints: list[str] | None = None, start_s: float | None = None, end_s: float | None = None,
+                   time_source: str = "log", fast: bool = True) -> JointLog:
+    """Read a joint log from an ``.mcap`` file or a rosbag2 folder.
+
+    ``start_s``/``end_s`` keep samples in [start, end) seconds after the first one; ``joints``
+    keeps and orders those joints; ``time_source`` is ``"log"`` (record log time) or
+    ``"header"`` (JointState header stamps). Raises a :class:`~replay.errors.LogError`
+    subclass naming the file and the problem.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise LogError("no such file or folder", path)
+    if time_source not in ("log", "header"):
+        raise ValueError(f"time_source must be 'log' or 'header', not {time_source!r}")
+    wanted = {t for t in (joint_topic, command_topic, ground_truth_topic) if t}
+    scans = [scan_mcap(p, wanted) for p in _bag_files(path)]
+    notes = []
+    for s in scans:
+        if s.truncated:
+            msg = (f"{s.path}: the recording is cut off; read {s.chunks} complete chunk(s), "
+                   f"{s.recovered_bytes:,} of {s.file_bytes:,} bytes ({100 * s.recovered_bytes / max(1, s.file_bytes):.0f} %)")
+            warnings.warn(msg, TruncatedLogWarning, stacklevel=2)
+            notes.append(msg)
+    topics: dict[str, tuple[str, int]] = {}
+    for s in scans:
+        for t, (typ, n) in s.topics().items():
+            topics[t] = (typ, topics.get(t, (typ, 0))[1] + n)
+
+    def decode_topic(topic: str) -> _Decoded | None:
+        merged = ScanResult(path)
+        chans = []
+        for s in scans:
+            for c in s.channels_on(topic):
+                key = len(merged.channels) + 1
+                merged.channels[key] = c
+                merged.blocks[key] = s.blocks.get(c.id, [])
+                chans.append(ChannelInfo(key, c.topic, c.message_encoding, c.schema_name, c.schema_encoding,
+                                         c.schema_text))
+        if not chans:
+            return None
+        for c in chans:
+            if not c.schema_name.replace("/msg/", "/").endswith("sensor_msgs/JointState"):
+                raise LogError(f"topic {topic} has type {c.schema_name}, not sensor_msgs/msg/JointState", path)
+        return _decode_joint_states(chans, merged, fast)
+
+    js = decode_topic(joint_topic)
+    if js is None or not len(js.time_ns):
+        have = ", ".join(f"{t} ({typ})" for t, (typ, _n) in sorted(topics.items())) or "none"
+        raise MissingTopicError(f"no messages on {joint_topic}; the log's topics: {have}", path)
+    t_sort = js.stamp_ns if time_source == "header" else js.time_ns
+    if np.all(t_sort[1:] >= t_sort[:-1]):  # already in time order (the usual case): no copies
+        time_ns, values, stamp = t_sort, js.values, js.stamp_ns
+    else:
+        order = np.argsort(t_sort, kind="stable")
+        time_ns = t_sort[order]
+        values = {f: v[order] for f, v in js.values.items()}
+        stamp = js.stamp_ns[order]
+
+    names = js.names
+    if joints is not None:
+        missing = [j for j in joints if j not in names]
+        if missing:
+            raise MissingJointError(f"joint {missing[0]!r} is not in the log (it has: {', '.join(names)})", path)
+        cols = [names.index(j) for j in joints]
+        values = {f: v[:, cols] for f, v in values.items()}
+        names = list(joints)
+
+    keep = slice(None)
+    if start_s is not None or end_s is not None:
+        lo = time_ns[0] + int(round((start_s or 0.0) * 1e9))
+        keep = (time_ns >= lo) & (time_ns < time_ns[0] + int(round(end_s * 1e9)) if end_s is not None else True)
+    log = JointLog(path=path, time_ns=time_ns[keep], names=list(names),
+                   position=values["position"][keep], velocity=values["velocity"][keep],
+                   effort=values["effort"][keep], header_stamp_ns=stamp[keep],
+                   metadata={k: v for s in scans for k, v in s.metadata.items()}, topics=topics,
+                   nonfinite=js.nonfinite, decoded_bulk=js.bulk, decoded_general=js.general, warnings=notes)
+
+    cmd = decode_topic(command_topic) if command_topic else None
+    if cmd is not None and len(cmd.time_ns) and all(n in cmd.names for n in log.names):
+        o = np.argsort(cmd.time_ns, kind="stable")
+        cols = [cmd.names.index(n) for n in log.names]
+        ct = cmd.time_ns[o]
+        for attr, f in (("reference", "position"), ("reference_velocity", "velocity"), ("command", "effort")):
+            v = cmd.values[f][o][:, cols]
+            if len(ct) == len(log.time_ns) and np.array_equal(ct, log.time_ns):
+                setattr(log, attr, v)
+            else:  # another clock: interpolate onto the joint states' times
+                setattr(log, attr, np.stack([np.interp(log.time_ns, ct, v[:, j], left=np.nan, right=np.nan)
+                                             for j in range(v.shape[1])], axis=1) if len(ct) > 1 else None)
+    if ground_truth_topic:
+        log.ground_truth = _ground_truth(scans, ground_truth_topic)
+    return log
+
+
+def _ground_truth(scans: list[ScanResult], topic: str) -> list[GroundTruthEvent]:
+    events = []
+    for s in scans:
+        for c in s.channels_on(topic):
+            if not c.schema_name.replace("/msg/", "/").endswith("diagnostic_msgs/DiagnosticArray"):
+                continue
+            decode = _general_decoder(c)
+            for blk in s.blocks.get(c.id, []):
+                for i in range(len(blk.start)):
+                    msg = decode(blk.payload(i))
+                    for st in msg.status:
+                        kv = {v.key: v.value for v in st.values}
+                        fault_id = kv.get("fault_id") or st.message.split(" ")[0]
+                        events.append(GroundTruthEvent(int(blk.log_time[i]), st.name, fault_id))
+    events.sort(key=lambda e: e.time_ns)
+    return events
