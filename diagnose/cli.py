@@ -91,6 +91,33 @@ def cmd_demo(args) -> int:
     return 0
 
 
+def _add_read_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("reading logs (defaults match jointdiag's own; real bags may differ)")
+    g.add_argument("--joint-topic", default=replay.JOINT_STATES_TOPIC, metavar="TOPIC",
+                   help="sensor_msgs/msg/JointState topic (default: %(default)s)")
+    g.add_argument("--command-topic", default=replay.COMMAND_TOPIC, metavar="TOPIC",
+                   help="JointState topic of the reference and torque command (default: %(default)s)")
+    g.add_argument("--ground-truth-topic", default=replay.GROUND_TRUTH_TOPIC, metavar="TOPIC",
+                   help="diagnostic_msgs/msg/DiagnosticArray ground truth (default: %(default)s)")
+    g.add_argument("--time-source", choices=("log", "header"), default="log",
+                   help="time stamps from the MCAP log time or the message headers (default: log)")
+
+
+def _read_options(args) -> dict:
+    return {"joint_topic": args.joint_topic, "command_topic": args.command_topic,
+            "ground_truth_topic": args.ground_truth_topic, "time_source": args.time_source}
+
+
+def cmd_inspect(args) -> int:
+    import json
+
+    from replay.inspect_log import describe_log, format_description
+
+    d = describe_log(args.log, **_read_options(args))
+    print(json.dumps(d, indent=2) if args.json else format_description(d))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="jointdiag", formatter_class=_formatter, description=textwrap.dedent("""\
         Robot joint fault diagnosis from logs (Pan, Qu & Peng, Sci. Rep. 2022).
@@ -117,6 +144,17 @@ def build_parser() -> argparse.ArgumentParser:
                    help="folder for the logs; an existing one is added to (default: recordings/sim)")
     _add_simulation_args(p)
     p.set_defaults(func=cmd_simulate)
+
+    p = verbs.add_parser("inspect", help="what is in a log", formatter_class=_formatter,
+                         description=textwrap.dedent("""\
+        Show what a log holds: topics with types and message counts, joints, duration, rate
+        and jitter, gaps, non-finite samples, the ground truth and the metadata. LOG is an
+        .mcap file or a rosbag2 folder (metadata.yaml + .mcap)."""),
+                         epilog="example:\n  jointdiag inspect recordings/sim/F3-actuator-stuck-0000.mcap --json")
+    p.add_argument("log", metavar="LOG")
+    p.add_argument("--json", action="store_true", help="print one JSON object for scripts")
+    _add_read_args(p)
+    p.set_defaults(func=cmd_inspect)
 
     p = verbs.add_parser("demo", help="the main job on built-in defaults", formatter_class=_formatter,
                          description="Simulate a small data set (10 faults x 4 runs) into --out.")

@@ -24,7 +24,7 @@ import yaml
 from mcap_ros2._dynamic import generate_dynamic
 
 from .cdr import JointStateLayout
-from .errors import LogError, MissingJointError, MissingTopicError
+from .errors import CorruptLogError, LogError, MissingJointError, MissingTopicError
 from .faults import FAULT_IDS
 from .mcap_scan import ChannelInfo, MessageBlock, ScanResult, scan_mcap
 from .runlog import COMMAND_TOPIC, GROUND_TRUTH_TOPIC, JOINT_STATES_TOPIC, RUN_METADATA
@@ -260,22 +260,33 @@ def _bag_files(path: Path) -> list[Path]:
     return files
 
 
-def read_joint_log(path: str | Path, *, joint_topic: str = JOINT_STATES_TOPIC,
+def read_joint_log(path: str | Path, **options) -> JointLog:
+    """Read a joint log from an ``.mcap`` file or a rosbag2 folder.
+
+    Options: ``joint_topic``, ``command_topic``, ``ground_truth_topic`` (None to skip);
+    ``joints`` keeps and orders those joints; ``start_s``/``end_s`` keep samples in
+    [start, end) seconds after the first one; ``time_source`` is ``"log"`` (record log time)
+    or ``"header"`` (JointState header stamps); ``fast=False`` forces the general decoder.
+    Raises a :class:`~replay.errors.LogError` subclass naming the file and the problem.
+    """
+    try:
+        return _read_joint_log(Path(path), **options)
+    except LogError:
+        raise
+    except TypeError:
+        raise
+    except Exception as err:  # a damaged file can break any decoder: report it, never crash
+        raise CorruptLogError(f"cannot decode the log ({type(err).__name__}: {err})", path) from None
+
+
+def _read_joint_log(path: Path, *, joint_topic: str = JOINT_STATES_TOPIC,
                    command_topic: str | None = COMMAND_TOPIC, ground_truth_topic: str | None = GROUND_TRUTH_TOPIC,
                    joints: list[str] | None = None, start_s: float | None = None, end_s: float | None = None,
                    time_source: str = "log", fast: bool = True) -> JointLog:
-    """Read a joint log from an ``.mcap`` file or a rosbag2 folder.
-
-    ``start_s``/``end_s`` keep samples in [start, end) seconds after the first one; ``joints``
-    keeps and orders those joints; ``time_source`` is ``"log"`` (record log time) or
-    ``"header"`` (JointState header stamps). Raises a :class:`~replay.errors.LogError`
-    subclass naming the file and the problem.
-    """
-    path = Path(path)
     if not path.exists():
         raise LogError("no such file or folder", path)
     if time_source not in ("log", "header"):
-        raise ValueError(f"time_source must be 'log' or 'header', not {time_source!r}")
+        raise TypeError(f"time_source must be 'log' or 'header', not {time_source!r}")
     wanted = {t for t in (joint_topic, command_topic, ground_truth_topic) if t}
     scans = [scan_mcap(p, wanted) for p in _bag_files(path)]
     notes = []

@@ -1,0 +1,197 @@
+"""Data sets of windows from a folder of logs: decode once (cached), split by run or by window."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from .errors import ConfigError, LogError
+from .faults import FAULT_IDS
+from .joint_log import read_joint_log
+from .mcap_write import atomic_output
+from .runlog import __version__
+from .windows import resample, window_log
+
+DEFAULT_WINDOW = 216  # the paper's ~216 samples a window
+DEFAULT_STRIDE = 29  # the paper's sliding step
+DEFAULT_SPLIT = (0.7, 0.2, 0.1)
+CACHE_ENV = "JOINTDIAG_CACHE"
+
+
+def default_cache_dir() -> Path:
+    return Path(os.environ.get(CACHE_ENV) or Path.home() / ".cache" / "jointdiag")
+
+
+def file_hash(path: Path) -> str:
+    """sha256 of a file's content (of every file, in order, for a rosbag2 folder)."""
+    h = hashlib.sha256()
+    files = sorted(path.glob("*")) if path.is_dir() else [path]
+    for f in files:
+        if f.is_file():
+            with open(f, "rb") as fh:
+                for block in iter(lambda: fh.read(1 << 22), b""):
+                    h.update(block)
+    return h.hexdigest()
+
+
+def find_logs(inputs) -> list[Path]:
+    """The logs named by files, folders (their .mcap files and rosbag2 sub-folders) and globs."""
+    out: list[Path] = []
+    for item in [inputs] if isinstance(inputs, (str, Path)) else inputs:
+        p = Path(item)
+        if p.is_dir() and (p / "metadata.yaml").exists():
+            out.append(p)
+        elif p.is_dir():
+            out += sorted(p.glob("*.mcap"))
+            out += sorted(d for d in p.iterdir() if d.is_dir() and (d / "metadata.yaml").exists())
+        elif p.exists():
+            out.append(p)
+        elif any(ch in str(item) for ch in "*?["):
+            out += sorted(Path().glob(str(item)) if not p.is_absolute() else
+                          Path(p.anchor).glob(str(p.relative_to(p.anchor))))
+        else:
+            raise LogError("no such file or folder", p)
+    return sorted(dict.fromkeys(out))
+
+
+@dataclass
+class WindowSet:
+    """Windows of many logs. Arrays have one entry per window; ``run`` indexes ``files``."""
+
+    x: np.ndarray  # float32 [N, C, L], not normalised
+    y: np.ndarray  # int64 [N], class at the window's end
+    run: np.ndarray  # int64 [N]
+    joint: np.ndarray  # int64 [N], column in the run's joint list
+    straddle: np.ndarray  # bool [N]
+    end_s: np.ndarray  # float64 [N]
+    files: list[str]
+    hashes: list[str]
+    run_class: np.ndarray  # int64 [runs]: the class that run is about (its fault, or normal)
+    channels: tuple[str, ...]
+    rate_hz: float
+    length: int
+    stride: int
+    joints: list[list[str]] = field(default_factory=list)
+
+    def __len__(self) -> int:
+        return len(self.y)
+
+    def subset(self, idx: np.ndarray) -> "WindowSet":
+        return WindowSet(self.x[idx], self.y[idx], self.run[idx], self.joint[idx], self.straddle[idx],
+                         self.end_s[idx], self.files, self.hashes, self.run_class, self.channels, self.rate_hz,
+                         self.length, self.stride, self.joints)
+
+    def class_counts(self) -> np.ndarray:
+        return np.bincount(self.y, minlength=len(FAULT_IDS))
+
+
+def build_windows(inputs, channels, length: int = DEFAULT_WINDOW, stride: int = DEFAULT_STRIDE,
+                  rate_hz: float | None = None, cache_dir: str | Path | None = None, keep_straddling: bool = False,
+                  progress: bool = True, **read_options) -> WindowSet:
+    """Windows of every labelled log in ``inputs``; cached on disk by content and parameters.
+
+    Windows with unknown labels, touching a gap, or (unless ``keep_straddling``) straddling a
+    fault onset are left out: their class is ambiguous.
+    """
+    files = find_logs(inputs)
+    if not files:
+        raise LogError("holds no .mcap logs", Path(inputs if isinstance(inputs, (str, Path)) else inputs[0]))
+    hashes = [file_hash(f) for f in files]
+    key = json.dumps({"v": __version__, "files": hashes, "channels": list(channels), "length": length,
+                      "stride": stride, "rate": rate_hz, "straddle": keep_straddling,
+                      "read": {k: str(v) for k, v in sorted(read_options.items())}}, sort_keys=True)
+    cache = None
+    if cache_dir is not False:
+        cache = Path(cache_dir or default_cache_dir()) / f"windows-{hashlib.sha256(key.encode()).hexdigest()[:24]}.npz"
+        if cache.exists():
+            try:
+                with np.load(cache, allow_pickle=False) as z:
+                    meta = json.loads(str(z["meta"]))
+                    return WindowSet(z["x"], z["y"], z["run"], z["joint"], z["straddle"], z["end_s"],
+                                     [str(f) for f in files], hashes, z["run_class"], tuple(channels),
+                                     float(z["rate_hz"]), length, stride, meta["joints"])
+            except (OSError, ValueError, KeyError):
+                pass  # a damaged cache file is rebuilt
+    parts, run_class, joints, rate = [], [], [], rate_hz
+    for r, f in enumerate(tqdm(files, desc="windows", unit="log", disable=not progress or None, leave=False)):
+        log = read_joint_log(f, **read_options)
+        res = resample(log, rate)
+        rate = rate or res.rate_hz
+        w = window_log(res, channels, length, stride, f)
+        keep = w.usable & (w.labels >= 0) & (keep_straddling | ~w.straddle)
+        jj, ww = np.nonzero(keep)
+        parts.append((w.x[jj, ww], w.labels[jj, ww], np.full(len(jj), r), jj, w.straddle[jj, ww], w.end_s[ww]))
+        fault_id = log.run.get("fault_id")
+        if fault_id in FAULT_IDS:
+            run_class.append(FAULT_IDS.index(fault_id))
+        else:  # a labelled log from elsewhere: the most common non-normal class, else normal
+            lab = w.labels[w.labels >= 0]
+            faulty = lab[lab != FAULT_IDS.index("F10")]
+            run_class.append(int(np.bincount(faulty).argmax()) if len(faulty) else FAULT_IDS.index("F10"))
+        joints.append(list(log.names))
+    cat = [np.concatenate([p[i] for p in parts]) for i in range(6)]
+    ws = WindowSet(cat[0].astype(np.float32), cat[1].astype(np.int64), cat[2].astype(np.int64),
+                   cat[3].astype(np.int64), cat[4].astype(bool), cat[5].astype(np.float64),
+                   [str(f) for f in files], hashes, np.asarray(run_class, np.int64), tuple(channels),
+                   float(rate), length, stride, joints)
+    if cache is not None:
+        try:
+            cache.parent.mkdir(parents=True, exist_ok=True)
+            with atomic_output(cache) as fh:
+                np.savez(fh, x=ws.x, y=ws.y, run=ws.run, joint=ws.joint, straddle=ws.straddle, end_s=ws.end_s,
+                         run_class=ws.run_class, rate_hz=ws.rate_hz, meta=json.dumps({"joints": joints}))
+        except OSError:
+            pass  # an unwritable cache only costs time
+    return ws
+
+
+def split_by_run(ws: WindowSet, ratios=DEFAULT_SPLIT, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Window indices of train, validation and test, with every run wholly on one side.
+
+    Runs are shuffled (seeded) within each class and dealt out in the given ratios, so
+    overlapping windows of one run never land on two sides.
+    """
+    rng = np.random.default_rng(seed)
+    ratios = np.asarray(ratios, float) / np.sum(ratios)
+    side = np.zeros(len(ws.run_class), np.int64)
+    for c in np.unique(ws.run_class):
+        runs = rng.permutation(np.flatnonzero(ws.run_class == c))
+        n = len(runs)
+        n_val = int(round(ratios[1] * n))
+        n_test = int(round(ratios[2] * n))
+        if n >= 3:  # every side gets a run of every class when there are enough
+            n_val, n_test = max(1, n_val), max(1, n_test)
+        n_train = max(1, n - n_val - n_test) if n else 0
+        n_val = min(n_val, n - n_train)
+        side[runs[n_train:n_train + n_val]] = 1
+        side[runs[n_train + n_val:]] = 2
+    s = side[ws.run]
+    return np.flatnonzero(s == 0), np.flatnonzero(s == 1), np.flatnonzero(s == 2)
+
+
+def split_by_window(ws: WindowSet, ratios=DEFAULT_SPLIT, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The paper's split: windows shuffled at random, stratified by class (leaks across overlaps)."""
+    rng = np.random.default_rng(seed)
+    ratios = np.asarray(ratios, float) / np.sum(ratios)
+    out = ([], [], [])
+    for c in np.unique(ws.y):
+        idx = rng.permutation(np.flatnonzero(ws.y == c))
+        a = int(round(ratios[0] * len(idx)))
+        b = a + int(round(ratios[1] * len(idx)))
+        for k, part in enumerate((idx[:a], idx[a:b], idx[b:])):
+            out[k].append(part)
+    return tuple(np.sort(np.concatenate(o)) for o in out)
+
+
+def split(ws: WindowSet, how: str = "run", ratios=DEFAULT_SPLIT, seed: int = 0):
+    if how == "run":
+        return split_by_run(ws, ratios, seed)
+    if how == "window":
+        return split_by_window(ws, ratios, seed)
+    raise ConfigError(f"unknown split {how!r}; use 'run' or 'window'")

@@ -1,0 +1,191 @@
+"""From a JointLog to model inputs: a uniform grid, input channels, sliding windows, labels.
+
+Input channels (each [M, J] on the grid; ``reference``/``command`` need the command topic):
+
+    tracking_error     reference - position           (the paper's Delta-Sensor)
+    velocity_error     reference velocity - velocity
+    position, velocity, effort, reference, command
+    actuator_residual  effort - command               (torque the actuator did not deliver as asked)
+    fused              a * tracking_error + b * effort (the paper's Eq. 6; a = FUSED_A, b = FUSED_B)
+
+The paper leaves a and b open; a = 10 /rad and b = 0.1 /(N m) bring a typical tracking error
+(~0.05 rad) and a typical torque (~5 N m) to the same order, so neither term drowns the other.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import LogError, TooShortError
+from .joint_log import JointLog
+
+FUSED_A = 10.0  # 1/rad
+FUSED_B = 0.1  # 1/(N m)
+MULTI_CHANNELS = ("tracking_error", "velocity_error", "effort", "actuator_residual", "reference", "velocity")
+FUSED_CHANNELS = ("fused",)
+INPUTS = {"multi": MULTI_CHANNELS, "fused": FUSED_CHANNELS}
+GAP_PERIODS = 3.0  # a hole longer than this many sample periods is a gap, not interpolated across
+_NEEDS_COMMAND = {"tracking_error", "velocity_error", "reference", "command", "actuator_residual", "fused"}
+
+
+def sliding_windows(array: np.ndarray, length: int, stride: int) -> np.ndarray:
+    """Windows along axis 0 without copying: shape [W, length, *array.shape[1:]], read-only.
+
+    Window ``w`` is ``array[w * stride : w * stride + length]``; a tail shorter than a window is dropped.
+    """
+    array = np.asarray(array)
+    if length < 1 or stride < 1:
+        raise ValueError(f"window length and stride must be >= 1, got {length} and {stride}")
+    n = array.shape[0]
+    count = 0 if n < length else (n - length) // stride + 1
+    return np.lib.stride_tricks.as_strided(array, shape=(count, length, *array.shape[1:]),
+                                           strides=(array.strides[0] * stride, *array.strides), writeable=False)
+
+
+@dataclass
+class Resampled:
+    """A log on a uniform grid: every array is [M, J]."""
+
+    time_ns: np.ndarray  # int64 [M], absolute
+    rate_hz: float
+    names: list[str]
+    signals: dict[str, np.ndarray]  # position, velocity, effort (+ reference, reference_velocity, command)
+    valid: np.ndarray  # bool [M, J]: False inside gaps
+    labels: np.ndarray  # int64 [M, J], -1 where unknown
+    gaps: list[tuple[str, float, float]] = field(default_factory=list)  # (joint, start s, end s)
+
+    @property
+    def time_s(self) -> np.ndarray:
+        return (self.time_ns - self.time_ns[0]) / 1e9
+
+
+def resample(log: JointLog, rate_hz: float | None = None, gap_periods: float = GAP_PERIODS) -> Resampled:
+    """Linear interpolation onto a grid at ``rate_hz`` (default: the log's own median rate).
+
+    Missing samples (NaN, infinite, a joint absent from some messages) are interpolated over
+    when the hole is short; holes longer than ``gap_periods`` periods are gaps: the grid
+    points inside them are marked invalid and reported, never filled in.
+    """
+    if len(log) < 2:
+        raise TooShortError(f"the log holds {len(log)} sample(s)", log.path)
+    rate = float(rate_hz or log.rate_hz)
+    t0 = int(log.time_ns[0])
+    m = int((log.time_ns[-1] - t0) * rate // 1e9) + 1
+    grid_ns = t0 + np.round(np.arange(m) * (1e9 / rate)).astype(np.int64)
+    tg = (grid_ns - t0).astype(np.float64)
+    traw = (log.time_ns - t0).astype(np.float64)
+    max_hole = gap_periods * 1e9 / min(rate, log.rate_hz or rate)
+
+    sources = {"position": log.position, "velocity": log.velocity, "effort": log.effort}
+    for name in ("reference", "reference_velocity", "command"):
+        if getattr(log, name) is not None:
+            sources[name] = getattr(log, name)
+    J = len(log.names)
+    signals = {k: np.full((m, J), np.nan) for k in sources}
+    valid = np.ones((m, J), bool)
+    gaps = []
+    for j, joint in enumerate(log.names):
+        present = [k for k, v in sources.items() if np.isfinite(v[:, j]).any()]  # an all-NaN channel is absent
+        if not present:
+            valid[:, j] = False
+            gaps.append((joint, 0.0, float(tg[-1] / 1e9)))
+            continue
+        ok = np.logical_and.reduce([np.isfinite(sources[k][:, j]) for k in present])
+        t_ok = traw[ok]
+        if len(t_ok) < 2:
+            valid[:, j] = False
+            continue
+        for k in present:
+            signals[k][:, j] = np.interp(tg, t_ok, sources[k][ok, j])
+        # Holes: between consecutive good samples, and before the first / after the last.
+        edges = np.concatenate([[-np.inf], t_ok, [np.inf]])
+        wide = np.flatnonzero(np.diff(edges) > max_hole)
+        for w in wide:
+            a, b = edges[w], edges[w + 1]
+            inside = (tg > a) & (tg < b)
+            if inside.any():
+                valid[inside, j] = False
+                gaps.append((joint, float(max(a, 0.0) / 1e9), float(min(b, tg[-1]) / 1e9)))
+    return Resampled(grid_ns, rate, list(log.names), signals, valid, log.labels(grid_ns), gaps)
+
+
+def input_channels(res: Resampled, channels: tuple[str, ...] | list[str], path=None) -> np.ndarray:
+    """The named input channels stacked as [M, J, C]."""
+    s = res.signals
+    if _NEEDS_COMMAND & set(channels) and "reference" not in s:
+        raise LogError(f"input channels {', '.join(sorted(_NEEDS_COMMAND & set(channels)))} need the reference "
+                       "and command topic, which this log lacks (use --input fused? it needs it too; "
+                       "or name the topic with --command-topic)", path)
+    make = {
+        "tracking_error": lambda: s["reference"] - s["position"],
+        "velocity_error": lambda: s["reference_velocity"] - s["velocity"],
+        "actuator_residual": lambda: s["effort"] - s["command"],
+        "fused": lambda: FUSED_A * (s["reference"] - s["position"]) + FUSED_B * s["effort"],
+    }
+    out = []
+    for c in channels:
+        if c in make:
+            out.append(make[c]())
+        elif c in s:
+            out.append(s[c])
+        else:
+            raise ValueError(f"unknown input channel {c!r}")
+    return np.stack(out, axis=-1)
+
+
+@dataclass
+class LogWindows:
+    """All windows of one log, per joint: x is [J, W, C, L] float32."""
+
+    x: np.ndarray
+    labels: np.ndarray  # [J, W] class at the window's end (-1 unknown)
+    straddle: np.ndarray  # [J, W] True where the class changes inside the window
+    usable: np.ndarray  # [J, W] False where the window touches a gap or non-finite value
+    start_s: np.ndarray  # [W] time of the first sample, from the log start
+    end_s: np.ndarray  # [W] time of the last sample
+    names: list[str]
+
+
+def window_log(res: Resampled, channels, length: int, stride: int, path=None) -> LogWindows:
+    """Slice a resampled log into windows of ``length`` samples every ``stride`` samples."""
+    if len(res.time_ns) < length:
+        raise TooShortError(f"the log has {len(res.time_ns)} samples at {res.rate_hz:g} Hz, fewer than one "
+                            f"window of {length}", path)
+    feats = input_channels(res, channels, path)  # [M, J, C]
+    win = sliding_windows(feats, length, stride)  # [W, L, J, C]
+    x = np.ascontiguousarray(win.transpose(2, 0, 3, 1), dtype=np.float32)  # [J, W, C, L]
+    valid = sliding_windows(res.valid & np.isfinite(feats).all(-1), length, stride).all(axis=1).T
+    lab = sliding_windows(res.labels, length, stride)  # [W, L, J]
+    labels = lab[:, -1, :].T.copy()
+    straddle = (lab != lab[:, -1:, :]).any(axis=1).T
+    starts = np.arange(win.shape[0]) * stride
+    t = res.time_s
+    return LogWindows(x, labels, straddle, valid, t[starts], t[starts + length - 1], list(res.names))
+
+
+@dataclass
+class Normalizer:
+    """Per-channel standardisation, fitted on training windows only."""
+
+    mean: np.ndarray  # [C]
+    std: np.ndarray  # [C]
+
+    @classmethod
+    def fit(cls, x: np.ndarray) -> "Normalizer":
+        """``x``: [N, C, L] training windows."""
+        x64 = x.astype(np.float64)
+        mean = x64.mean(axis=(0, 2))
+        std = x64.std(axis=(0, 2))
+        return cls(mean.astype(np.float32), np.where(std > 1e-12, std, 1.0).astype(np.float32))
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        return ((x - self.mean[None, :, None]) / self.std[None, :, None]).astype(np.float32)
+
+    def to_dict(self) -> dict:
+        return {"mean": self.mean.tolist(), "std": self.std.tolist()}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Normalizer":
+        return cls(np.asarray(d["mean"], np.float32), np.asarray(d["std"], np.float32))

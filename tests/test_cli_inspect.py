@@ -1,0 +1,35 @@
+import json
+
+import numpy as np
+from foreign import write_foreign_log
+
+
+def test_inspect_text_and_json(cli, tmp_path):
+    cli("simulate", "--out", tmp_path, "--faults", "F6", "--runs-per-fault", 1, "--duration", 5, "--onset", 2,
+        check_rc=0)
+    log = next(tmp_path.glob("F6-*.mcap"))
+    text = cli("inspect", log, check_rc=0).stdout
+    assert "/joint_states" in text and "sensor_msgs/msg/JointState" in text and "500 messages" in text
+    assert "2.00 s  joint_1: F6 sensor offset" in text and "fault_id = F6" in text
+    d = json.loads(cli("inspect", log, "--json", check_rc=0).stdout)
+    assert d["joints"] == ["joint_1"] and d["samples"] == 500 and d["rate_hz"] == 100.0
+    assert d["gaps"] == [] and d["metadata"]["jointdiag.run"]["onset_s"] == "2.0"
+    assert [g["fault_id"] for g in d["ground_truth"]] == ["F10", "F6"]
+
+
+def test_inspect_reports_gaps_and_jitter(cli, tmp_path):
+    t = np.concatenate([np.arange(0, 2, 0.01), np.arange(2.5, 4, 0.01)])
+    path = tmp_path / "gappy.mcap"
+    write_foreign_log(path, (10**18 + t * 1e9).astype(np.int64), [["x"]] * len(t), np.zeros((len(t), 1)),
+                      np.zeros((len(t), 1)), np.zeros((len(t), 1)))
+    d = json.loads(cli("inspect", path, "--json", check_rc=0).stdout)
+    assert len(d["gaps"]) == 1 and d["max_period_ms"] > 490
+    assert {t["topic"] for t in d["topics"]} == {"/joint_states", "/rosout_text"}
+
+
+def test_inspect_bad_input(cli, tmp_path):
+    (tmp_path / "empty.mcap").write_bytes(b"")
+    for path, message in ((tmp_path / "empty.mcap", "empty file"), (tmp_path / "nope.mcap", "no such file")):
+        proc = cli("inspect", path)
+        assert proc.returncode == 2 and message in proc.stderr and proc.stderr.count("\n") == 1
+        assert "Traceback" not in proc.stderr

@@ -1,0 +1,187 @@
+"""read_joint_log on our logs and on logs written the way real robots and other tools write them."""
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+import yaml
+from foreign import write_foreign_log
+
+from replay import (CorruptLogError, LogError, MissingJointError, MissingTopicError, NotMcapError, RunSpec,
+                    SimulationConfig, get_fault, simulate_runs, write_run_log)
+from replay.joint_log import TruncatedLogWarning, read_joint_log
+
+
+@pytest.fixture(scope="module")
+def our_log(tmp_path_factory):
+    runs = simulate_runs(SimulationConfig(duration_s=30.0, joints=2),
+                         [RunSpec(get_fault("F3"), fault_joint=0, onset_s=12.0, seed=2, index=1)])
+    path = tmp_path_factory.mktemp("ours") / "F3-actuator-stuck-0001.mcap"
+    write_run_log(path, runs, 0)
+    return path, runs
+
+
+@pytest.fixture(scope="module")
+def robot_log(tmp_path_factory):
+    """8 joints in a new order every message, 500 Hz with jitter, header stamps 3 ms early, extra topic."""
+    rng = np.random.default_rng(1)
+    n, joints = 1500, [f"j{k}" for k in range(8)]
+    t = (1_650_000_000 * 10**9 + np.cumsum(rng.normal(2_000_000, 150_000, n))).astype(np.int64)
+    truth = {name: rng.standard_normal((n, 3)) for name in joints}
+    names, pos, vel, eff = [], [], [], []
+    for i in range(n):
+        order = rng.permutation(joints)
+        names.append(list(order))
+        pos.append([truth[j][i, 0] for j in order])
+        vel.append([truth[j][i, 1] for j in order])
+        eff.append([truth[j][i, 2] for j in order])
+    path = tmp_path_factory.mktemp("robot") / "robot.mcap"
+    write_foreign_log(path, t, names, pos, vel, eff, header_offset_ns=-3_000_000)
+    return path, t, truth
+
+
+def test_our_log_reads_back_exactly(our_log):
+    path, runs = our_log
+    log = read_joint_log(path)
+    assert log.names == ["joint_1", "joint_2"] and len(log) == 3000
+    assert log.time_ns.dtype == np.int64 and log.position.dtype == np.float64
+    np.testing.assert_array_equal(log.time_ns - log.time_ns[0], np.arange(3000) * 10_000_000)
+    for name in ("position", "velocity", "effort", "reference", "reference_velocity", "command"):
+        np.testing.assert_array_equal(getattr(log, name), getattr(runs, name)[0], err_msg=name)
+    assert log.decoded_bulk == 3000 and log.decoded_general == 0
+    assert log.run["fault_id"] == "F3" and log.run_id == "F3-actuator-stuck-0001"
+    labels = log.labels()
+    assert np.all(labels[log.time_s < 12.0] == 9) and np.all(labels[log.time_s >= 12.0, 0] == 2)
+    assert np.all(labels[:, 1] == 9)
+
+
+@pytest.mark.parametrize("which", ["ours", "robot"])
+def test_bulk_and_general_decoders_agree(which, our_log, robot_log):
+    path = our_log[0] if which == "ours" else robot_log[0]
+    fast, general = read_joint_log(path), read_joint_log(path, fast=False)
+    assert general.decoded_bulk == 0 and general.decoded_general == len(general)
+    assert fast.decoded_bulk > 0
+    assert fast.names == general.names
+    for name in ("time_ns", "header_stamp_ns", "position", "velocity", "effort"):
+        np.testing.assert_array_equal(getattr(fast, name), getattr(general, name), err_msg=name)
+
+
+def test_robot_layout_shuffled_joints_jitter_header_stamps(robot_log):
+    path, t, truth = robot_log
+    log = read_joint_log(path, joints=sorted(truth), ground_truth_topic=None)
+    assert log.names == sorted(truth)
+    np.testing.assert_array_equal(log.time_ns, t)
+    for j, name in enumerate(log.names):
+        np.testing.assert_array_equal(log.position[:, j], truth[name][:, 0])
+        np.testing.assert_array_equal(log.effort[:, j], truth[name][:, 2])
+    np.testing.assert_array_equal(log.header_stamp_ns, t - 3_000_000)
+    by_header = read_joint_log(path, time_source="header")
+    np.testing.assert_array_equal(by_header.time_ns, t - 3_000_000)
+    assert 450 < log.rate_hz < 550
+    assert log.reference is None and "/rosout_text" in log.topics
+    assert log.topics["/joint_states"] == ("sensor_msgs/msg/JointState", 1500)
+
+
+def test_joint_subsets_per_message_and_empty_arrays(tmp_path):
+    t = 10**18 + np.arange(200, dtype=np.int64) * 10_000_000
+    names = [["a", "b"] if i % 2 == 0 else ["c"] for i in range(200)]
+    pos = [[i, -i] if i % 2 == 0 else [10.0 * i] for i in range(200)]
+    path = tmp_path / "split.mcap"
+    write_foreign_log(path, t, names, pos, [[]] * 200, [[]] * 200)
+    log = read_joint_log(path)
+    assert log.names == ["a", "b", "c"]
+    assert np.isnan(log.velocity).all() and np.isnan(log.effort).all()
+    np.testing.assert_array_equal(log.position[0::2, 0], np.arange(0, 200, 2))
+    assert np.isnan(log.position[1::2, 0]).all() and np.isnan(log.position[0::2, 2]).all()
+    assert log.nonfinite == 0  # absent joints are not bad samples
+
+
+def test_time_range_and_joint_selection(our_log):
+    path, runs = our_log
+    log = read_joint_log(path, start_s=5.0, end_s=7.5, joints=["joint_2"])
+    assert len(log) == 250 and log.names == ["joint_2"]
+    np.testing.assert_array_equal(log.position[:, 0], runs.position[0, 500:750, 1])
+    np.testing.assert_array_equal(log.command[:, 0], runs.command[0, 500:750, 1])
+    with pytest.raises(MissingJointError, match="joint 'elbow' is not in the log \\(it has: joint_1, joint_2\\)"):
+        read_joint_log(path, joints=["elbow"])
+
+
+def test_rosbag2_folder(tmp_path, our_log):
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    (bag / "bag_0.mcap").write_bytes(our_log[0].read_bytes())
+    (bag / "metadata.yaml").write_text(yaml.safe_dump({"rosbag2_bagfile_information": {
+        "version": 8, "storage_identifier": "mcap", "relative_file_paths": ["bag_0.mcap"]}}))
+    log = read_joint_log(bag)
+    np.testing.assert_array_equal(log.position, read_joint_log(our_log[0]).position)
+
+
+def test_bad_files_raise_the_projects_errors(tmp_path, our_log):
+    empty = tmp_path / "empty.mcap"
+    empty.write_bytes(b"")
+    with pytest.raises(LogError, match="empty file"):
+        read_joint_log(empty)
+    text = tmp_path / "notes.mcap"
+    text.write_text("hello")
+    with pytest.raises(NotMcapError, match="not an MCAP file"):
+        read_joint_log(text)
+    with pytest.raises(MissingTopicError, match="no messages on /arm/joint_states; the log's topics: "
+                                                "/joint_command \\(sensor_msgs/msg/JointState\\)"):
+        read_joint_log(our_log[0], joint_topic="/arm/joint_states")
+    with pytest.raises(LogError, match="no such file"):
+        read_joint_log(tmp_path / "missing.mcap")
+
+
+def test_crc_failure_is_never_silent(tmp_path):
+    # An uncompressed chunk makes the flipped byte land in message data, not in zstd framing.
+    t = 10**18 + np.arange(300, dtype=np.int64) * 10_000_000
+    path = tmp_path / "plain.mcap"
+    from mcap.writer import CompressionType
+    from mcap_ros2.writer import Writer
+
+    from replay import ros2_types
+    with open(path, "wb") as f:
+        w = Writer(f, compression=CompressionType.NONE)
+        s = w.register_msgdef(ros2_types.JOINT_STATE_TYPE, ros2_types.JOINT_STATE)
+        for i, ti in enumerate(t):
+            w.write_message("/joint_states", s, {"name": ["a"], "position": [float(i)], "velocity": [0.0],
+                                                  "effort": [0.0]}, log_time=int(ti), publish_time=int(ti))
+        w.finish()
+    data = bytearray(path.read_bytes())
+    at = data.index(np.float64(123.0).tobytes())
+    data[at + 7] ^= 0x01  # 123.0 -> a different double
+    bad = tmp_path / "flipped.mcap"
+    bad.write_bytes(bytes(data))
+    with pytest.raises(CorruptLogError, match="fails its CRC check"):
+        read_joint_log(bad)
+
+
+def test_cut_off_recording_reads_complete_chunks_with_a_warning(tmp_path, our_log):
+    path, runs = our_log
+    data = path.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: int(len(data) * 0.6)])
+    with pytest.warns(TruncatedLogWarning, match=r"cut off; read \d+ complete chunk\(s\)"):
+        log = read_joint_log(cut)
+    assert 0 < len(log) < 3000
+    np.testing.assert_array_equal(log.position, runs.position[0, :len(log)])
+    assert log.warnings and "%" in log.warnings[0]
+
+
+def test_nonfinite_samples_are_counted_and_missing(tmp_path):
+    t = 10**18 + np.arange(100, dtype=np.int64) * 10_000_000
+    pos = [[math.nan if i == 10 else (math.inf if i == 20 else float(i))] for i in range(100)]
+    path = tmp_path / "nan.mcap"
+    write_foreign_log(path, t, [["a"]] * 100, pos, [[0.0]] * 100, [[1.0]] * 100, extra_topics=False)
+    log = read_joint_log(path)
+    assert log.nonfinite == 2
+    assert np.isnan(log.position[[10, 20], 0]).all()  # inf is stored as NaN: missing
+
+
+def test_foreign_writer_chunks_hold_schemas_and_channels(robot_log):
+    # mcap_ros2 puts Schema and Channel records inside chunks; the scanner must find them there.
+    from replay.mcap_scan import scan_mcap
+    scan = scan_mcap(robot_log[0])
+    assert {c.topic for c in scan.channels.values()} == {"/joint_states", "/rosout_text"}
+    assert scan.chunks > 1 and not scan.truncated
