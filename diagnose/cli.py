@@ -7,6 +7,7 @@ import sys
 import textwrap
 
 import replay
+import replay.dataset_sim
 from replay import ConfigError, JointDiagError
 
 
@@ -77,6 +78,66 @@ def cmd_simulate(args) -> int:
     print(f"wrote {len(summary.files)} logs to {summary.out_dir}{added}: {len(faults)} fault(s) x "
           f"{args.runs_per_fault} run(s), {config.duration_s:g} s at {config.rate_hz:g} Hz, "
           f"SNR {config.snr_db:g} dB, {summary.samples:,} samples in {summary.seconds:.1f} s")
+    return 0
+
+
+def cmd_train(args) -> int:
+    from replay.dataset import find_logs
+
+    from .classifier import PAPER_NAMES, TrainConfig
+    from .train import fit_on_windows, load_windows
+
+    if not find_logs(args.data):
+        raise ConfigError(f"{' '.join(args.data)}: holds no .mcap logs")
+    ws = load_windows(args.data, args.input, args.window, args.stride, rate_hz=args.rate,
+                      cache_dir=False if args.no_cache else None, **_read_options(args))
+    cfg = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, patience=args.patience,
+                      seed=args.seed)
+    result = fit_on_windows(ws, args.model, args.input, args.split, cfg)
+    diag = result.diagnoser
+    diag.save(args.out)
+    hist = diag.classifier.history
+    best = max(hist, key=lambda r: (r["val_acc"], -r["val_loss"]))
+    m = diag.metrics
+    test = f", test {100 * m['test']['accuracy']:.2f} % ({m['test']['windows']:,} windows)" if "test" in m else ""
+    print(f"trained {PAPER_NAMES[args.model]} ({args.input} input, split by {args.split}) on "
+          f"{len(result.train_idx):,} windows of {len(diag.data['files'])} runs in {result.seconds:.1f} s: "
+          f"validation {100 * best['val_acc']:.2f} % at epoch {best['epoch']} of {len(hist)}{test}; "
+          f"saved {args.out} ({diag.identity})")
+    return 0
+
+
+def cmd_evaluate(args) -> int:
+    import json
+
+    from .checkpoint import Diagnoser
+    from .metrics import evaluate_predictions, format_metrics
+    from .train import load_windows
+
+    diag = Diagnoser.load(args.model)
+    diag.check_windows(args.window, args.stride, args.model)
+    ws = load_windows(args.data, diag.input_name if diag.input_name in ("multi", "fused") else "multi",
+                      diag.window, diag.stride, rate_hz=diag.rate_hz, **_read_options(args))
+    if tuple(ws.channels) != tuple(diag.channels):
+        raise ConfigError(f"the model reads channels {', '.join(diag.channels)}; the data gives {', '.join(ws.channels)}")
+    m = evaluate_predictions(ws.y, diag.predict_proba(ws.x))
+    m.update(model=str(args.model), identity=diag.identity, runs=len(ws.files))
+    if args.json:
+        print(json.dumps(m, indent=2))
+    else:
+        print(f"{args.model} ({diag.identity}) on {len(ws.files)} logs")
+        print(format_metrics(m))
+    return 0
+
+
+def cmd_bench(args) -> int:
+    from .bench import run_bench
+
+    out = replay.dataset_sim.prepare_out_dir(args.out)
+    t0 = __import__("time").perf_counter()
+    md = run_bench(out, quick=args.quick)
+    print(f"bench{' --quick' if args.quick else ''} done in {(__import__('time').perf_counter() - t0) / 60:.1f} min: "
+          f"tables in {md}, CSV and PNG beside it")
     return 0
 
 
@@ -155,6 +216,67 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object for scripts")
     _add_read_args(p)
     p.set_defaults(func=cmd_inspect)
+
+    from .classifier import MODEL_KINDS
+
+    p = verbs.add_parser("train", help="train a model on a folder of labelled logs", formatter_class=_formatter,
+                         description=textwrap.dedent("""\
+        Train a diagnoser on labelled logs (ours, or any with a ground-truth topic): cut them
+        into windows, split by run (stratified by class, 7:2:1) or, as the paper did, by window,
+        fit the model (Adam, L2, learning rate x 0.99 per epoch, early stopping on the
+        validation split) and save one checkpoint file.
+
+        Models: resnet (the paper's ResNet-1D), cnn (same depth, no shortcuts), lstm (2 layers),
+        mlp (the paper's ANN), svm (RBF, scikit-learn)."""),
+                         epilog=textwrap.dedent("""\
+        examples:
+          jointdiag simulate --out recordings/train --runs-per-fault 20
+          jointdiag train recordings/train --model resnet --out recordings/resnet.pt
+          jointdiag train recordings/train --model lstm --input fused --split window --out lstm.pt"""))
+    p.add_argument("data", nargs="+", metavar="DATA", help="folders, files or globs of .mcap logs")
+    p.add_argument("--model", choices=MODEL_KINDS, default="resnet", help="(default: resnet)")
+    p.add_argument("--out", required=True, metavar="MODEL", help="checkpoint file to write")
+    p.add_argument("--input", choices=("multi", "fused"), default="multi",
+                   help="multi-channel input or the paper's single fused channel (default: multi)")
+    p.add_argument("--split", choices=("run", "window"), default="run",
+                   help="keep each run on one side (default), or split windows at random as the paper")
+    p.add_argument("--window", type=int, default=216, metavar="N", help="samples a window (default: 216)")
+    p.add_argument("--stride", type=int, default=29, metavar="N", help="samples between windows (default: 29)")
+    p.add_argument("--rate", type=float, default=None, metavar="HZ", help="resample logs to this rate (default: theirs)")
+    p.add_argument("--epochs", type=int, default=40, metavar="N", help="at most this many epochs (default: 40)")
+    p.add_argument("--batch-size", type=int, default=64, metavar="N", help="(default: 64)")
+    p.add_argument("--lr", type=float, default=1e-3, metavar="LR", help="Adam learning rate (default: 0.001)")
+    p.add_argument("--patience", type=int, default=8, metavar="N",
+                   help="stop after N epochs without a better validation score (default: 8)")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the split and the training")
+    p.add_argument("--no-cache", action="store_true", help="decode the logs again instead of using the window cache")
+    _add_read_args(p)
+    p.set_defaults(func=cmd_train)
+
+    p = verbs.add_parser("evaluate", help="measure a model on labelled logs", formatter_class=_formatter,
+                         description="Accuracy, per-class precision and recall and the confusion matrix of "
+                                     "MODEL on the windows of DATA (windows straddling a fault onset are left out).",
+                         epilog="example:\n  jointdiag evaluate recordings/resnet.pt recordings/test --json")
+    p.add_argument("model", metavar="MODEL")
+    p.add_argument("data", nargs="+", metavar="DATA")
+    p.add_argument("--json", action="store_true", help="print one JSON object for scripts")
+    p.add_argument("--window", type=int, default=None, metavar="N", help="must match the model's, if given")
+    p.add_argument("--stride", type=int, default=None, metavar="N", help="must match the model's, if given")
+    _add_read_args(p)
+    p.set_defaults(func=cmd_evaluate)
+
+    p = verbs.add_parser("bench", help="reproduce the paper's comparison (Tables 3 and 4)", formatter_class=_formatter,
+                         description=textwrap.dedent("""\
+        Simulate a training pool and a test pool (another seed), then train SVM, ANN, CNN,
+        LSTM and ResNet over several seeds and write: Table 3 (train and test accuracy, mean
+        and std), Table 4 (best accuracy, epochs until stable, training time relative to the
+        CNN, time to 99 % validation accuracy), split by run against the paper's split by
+        window, multi-channel against the fused channel, accuracy against SNR (-5 to 20 dB)
+        and inference speed, as Markdown, CSV and PNG. The full run takes about an hour on
+        2 cores; --quick a small version in under 3 minutes."""))
+    p.add_argument("--quick", action="store_true", help="small data, few epochs: a smoke test of the whole bench")
+    p.add_argument("--out", default="recordings/bench", metavar="DIR", help="(default: recordings/bench)")
+    p.set_defaults(func=cmd_bench)
 
     p = verbs.add_parser("demo", help="the main job on built-in defaults", formatter_class=_formatter,
                          description="Simulate a small data set (10 faults x 4 runs) into --out.")

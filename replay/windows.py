@@ -23,7 +23,8 @@ from .joint_log import JointLog
 
 FUSED_A = 10.0  # 1/rad
 FUSED_B = 0.1  # 1/(N m)
-MULTI_CHANNELS = ("tracking_error", "velocity_error", "effort", "actuator_residual", "reference", "velocity")
+MULTI_CHANNELS = ("tracking_error", "velocity_error", "position", "velocity", "effort", "actuator_residual",
+                  "reference", "reference_velocity", "command")
 FUSED_CHANNELS = ("fused",)
 INPUTS = {"multi": MULTI_CHANNELS, "fused": FUSED_CHANNELS}
 GAP_PERIODS = 3.0  # a hole longer than this many sample periods is a gap, not interpolated across
@@ -167,25 +168,36 @@ def window_log(res: Resampled, channels, length: int, stride: int, path=None) ->
 
 @dataclass
 class Normalizer:
-    """Per-channel standardisation, fitted on training windows only."""
+    """Per-channel standardisation against *normal* behaviour, fitted on training windows only.
+
+    Mean and spread come from the training windows labelled normal (all of them when there
+    are none), and the standardised values z pass through ``k asinh(z / k)``: deviations up
+    to about k normal spreads stay linear, while a stuck actuator's 60 N m is compressed to a
+    logarithm instead of setting the scale and flattening a sensor offset's 0.4 N m.
+    """
 
     mean: np.ndarray  # [C]
     std: np.ndarray  # [C]
+    compress: float = 1.0  # k; 0 for plain standardisation
 
     @classmethod
-    def fit(cls, x: np.ndarray) -> "Normalizer":
-        """``x``: [N, C, L] training windows."""
+    def fit(cls, x: np.ndarray, y: np.ndarray | None = None, normal_class: int = 9) -> "Normalizer":
+        """``x``: [N, C, L] training windows; ``y``: their classes (to find the normal ones)."""
+        if y is not None and np.any(y == normal_class):
+            x = x[y == normal_class]
         x64 = x.astype(np.float64)
         mean = x64.mean(axis=(0, 2))
         std = x64.std(axis=(0, 2))
-        return cls(mean.astype(np.float32), np.where(std > 1e-12, std, 1.0).astype(np.float32))
+        return cls(mean.astype(np.float32), np.where(std > 1e-9, std, 1.0).astype(np.float32))
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
-        return ((x - self.mean[None, :, None]) / self.std[None, :, None]).astype(np.float32)
+        z = (x - self.mean[None, :, None]) / self.std[None, :, None]
+        k = self.compress
+        return (k * np.arcsinh(z / k) if k else z).astype(np.float32)
 
     def to_dict(self) -> dict:
-        return {"mean": self.mean.tolist(), "std": self.std.tolist()}
+        return {"mean": self.mean.tolist(), "std": self.std.tolist(), "compress": self.compress}
 
     @classmethod
     def from_dict(cls, d: dict) -> "Normalizer":
-        return cls(np.asarray(d["mean"], np.float32), np.asarray(d["std"], np.float32))
+        return cls(np.asarray(d["mean"], np.float32), np.asarray(d["std"], np.float32), float(d.get("compress", 20.0)))

@@ -1,0 +1,203 @@
+"""The networks: the paper's ResNet-1D and its CNN, LSTM and ANN (MLP) baselines.
+
+Every network takes windows [B, C, L] and returns logits [B, classes]; ``features(x)``
+returns the logits and, from the same forward pass, the named intermediate outputs the
+t-SNE maps are drawn from (``input``, ``block1`` .. ``block8``, ``output``).
+
+ResNet1D reads like torchvision's ``resnet.py``: a ``BasicBlock1d`` (two 3-wide
+convolutions with BN and ReLU, a 1x1 projection shortcut where width or length changes),
+a ``_make_stage`` that stacks them, and the network as a list of stages. The paper does not
+give the widths; ours grow 16 -> 128 and every second stage halves the length, which keeps a
+window at ~8 MFLOP (an unstrided stack costs ~104 MFLOP and 4x the training time here).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import torch
+from torch import nn
+
+
+@dataclass
+class ArchConfig:
+    """Hyper-parameters of every network kind (each uses the fields it needs)."""
+
+    kind: str = "resnet"
+    in_channels: int = 6
+    length: int = 216
+    classes: int = 10
+    widths: tuple[int, ...] = (16, 16, 32, 32, 64, 64, 128, 128)
+    strides: tuple[int, ...] = (1, 1, 2, 1, 2, 1, 2, 1)
+    stem_width: int = 16
+    stem_kernel: int = 7
+    stem_stride: int = 2
+    dropout: float = 0.3
+    hidden: int = 64  # LSTM hidden size / MLP width
+    layers: int = 2  # LSTM layers / MLP hidden layers
+    extra: dict = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        d = asdict(self)
+        d["widths"], d["strides"] = list(self.widths), list(self.strides)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "ArchConfig":
+        d = dict(d)
+        d["widths"], d["strides"] = tuple(d["widths"]), tuple(d["strides"])
+        return cls(**d)
+
+
+class BasicBlock1d(nn.Module):
+    def __init__(self, cin: int, cout: int, stride: int = 1, residual: bool = True):
+        super().__init__()
+        self.conv1 = nn.Conv1d(cin, cout, 3, stride=stride, padding=1, bias=False)
+        self.bn1 = nn.BatchNorm1d(cout)
+        self.conv2 = nn.Conv1d(cout, cout, 3, padding=1, bias=False)
+        self.bn2 = nn.BatchNorm1d(cout)
+        self.relu = nn.ReLU(inplace=True)
+        self.residual = residual
+        self.downsample = None
+        if residual and (stride != 1 or cin != cout):  # the paper's dotted "virtual channel" shortcut
+            self.downsample = nn.Sequential(nn.Conv1d(cin, cout, 1, stride=stride, bias=False), nn.BatchNorm1d(cout))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        out = self.relu(self.bn1(self.conv1(x)))
+        out = self.bn2(self.conv2(out))
+        if self.residual:
+            out = out + (x if self.downsample is None else self.downsample(x))
+        return self.relu(out)
+
+
+class ConvNet1d(nn.Module):
+    """Stem, eight basic blocks, global average pooling, dropout, dense. ``residual=False`` is the CNN."""
+
+    def __init__(self, cfg: ArchConfig, residual: bool = True):
+        super().__init__()
+        self.stem = nn.Sequential(
+            nn.Conv1d(cfg.in_channels, cfg.stem_width, cfg.stem_kernel, stride=cfg.stem_stride,
+                      padding=cfg.stem_kernel // 2, bias=False),
+            nn.BatchNorm1d(cfg.stem_width), nn.ReLU(inplace=True))
+        blocks, cin = [], cfg.stem_width
+        for width, stride in zip(cfg.widths, cfg.strides):
+            blocks.append(BasicBlock1d(cin, width, stride, residual))
+            cin = width
+        self.blocks = nn.ModuleList(blocks)
+        self.pool = nn.AdaptiveAvgPool1d(1)
+        self.dropout = nn.Dropout(cfg.dropout)
+        self.fc = nn.Linear(cin, cfg.classes)
+        for m in self.modules():
+            if isinstance(m, nn.Conv1d):
+                nn.init.kaiming_normal_(m.weight, mode="fan_out", nonlinearity="relu")
+        if residual:  # start each residual branch at zero, as torchvision's zero_init_residual
+            for b in self.blocks:
+                nn.init.zeros_(b.bn2.weight)
+
+    def features(self, x: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        feats = {"input": x}
+        h = self.stem(x)
+        for i, block in enumerate(self.blocks, 1):
+            h = block(h)
+            feats[f"block{i}"] = h
+        logits = self.fc(self.dropout(torch.flatten(self.pool(h), 1)))
+        feats["output"] = logits
+        return logits, feats
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.features(x)[0]
+
+
+class ResNet1D(ConvNet1d):
+    def __init__(self, cfg: ArchConfig):
+        super().__init__(cfg, residual=True)
+
+
+class CNN1D(ConvNet1d):
+    """The same depth and widths without shortcuts (the paper's CNN)."""
+
+    def __init__(self, cfg: ArchConfig):
+        super().__init__(cfg, residual=False)
+
+
+class LSTM(nn.Module):
+    """Two stacked LSTM layers over the window's samples; the last hidden state feeds a dense layer."""
+
+    def __init__(self, cfg: ArchConfig):
+        super().__init__()
+        self.lstm = nn.LSTM(cfg.in_channels, cfg.hidden, num_layers=cfg.layers, batch_first=True,
+                            dropout=cfg.dropout if cfg.layers > 1 else 0.0)
+        self.fc = nn.Linear(cfg.hidden, cfg.classes)
+
+    def features(self, x):
+        out, _ = self.lstm(x.transpose(1, 2))
+        logits = self.fc(out[:, -1])
+        return logits, {"input": x, "lstm": out[:, -1], "output": logits}
+
+    def forward(self, x):
+        return self.features(x)[0]
+
+
+class MLP(nn.Module):
+    """The paper's ANN: the flattened window through fully connected ReLU layers."""
+
+    def __init__(self, cfg: ArchConfig):
+        super().__init__()
+        layers, width = [nn.Flatten()], cfg.in_channels * cfg.length
+        for _ in range(cfg.layers):
+            layers += [nn.Linear(width, cfg.hidden), nn.ReLU(inplace=True), nn.Dropout(cfg.dropout)]
+            width = cfg.hidden
+        self.body = nn.Sequential(*layers)
+        self.fc = nn.Linear(width, cfg.classes)
+
+    def features(self, x):
+        h = self.body(x)
+        logits = self.fc(h)
+        return logits, {"input": x, "hidden": h, "output": logits}
+
+    def forward(self, x):
+        return self.features(x)[0]
+
+
+NETWORKS = {"resnet": ResNet1D, "cnn": CNN1D, "lstm": LSTM, "mlp": MLP}
+
+
+def build_network(cfg: ArchConfig) -> nn.Module:
+    return NETWORKS[cfg.kind](cfg)
+
+
+def flops_per_window(net: nn.Module, cfg: ArchConfig) -> int:
+    """Multiply-adds x 2 of one forward pass, counted from the layers' shapes."""
+    total = 0
+    hooks = []
+
+    def conv_hook(m, inp, out):
+        nonlocal total
+        total += 2 * out.numel() // out.shape[0] * (m.in_channels // m.groups) * m.kernel_size[0]
+
+    def linear_hook(m, inp, out):
+        nonlocal total
+        total += 2 * m.in_features * m.out_features
+
+    def lstm_hook(m, inp, out):
+        nonlocal total
+        steps = inp[0].shape[1]
+        for layer in range(m.num_layers):
+            cin = m.input_size if layer == 0 else m.hidden_size
+            total += 2 * steps * 4 * m.hidden_size * (cin + m.hidden_size)
+
+    for m in net.modules():
+        if isinstance(m, nn.Conv1d):
+            hooks.append(m.register_forward_hook(conv_hook))
+        elif isinstance(m, nn.Linear):
+            hooks.append(m.register_forward_hook(linear_hook))
+        elif isinstance(m, nn.LSTM):
+            hooks.append(m.register_forward_hook(lstm_hook))
+    was_training = net.training
+    net.eval()
+    with torch.no_grad():
+        net(torch.zeros(1, cfg.in_channels, cfg.length))
+    net.train(was_training)
+    for h in hooks:
+        h.remove()
+    return total
