@@ -39,9 +39,10 @@ class BenchPlan:
     window: int = 216
     stride: int = 76  # 14 training runs a class x 50 windows = 7,000 training windows, the paper's size
     seeds: int = 5  # Table 3 and 4
-    compare_seeds: int = 3  # split by window, fused input
+    compare_seeds: int = 2  # split by window, fused input
     epochs: int = 40
-    patience: int = 6
+    lstm_epochs: int = 20  # the LSTM costs ~13 s an epoch here; capped so the bench ends within the hour
+    patience: int = 5
     models: tuple[str, ...] = MODEL_KINDS
     snr_levels: tuple[float, ...] = (-5.0, 0.0, 5.0, 10.0, 15.0, 20.0)
     snr_seeds: int = 1
@@ -50,6 +51,7 @@ class BenchPlan:
 
 
 QUICK = BenchPlan(runs_per_fault=4, test_runs_per_fault=2, duration_s=12.0, stride=58, seeds=2, compare_seeds=1, epochs=3,
+                  lstm_epochs=3,
                   patience=3, snr_levels=(0.0, 10.0), snr_seeds=1)
 
 
@@ -113,6 +115,17 @@ class Bench:
         self.data = self.out / "data"
         self.results: dict = {"plan": asdict(self.plan)}
         self._ws: dict = {}
+        # Finished trials are kept in trials.jsonl: an interrupted bench resumes where it stopped.
+        self.journal = self.out / "trials.jsonl"
+        self.done: dict[str, dict] = {}
+        if self.journal.exists():
+            for line in self.journal.read_text().splitlines():
+                try:
+                    row = json.loads(line)
+                except json.JSONDecodeError:
+                    continue  # a line cut off by an interruption
+                if row.get("plan") == self.results["plan"]:
+                    self.done[row["key"]] = row
 
     def log(self, msg: str) -> None:
         if self.progress:
@@ -136,11 +149,21 @@ class Bench:
         return self._ws[key]
 
     def trial(self, kind: str, seed: int, input_name: str = "multi", split_how: str = "run", snr: float = 10.0) -> dict:
+        key = f"{kind}/{seed}/{input_name}/{split_how}/{snr:g}"
+        if key in self.done:
+            return self.done[key]
+        row = self._trial(kind, seed, input_name, split_how, snr)
+        self.out.mkdir(parents=True, exist_ok=True)
+        with open(self.journal, "a") as f:
+            f.write(json.dumps({**row, "key": key, "plan": self.results["plan"]}, default=float) + "\n")
+        return row
+
+    def _trial(self, kind: str, seed: int, input_name: str, split_how: str, snr: float) -> dict:
         p = self.plan
         train = self.windows("train", snr, input_name)
         # The test set keeps the paper's dense stride: more windows, same runs.
         test = self.windows("test", snr, input_name, stride=29)
-        cfg = TrainConfig(epochs=p.epochs, patience=p.patience, seed=seed)
+        cfg = TrainConfig(epochs=p.lstm_epochs if kind == "lstm" else p.epochs, patience=p.patience, seed=seed)
         res = fit_on_windows(train, kind, input_name, split_how, cfg, progress=self.progress,
                              desc=f"{kind} seed {seed} {input_name}/{split_how} {snr:g} dB")
         diag = res.diagnoser
@@ -238,7 +261,8 @@ class Bench:
               f"Training pool: {p.runs_per_fault} runs a class × {p.duration_s:g} s (seed {p.train_seed}), split 7:2:1 "
               f"by run, windows of {p.window} every {p.stride} samples; test: {p.test_runs_per_fault} runs a class "
               f"simulated with seed {p.test_seed}+ (never trained on), windows every 29 samples. "
-              f"{p.seeds} training seeds; at most {p.epochs} epochs, early stopping after {p.patience}. "
+              f"{p.seeds} training seeds; at most {p.epochs} epochs ({p.lstm_epochs} for the LSTM), early stopping "
+              f"after {p.patience} without a better validation accuracy. "
               f"Total {r['seconds'] / 60:.1f} min.", "",
               "## Table 3: accuracy (%), mean ± std over seeds, SNR 10 dB, multi-channel input", "",
               table(t3, ["model", "train_acc", "test_acc", "paper_test_acc", "seeds"],

@@ -30,7 +30,7 @@ class TrainConfig:
     lr: float = 1e-3
     lr_decay: float = 0.99  # per epoch, as the paper
     weight_decay: float = 1e-4  # L2
-    patience: int = 8  # epochs without a better validation score before stopping
+    patience: int = 6  # epochs without a better validation accuracy before stopping
     seed: int = 0
     threads: int = 0  # 0: every core of the machine
 
@@ -66,7 +66,7 @@ class TorchClassifier:
         opt = torch.optim.Adam(self.net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
         sched = torch.optim.lr_scheduler.ExponentialLR(opt, gamma=cfg.lr_decay)
         loss_fn = nn.CrossEntropyLoss()
-        best, best_state, since_best = (-1.0, math.inf), None, 0
+        best, best_state, since_best = -1.0, None, 0
         t0 = time.perf_counter()
         bar = tqdm(range(cfg.epochs), desc=desc or f"train {self.kind}", unit="epoch",
                    disable=not progress or None, leave=False)
@@ -95,8 +95,8 @@ class TorchClassifier:
                    "lr": opt.param_groups[0]["lr"]}
             self.history.append(row)
             bar.set_postfix(loss=f"{row['train_loss']:.3f}", acc=f"{row['train_acc']:.3f}", val=f"{val_acc:.3f}")
-            if (val_acc, -val_loss) > (best[0], -best[1]):
-                best, best_state, since_best = (val_acc, val_loss), copy.deepcopy(self.net.state_dict()), 0
+            if val_acc > best:  # accuracy only: a loss still creeping down would keep training forever
+                best, best_state, since_best = val_acc, copy.deepcopy(self.net.state_dict()), 0
             else:
                 since_best += 1
                 if since_best >= cfg.patience:

@@ -5,6 +5,9 @@ from __future__ import annotations
 import argparse
 import sys
 import textwrap
+from pathlib import Path
+
+import numpy as np
 
 import replay
 import replay.dataset_sim
@@ -95,9 +98,12 @@ def cmd_train(args) -> int:
                       seed=args.seed)
     result = fit_on_windows(ws, args.model, args.input, args.split, cfg)
     diag = result.diagnoser
+    from .embeddings import attach_maps
+
+    attach_maps(diag, ws.x[result.train_idx], ws.y[result.train_idx], seed=args.seed)
     diag.save(args.out)
     hist = diag.classifier.history
-    best = max(hist, key=lambda r: (r["val_acc"], -r["val_loss"]))
+    best = max(hist, key=lambda r: r["val_acc"])
     m = diag.metrics
     test = f", test {100 * m['test']['accuracy']:.2f} % ({m['test']['windows']:,} windows)" if "test" in m else ""
     print(f"trained {PAPER_NAMES[args.model]} ({args.input} input, split by {args.split}) on "
@@ -141,14 +147,194 @@ def cmd_bench(args) -> int:
     return 0
 
 
-def cmd_demo(args) -> int:
-    from replay.dataset_sim import simulate_folder
+def _speed(value: str) -> float | None:
+    if value.strip().lower() == "max":
+        return None
+    try:
+        k = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a factor of real time (1, 10, ...) or max, got {value!r}")
+    if not k > 0:
+        raise argparse.ArgumentTypeError(f"speed must be > 0, got {value!r}")
+    return k
 
+
+def _default_rrd(log_path: Path) -> Path:
+    """Beside the log: run.mcap -> run.rrd (a bag folder: folder.rrd beside it)."""
+    log_path = Path(log_path)
+    return log_path.parent / f"{log_path.name if log_path.is_dir() else log_path.stem}.rrd"
+
+
+def replay_to_rerun(log_path, model_path, *, save=None, spawn=False, serve=False, port=9876, web_port=9090,
+                    speed=None, start_s=None, end_s=None, joint=None, read_options=None, quiet=False):
+    """The work of ``jointdiag replay``; returns (RunDiagnosis, saved path or None, proxy process or None)."""
+    import os
+    import subprocess
+
+    import rerun as rr
+
+    from replay.joint_log import read_joint_log
+    from replay.mcap_write import atomic_path
+
+    from .recording import RerunSink, blueprint, open_recording
+    from .replay_run import diagnose_log, load_model
+
+    diag = load_model(model_path)
+    log = read_joint_log(log_path, joints=[joint] if joint else None, **(read_options or {}))
+    out = Path(save) if save else (None if spawn or serve else _default_rrd(log_path))
+    rec = open_recording(log.run_id)
+    sinks, proxy = [], None
+    if spawn:
+        rec.spawn(port=port, connect=False)
+        sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{port}/proxy"))
+    if serve:
+        proxy = _start_proxy(port, web_port)
+        sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{port}/proxy"))
+    bp = blueprint(log.names, list(diag.tsne))
+
+    def run(file_path=None):
+        rec.set_sinks(*sinks, *([rr.FileSink(str(file_path))] if file_path else []), default_blueprint=bp)
+
+        def make_sink(lg, res):
+            sink = RerunSink(rec, lg, res, diag.tsne, live=speed is not None)
+            sink.start({"run": log.run or {"file": str(log_path)},
+                        "model": {"kind": diag.kind, "identity": diag.identity, "file": str(model_path),
+                                  "window": diag.window, "stride": diag.stride, "rate_hz": diag.rate_hz,
+                                  "channels": ",".join(diag.channels), "created": diag.created}})
+            return sink
+
+        result = diagnose_log(log_path, diag, sink=make_sink, speed=speed, start_s=start_s, end_s=end_s, log=log)
+        summary = result.summary()
+        rec.send_property("result", rr.AnyValues(**{
+            "windows": str(summary["windows"]),
+            "accuracy": "n/a (no ground truth)" if summary["accuracy"] is None else f"{summary['accuracy']:.4f}",
+            **{f"verdict_{r['joint']}": f"{r['verdict']} {r['verdict_name']}" for r in summary["per_joint"]}}))
+        rec.flush()
+        rec.disconnect()
+        return result
+
+    if out is not None:
+        if out.exists() and out.is_dir():
+            raise ConfigError("is a folder; give a file name ending in .rrd", out)
+        replay.dataset_sim.prepare_out_dir(out.parent)  # a folder we can write, or one clear line
+        with atomic_path(out) as tmp:  # the recording streams to a temporary name, renamed on success
+            result = run(tmp)
+        if os.path.getsize(out) == 0:
+            raise ConfigError("the recording came out empty", out)
+    else:
+        result = run()
+    return result, out, proxy
+
+
+def _start_proxy(port: int, web_port: int):
+    """The Rerun CLI as a gRPC proxy and web viewer, bound to 127.0.0.1 only."""
+    import socket
+    import subprocess
+    import sys
+    import time
+
+    exe = Path(sys.executable).parent / "rerun"
+    proxy = subprocess.Popen([str(exe) if exe.exists() else "rerun", "--serve-web", "--bind", "127.0.0.1",
+                              "--port", str(port), "--web-viewer-port", str(web_port)],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    for _ in range(100):
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return proxy
+        if proxy.poll() is not None:
+            break
+        time.sleep(0.1)
+    proxy.kill()
+    raise ConfigError(f"could not start the Rerun server on 127.0.0.1:{port} (port in use?)")
+
+
+def _print_replay(result, out, args_json: bool) -> None:
+    import json
+
+    summary = result.summary()
+    if args_json:
+        print(json.dumps({"summary": summary, "windows": result.window_rows()}, indent=1))
+        return
+    acc = "" if summary["accuracy"] is None else f", accuracy {100 * summary['accuracy']:.2f} % against ground truth"
+    print(f"replayed {summary['run_id']}: {summary['windows']} windows{acc}")
+    for r in summary["per_joint"]:
+        first = "" if r["first_fault_s"] is None else f", first fault verdict at {r['first_fault_s']:.2f} s"
+        truth = ""
+        if r["truth"]:
+            truth = f"; truth {r['truth']}"
+            if r["onset_s"] is not None:
+                truth += f" from {r['onset_s']:.2f} s"
+            if r["detection_delay_s"] is not None:
+                truth += f", detected {r['detection_delay_s']:.2f} s after the onset"
+        print(f"  {r['joint']}: {r['verdict']} {r['verdict_name']}{first}{truth}")
+    if summary["latency_ms"]:
+        lat = summary["latency_ms"]
+        print(f"  verdict latency after a window's last sample: median {lat['median']:.1f} ms, "
+              f"p95 {lat['p95']:.1f} ms, max {lat['max']:.1f} ms")
+    if out:
+        print(f"saved {out}; open it with: rerun {out}")
+
+
+def cmd_replay(args) -> int:
+    result, out, proxy = replay_to_rerun(
+        args.log, args.model, save=args.save, spawn=args.spawn, serve=args.serve, port=args.port,
+        web_port=args.web_port, speed=args.speed, start_s=args.start, end_s=args.end, joint=args.joint,
+        read_options=_read_options(args))
+    _print_replay(result, out, args.json)
+    if proxy is not None:
+        url = f"http://127.0.0.1:{args.web_port}/?url=rerun%2Bhttp://127.0.0.1:{args.port}/proxy"
+        print(f"serving on 127.0.0.1 only: open {url} in a browser, or run "
+              f"'rerun --connect rerun+http://127.0.0.1:{args.port}/proxy'; Ctrl-C stops", flush=True)
+        try:
+            proxy.wait()
+        except KeyboardInterrupt:
+            proxy.terminate()
+    return 0
+
+
+def cmd_demo(args) -> int:
+    import time
+
+    from replay.dataset_sim import next_indices, simulate_folder
+
+    from .classifier import TrainConfig
+    from .embeddings import attach_maps
+    from .train import fit_on_windows, load_windows
+
+    t0 = time.perf_counter()
+    root = Path(args.out)
+    train_dir, run_dir = root / "demo" / "train", root / "demo" / "run"
+    fault = replay.get_fault(args.fault)
     config = replay.SimulationConfig()
-    summary = simulate_folder(args.out, list(replay.FAULTS), 4, config, seed=args.seed)
-    print(f"wrote {len(summary.files)} logs (10 faults x 4 runs, 40 s at 100 Hz, SNR 10 dB) to "
-          f"{summary.out_dir} in {summary.seconds:.1f} s; look inside one with: "
-          f"rerun mcap info {summary.files[0]}")
+    if sum(next_indices(prepare := replay.dataset_sim.prepare_out_dir(train_dir)).values()) < 10 * args.runs_per_fault:
+        simulate_folder(prepare, list(replay.FAULTS), args.runs_per_fault, config, seed=args.seed)
+    print(f"1/4 simulated {10 * args.runs_per_fault} training runs (10 faults x {args.runs_per_fault}, 40 s, "
+          f"SNR 10 dB) in {train_dir}", flush=True)
+    ws = load_windows(train_dir, "multi", 216, 76)
+    res = fit_on_windows(ws, "resnet", "multi", "run", TrainConfig(epochs=args.epochs, patience=4, seed=args.seed))
+    attach_maps(res.diagnoser, ws.x[res.train_idx], ws.y[res.train_idx], seed=args.seed)
+    model = root / "demo" / "resnet.pt"
+    res.diagnoser.save(model)
+    best = max(r["val_acc"] for r in res.diagnoser.classifier.history)
+    print(f"2/4 trained a ResNet on {len(res.train_idx):,} windows in {res.seconds:.0f} s "
+          f"(validation {100 * best:.2f} %): {model}", flush=True)
+    for old in run_dir.glob("*.mcap") if run_dir.exists() else []:
+        old.unlink()  # the demo run is regenerated every time
+    summary = simulate_folder(run_dir, [fault], 1, config, onset_s=args.onset, seed=args.seed + 7919, progress=False)
+    log_path = summary.files[0]
+    print(f"3/4 simulated a fresh run, normal until {args.onset:g} s, then {fault.label}: {log_path}", flush=True)
+    out = root / "demo.rrd"
+    result, out, _ = replay_to_rerun(log_path, model, save=out)
+    print("4/4 ", end="")
+    _print_replay(result, None, False)
+    pred, end = result.smoothed()[:, 0], result.end_s
+    before = pred[end < args.onset]
+    after = pred[result.start_s >= args.onset]
+    fid = replay.FAULT_IDS.index(fault.id)
+    print(f"before the onset {100 * np.mean(before == 9):.0f} % of windows read normal; after it "
+          f"{100 * np.mean(after == fid):.0f} % read {fault.label}")
+    print(f"wrote {out} in {time.perf_counter() - t0:.0f} s. Open it with:  rerun {out}\n"
+          f"or serve it to a browser:  jointdiag replay {log_path} --model {model} --serve")
     return 0
 
 
@@ -246,8 +432,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--epochs", type=int, default=40, metavar="N", help="at most this many epochs (default: 40)")
     p.add_argument("--batch-size", type=int, default=64, metavar="N", help="(default: 64)")
     p.add_argument("--lr", type=float, default=1e-3, metavar="LR", help="Adam learning rate (default: 0.001)")
-    p.add_argument("--patience", type=int, default=8, metavar="N",
-                   help="stop after N epochs without a better validation score (default: 8)")
+    p.add_argument("--patience", type=int, default=6, metavar="N",
+                   help="stop after N epochs without a better validation accuracy (default: 6)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the split and the training")
     p.add_argument("--no-cache", action="store_true", help="decode the logs again instead of using the window cache")
     _add_read_args(p)
@@ -278,9 +464,43 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="recordings/bench", metavar="DIR", help="(default: recordings/bench)")
     p.set_defaults(func=cmd_bench)
 
-    p = verbs.add_parser("demo", help="the main job on built-in defaults", formatter_class=_formatter,
-                         description="Simulate a small data set (10 faults x 4 runs) into --out.")
-    p.add_argument("--out", default="recordings/demo", metavar="DIR", help="(default: recordings/demo)")
+    p = verbs.add_parser("replay", help="replay a log through a model into a Rerun recording",
+                         formatter_class=_formatter, description=textwrap.dedent("""\
+        Stream LOG window by window through MODEL, as a live system would see it, and send
+        the signals, the per-window verdicts and class probabilities, fault events and the
+        t-SNE maps of every residual block to one Rerun recording (recording id = the run's
+        id, blueprint embedded). Without --save, --spawn or --serve it saves LOG's name with
+        .rrd beside it."""), epilog=textwrap.dedent("""\
+        examples:
+          jointdiag replay recordings/demo/run/F6-sensor-offset-0000.mcap --model recordings/demo/resnet.pt
+          jointdiag replay robot.mcap --model m.pt --joint-topic /arm/joint_states --speed 1 --spawn
+          jointdiag replay run.mcap --model m.pt --serve --port 9876"""))
+    p.add_argument("log", metavar="LOG")
+    p.add_argument("--model", required=True, metavar="MODEL", help="checkpoint from jointdiag train or demo")
+    p.add_argument("--save", metavar="OUT.rrd", help="write the recording to this file")
+    p.add_argument("--spawn", action="store_true", help="open a Rerun viewer and stream into it")
+    p.add_argument("--serve", action="store_true", help="serve the recording to a browser on 127.0.0.1")
+    p.add_argument("--port", type=int, default=9876, metavar="P", help="gRPC port for --spawn/--serve (default: 9876)")
+    p.add_argument("--web-port", type=int, default=9090, metavar="P", help="web viewer port for --serve (default: 9090)")
+    p.add_argument("--speed", type=_speed, default=None, metavar="K|max",
+                   help="replay at K times real time, or as fast as possible (default: max)")
+    p.add_argument("--start", type=float, default=None, metavar="S", help="first window end, seconds from the start")
+    p.add_argument("--end", type=float, default=None, metavar="S", help="last window end, seconds from the start")
+    p.add_argument("--joint", metavar="NAME", help="replay this joint only")
+    p.add_argument("--json", action="store_true", help="print the per-window verdicts and the summary as JSON")
+    _add_read_args(p)
+    p.set_defaults(func=cmd_replay)
+
+    p = verbs.add_parser("demo", help="the main job on built-in defaults: simulate, train, replay to demo.rrd",
+                         formatter_class=_formatter, description=textwrap.dedent("""\
+        Simulate a training set (10 faults x --runs-per-fault runs of 40 s), train a ResNet on
+        it, simulate a fresh run that is normal until --onset and then has --fault, replay it
+        and write OUT/demo.rrd. A second run reuses the simulated training set."""))
+    p.add_argument("--out", default="recordings", metavar="DIR", help="(default: recordings)")
+    p.add_argument("--fault", default="F6", metavar="ID", help="fault of the replayed run (default: F6 sensor offset)")
+    p.add_argument("--onset", type=float, default=20.0, metavar="S", help="when it starts (default: 20 s)")
+    p.add_argument("--runs-per-fault", type=int, default=16, metavar="N", help="(default: 16)")
+    p.add_argument("--epochs", type=int, default=12, metavar="N", help="(default: 12)")
     p.add_argument("--seed", type=int, default=0, metavar="S")
     p.set_defaults(func=cmd_demo)
     return parser

@@ -68,17 +68,24 @@ def _single_record(channel: int, sequence: int, log_time: int, data: bytes) -> b
 
 
 @contextmanager
-def atomic_output(path: str | Path, mode: str = "wb"):
-    """Yield a temporary file beside ``path``; rename it into place only if the block succeeds."""
+def atomic_path(path: str | Path):
+    """Yield a temporary path beside ``path``; rename it into place only if the block succeeds."""
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+    os.close(fd)
     try:
-        with os.fdopen(fd, mode) as f:
-            yield f
+        yield Path(tmp)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+@contextmanager
+def atomic_output(path: str | Path, mode: str = "wb"):
+    """Yield a file open beside ``path``; rename it into place only if the block succeeds."""
+    with atomic_path(path) as tmp, open(tmp, mode) as f:
+        yield f
 
 
 def write_mcap(path: str | Path, time_ns: np.ndarray, streams: list[Stream], events: list[Event] = (),

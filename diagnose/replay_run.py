@@ -1,0 +1,177 @@
+"""One log through a diagnoser: per-window verdicts, a run summary, and optionally a recording.
+
+``diagnose_log`` is a plain function of (log, model) -> results; ``jointdiag replay`` and
+``jointdiag batch`` both call it, the latter once per log in its workers.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from replay import FAULT_IDS, FAULTS, LogError
+from replay.joint_log import JointLog, read_joint_log
+from replay.stream import stream_windows
+from replay.windows import resample
+
+from .checkpoint import Diagnoser, ModelError
+from .embeddings import place, view_features
+
+NORMAL = FAULT_IDS.index("F10")
+SMOOTH = 3  # windows in the causal majority vote behind run verdicts
+BATCH = 64  # windows a forward pass when replaying as fast as possible
+
+
+@dataclass
+class RunDiagnosis:
+    path: Path
+    run_id: str
+    joints: list[str]
+    rate_hz: float
+    duration_s: float
+    start_s: np.ndarray  # [W]
+    end_s: np.ndarray  # [W]
+    proba: np.ndarray  # [W, J, 10]
+    truth: np.ndarray  # [W, J], -1 unknown
+    straddle: np.ndarray  # [W, J]
+    latency_s: np.ndarray  # [W]: from a window's last sample being due to its verdict being out
+    onset_s: dict = field(default_factory=dict)  # joint -> time the true fault starts
+    resampled_from_hz: float | None = None
+
+    @property
+    def predicted(self) -> np.ndarray:
+        return self.proba.argmax(-1)
+
+    def smoothed(self) -> np.ndarray:
+        """Causal majority over the last ``SMOOTH`` windows (ties: the newest window wins)."""
+        c = self.predicted
+        out = c.copy()
+        for w in range(1, len(c)):
+            win = c[max(0, w - SMOOTH + 1):w + 1]
+            for j in range(c.shape[1]):
+                counts = np.bincount(win[:, j], minlength=10)
+                best = np.flatnonzero(counts == counts.max())
+                out[w, j] = c[w, j] if c[w, j] in best else best[0]
+        return out
+
+    def joint_summary(self) -> list[dict]:
+        sm = self.smoothed()
+        rows = []
+        for j, name in enumerate(self.joints):
+            s = sm[:, j]
+            faulty = s != NORMAL
+            runs = np.diff(np.flatnonzero(np.diff(np.concatenate([[0], faulty.astype(int), [0]]))))[::2] if faulty.any() else []
+            verdict = NORMAL
+            if len(runs) and max(runs) >= SMOOTH:
+                verdict = int(np.bincount(s[faulty], minlength=10).argmax())
+            first = float(self.end_s[np.argmax(faulty)]) if faulty.any() else None
+            truth = self.truth[:, j]
+            known = truth >= 0
+            true_class = int(np.bincount(truth[known], minlength=10).argmax()) if known.any() else None
+            if known.any() and (truth[known] != NORMAL).any():
+                true_class = int(np.bincount(truth[known & (truth != NORMAL)], minlength=10).argmax())
+            onset = self.onset_s.get(name)
+            delay = None
+            if true_class is not None and true_class != NORMAL and onset is not None:
+                hit = (s == true_class) & (self.end_s >= onset)
+                delay = float(self.end_s[np.argmax(hit)] - onset) if hit.any() else None
+            ok = known & ~self.straddle[:, j]
+            rows.append({"joint": name, "verdict": FAULT_IDS[verdict], "verdict_name": FAULTS[verdict].name,
+                         "first_fault_s": first, "truth": FAULT_IDS[true_class] if true_class is not None else None,
+                         "onset_s": onset, "detection_delay_s": delay,
+                         "accuracy": float((self.predicted[ok, j] == truth[ok]).mean()) if ok.any() else None,
+                         "windows": int(len(s))})
+        return rows
+
+    def summary(self) -> dict:
+        ok = (self.truth >= 0) & ~self.straddle
+        lat = self.latency_s[np.isfinite(self.latency_s)]
+        return {"run_id": self.run_id, "file": str(self.path), "joints": self.joints, "windows": int(len(self.end_s)),
+                "duration_s": self.duration_s, "rate_hz": self.rate_hz, "resampled_from_hz": self.resampled_from_hz,
+                "accuracy": float((self.predicted[ok] == self.truth[ok]).mean()) if ok.any() else None,
+                "per_joint": self.joint_summary(),
+                "latency_ms": {"median": float(np.median(lat) * 1e3), "p95": float(np.percentile(lat, 95) * 1e3),
+                               "max": float(lat.max() * 1e3)} if len(lat) else None}
+
+    def window_rows(self) -> list[dict]:
+        rows = []
+        for w in range(len(self.end_s)):
+            for j, name in enumerate(self.joints):
+                c = int(self.proba[w, j].argmax())
+                rows.append({"joint": name, "start_s": float(self.start_s[w]), "end_s": float(self.end_s[w]),
+                             "class_id": FAULT_IDS[c], "class_name": FAULTS[c].name,
+                             "confidence": float(self.proba[w, j, c]),
+                             "truth": FAULT_IDS[self.truth[w, j]] if self.truth[w, j] >= 0 else None})
+        return rows
+
+
+def check_compatible(log: JointLog, diag: Diagnoser) -> None:
+    """Refuse what resampling cannot fix."""
+    if log.rate_hz < 0.5 * diag.rate_hz:
+        raise LogError(f"the log runs at {log.rate_hz:.1f} Hz, the model at {diag.rate_hz:g} Hz: too coarse to "
+                       "resample (it would invent signal); train a model at the log's rate", log.path)
+    if log.duration_s * diag.rate_hz + 1 < diag.window:
+        raise LogError(f"the log lasts {log.duration_s:.2f} s, shorter than one window of {diag.window} samples "
+                       f"at {diag.rate_hz:g} Hz", log.path)
+
+
+def diagnose_log(path, diag: Diagnoser, *, sink=None, speed: float | None = None, start_s: float | None = None,
+                 end_s: float | None = None, joints: list[str] | None = None, log: JointLog | None = None,
+                 **read_options) -> RunDiagnosis:
+    """Replay one log window by window through ``diag``; ``sink`` (a RerunSink factory) records it."""
+    log = log or read_joint_log(path, joints=joints, **read_options)
+    check_compatible(log, diag)
+    res = resample(log, diag.rate_hz)
+    resampled_from = None if abs(log.rate_hz - diag.rate_hz) < 1e-3 * diag.rate_hz else log.rate_hz
+    rec = sink(log, res) if sink else None
+    steps = stream_windows(log, diag.channels, diag.window, diag.stride, resampled=res, speed=speed,
+                           start_s=start_s, end_s=end_s)
+    starts, ends, probas, truths, straddles, lat = [], [], [], [], [], []
+    pending = []
+
+    def run(batch) -> None:
+        x = np.concatenate([s.x for s in batch])  # [K * J, C, L]
+        proba, feats = view_features(diag, x)
+        pos = place(diag.tsne, feats) if diag.tsne else {}
+        J = len(log.names)
+        proba = proba.reshape(len(batch), J, -1)
+        pos = {v: p.reshape(len(batch), J, 2) for v, p in pos.items()}
+        for k, s in enumerate(batch):
+            if rec:
+                rec.add(s.end_s, proba[k], {v: p[k] for v, p in pos.items()})
+            starts.append(s.start_s)
+            ends.append(s.end_s)
+            probas.append(proba[k])
+            truths.append(s.labels)
+            straddles.append(s.straddle)
+            lat.append(time.perf_counter() - s.arrived if speed else np.nan)
+
+    for step in steps:
+        pending.append(step)
+        if speed or len(pending) >= BATCH:
+            run(pending)
+            pending = []
+    if pending:
+        run(pending)
+    if rec:
+        rec.finish(end_s)
+    if not ends:
+        raise LogError("no window falls inside the chosen --start/--end range", log.path)
+    t0 = int(log.time_ns[0])
+    onset = {}
+    for e in log.ground_truth:
+        if e.fault_id in FAULT_IDS and e.fault_id != "F10" and e.joint not in onset:
+            onset[e.joint] = max(0.0, (e.time_ns - t0) / 1e9)
+    return RunDiagnosis(Path(path), log.run_id, list(log.names), diag.rate_hz, log.duration_s,
+                        np.array(starts), np.array(ends), np.stack(probas), np.stack(truths).astype(np.int64),
+                        np.stack(straddles), np.array(lat), onset, resampled_from)
+
+
+def load_model(path) -> Diagnoser:
+    diag = Diagnoser.load(path)
+    if not diag.tsne:
+        raise ModelError("the checkpoint has no t-SNE reference maps (trained with --no-maps?)", path)
+    return diag
