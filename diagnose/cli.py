@@ -159,95 +159,6 @@ def _speed(value: str) -> float | None:
     return k
 
 
-def _default_rrd(log_path: Path) -> Path:
-    """Beside the log: run.mcap -> run.rrd (a bag folder: folder.rrd beside it)."""
-    log_path = Path(log_path)
-    return log_path.parent / f"{log_path.name if log_path.is_dir() else log_path.stem}.rrd"
-
-
-def replay_to_rerun(log_path, model_path, *, save=None, spawn=False, serve=False, port=9876, web_port=9090,
-                    speed=None, start_s=None, end_s=None, joint=None, read_options=None, quiet=False):
-    """The work of ``jointdiag replay``; returns (RunDiagnosis, saved path or None, proxy process or None)."""
-    import os
-    import subprocess
-
-    import rerun as rr
-
-    from replay.joint_log import read_joint_log
-    from replay.mcap_write import atomic_path
-
-    from .recording import RerunSink, blueprint, open_recording
-    from .replay_run import diagnose_log, load_model
-
-    diag = load_model(model_path)
-    log = read_joint_log(log_path, joints=[joint] if joint else None, **(read_options or {}))
-    out = Path(save) if save else (None if spawn or serve else _default_rrd(log_path))
-    rec = open_recording(log.run_id)
-    sinks, proxy = [], None
-    if spawn:
-        rec.spawn(port=port, connect=False)
-        sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{port}/proxy"))
-    if serve:
-        proxy = _start_proxy(port, web_port)
-        sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{port}/proxy"))
-    bp = blueprint(log.names, list(diag.tsne))
-
-    def run(file_path=None):
-        rec.set_sinks(*sinks, *([rr.FileSink(str(file_path))] if file_path else []), default_blueprint=bp)
-
-        def make_sink(lg, res):
-            sink = RerunSink(rec, lg, res, diag.tsne, live=speed is not None)
-            sink.start({"run": log.run or {"file": str(log_path)},
-                        "model": {"kind": diag.kind, "identity": diag.identity, "file": str(model_path),
-                                  "window": diag.window, "stride": diag.stride, "rate_hz": diag.rate_hz,
-                                  "channels": ",".join(diag.channels), "created": diag.created}})
-            return sink
-
-        result = diagnose_log(log_path, diag, sink=make_sink, speed=speed, start_s=start_s, end_s=end_s, log=log)
-        summary = result.summary()
-        rec.send_property("result", rr.AnyValues(**{
-            "windows": str(summary["windows"]),
-            "accuracy": "n/a (no ground truth)" if summary["accuracy"] is None else f"{summary['accuracy']:.4f}",
-            **{f"verdict_{r['joint']}": f"{r['verdict']} {r['verdict_name']}" for r in summary["per_joint"]}}))
-        rec.flush()
-        rec.disconnect()
-        return result
-
-    if out is not None:
-        if out.exists() and out.is_dir():
-            raise ConfigError("is a folder; give a file name ending in .rrd", out)
-        replay.dataset_sim.prepare_out_dir(out.parent)  # a folder we can write, or one clear line
-        with atomic_path(out) as tmp:  # the recording streams to a temporary name, renamed on success
-            result = run(tmp)
-        if os.path.getsize(out) == 0:
-            raise ConfigError("the recording came out empty", out)
-    else:
-        result = run()
-    return result, out, proxy
-
-
-def _start_proxy(port: int, web_port: int):
-    """The Rerun CLI as a gRPC proxy and web viewer, bound to 127.0.0.1 only."""
-    import socket
-    import subprocess
-    import sys
-    import time
-
-    exe = Path(sys.executable).parent / "rerun"
-    proxy = subprocess.Popen([str(exe) if exe.exists() else "rerun", "--serve-web", "--bind", "127.0.0.1",
-                              "--port", str(port), "--web-viewer-port", str(web_port)],
-                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    for _ in range(100):
-        with socket.socket() as s:
-            if s.connect_ex(("127.0.0.1", port)) == 0:
-                return proxy
-        if proxy.poll() is not None:
-            break
-        time.sleep(0.1)
-    proxy.kill()
-    raise ConfigError(f"could not start the Rerun server on 127.0.0.1:{port} (port in use?)")
-
-
 def _print_replay(result, out, args_json: bool) -> None:
     import json
 
@@ -276,6 +187,8 @@ def _print_replay(result, out, args_json: bool) -> None:
 
 
 def cmd_replay(args) -> int:
+    from .recording import replay_to_rerun
+
     result, out, proxy = replay_to_rerun(
         args.log, args.model, save=args.save, spawn=args.spawn, serve=args.serve, port=args.port,
         web_port=args.web_port, speed=args.speed, start_s=args.start, end_s=args.end, joint=args.joint,
@@ -289,6 +202,45 @@ def cmd_replay(args) -> int:
             proxy.wait()
         except KeyboardInterrupt:
             proxy.terminate()
+    return 0
+
+
+def cmd_batch(args) -> int:
+    import json
+
+    from .batch import run_batch
+
+    if args.workers < 1:
+        raise ConfigError(f"--workers must be >= 1, got {args.workers}")
+    r = run_batch(args.inputs, args.model, args.out, rrd=args.rrd, workers=args.workers, engine=args.engine,
+                  ray_address=args.ray_address)
+    s = r.summary
+    if args.json:
+        print(json.dumps({**s, "processed": r.processed, "skipped": r.skipped, "seconds": r.seconds,
+                          "interrupted": r.interrupted, "out": str(r.out)}, indent=1))
+    else:
+        rate = f" ({s['runs_per_s']:.2f} logs/s, {s['windows_per_s']:,.0f} windows/s)" if s.get("runs_per_s") else ""
+        print(f"batch: {r.total} logs: {r.processed} processed, {r.skipped} skipped (already done), "
+              f"{s['errors']} errors, in {r.seconds:.1f} s{rate}")
+        for name, n in s["verdicts"].items():
+            print(f"  {n:6d}  {name}")
+        for msg in s["error_messages"][:5]:
+            print(f"  error: {msg}")
+        if "run_accuracy" in s:
+            delay = "" if s["mean_detection_delay_s"] is None else \
+                f"; mean detection delay {s['mean_detection_delay_s']:.2f} s over {s['detected_runs']} runs"
+            win = "" if s["window_accuracy"] is None else f", window accuracy {100 * s['window_accuracy']:.2f} %"
+            print(f"  against ground truth: run verdict accuracy {100 * s['run_accuracy']:.2f} %{win}{delay}")
+            print("  confusion of run verdicts (rows: truth):")
+            print("        " + "".join(f"{c:>5}" for c in s["classes"]))
+            for c, row in zip(s["classes"], s["confusion"]):
+                if sum(row):
+                    print(f"  {c:>5} " + "".join(f"{v:>5}" for v in row))
+        print(f"tables: {r.out / 'runs.parquet'}, {r.out / 'windows.parquet'}")
+    if r.interrupted:
+        print(f"jointdiag batch: {r.interrupted}: the {r.processed} logs finished are kept; run the same command "
+              "again to do the rest", file=sys.stderr)
+        return 130
     return 0
 
 
@@ -323,6 +275,8 @@ def cmd_demo(args) -> int:
     summary = simulate_folder(run_dir, [fault], 1, config, onset_s=args.onset, seed=args.seed + 7919, progress=False)
     log_path = summary.files[0]
     print(f"3/4 simulated a fresh run, normal until {args.onset:g} s, then {fault.label}: {log_path}", flush=True)
+    from .recording import replay_to_rerun
+
     out = root / "demo.rrd"
     result, out, _ = replay_to_rerun(log_path, model, save=out)
     print("4/4 ", end="")
@@ -490,6 +444,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the per-window verdicts and the summary as JSON")
     _add_read_args(p)
     p.set_defaults(func=cmd_replay)
+
+    p = verbs.add_parser("batch", help="diagnose many logs into Parquet tables", formatter_class=_formatter,
+                         description=textwrap.dedent("""\
+        Diagnose every log in INPUTS (files, folders, globs) with MODEL and write
+        OUT/windows.parquet (one row per window) and OUT/runs.parquet (one row per log: status,
+        verdict per joint, first detection, ground truth and detection delay when known). A bad
+        log becomes an error row; an interrupted batch keeps what finished, and the same
+        command again only does what is missing (keyed on each log's content and the model)."""),
+                         epilog=textwrap.dedent("""\
+        examples:
+          jointdiag batch recordings/fleet --model m.pt --out recordings/report --workers 2
+          jointdiag batch 'bags/**/*.mcap' --model m.pt --out report --engine ray --ray-address auto"""))
+    p.add_argument("inputs", nargs="+", metavar="INPUTS")
+    p.add_argument("--model", required=True, metavar="MODEL")
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--rrd", action="store_true", help="also write one .rrd per log into OUT/rrd/")
+    p.add_argument("--workers", type=int, default=1, metavar="N", help="processes (or Ray actors) (default: 1)")
+    p.add_argument("--engine", choices=("local", "ray"), default="local",
+                   help="local process pool, or Ray (pip install 'jointdiag[ray]') (default: local)")
+    p.add_argument("--ray-address", metavar="ADDR", help="a running Ray cluster; default: a local Ray on 127.0.0.1")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.set_defaults(func=cmd_batch)
 
     p = verbs.add_parser("demo", help="the main job on built-in defaults: simulate, train, replay to demo.rrd",
                          formatter_class=_formatter, description=textwrap.dedent("""\

@@ -26,9 +26,11 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from replay import FAULTS
+from replay import FAULTS, ConfigError
 from replay.joint_log import JointLog
 from replay.windows import FUSED_A, FUSED_B, Resampled
+
+from .checkpoint import Diagnoser
 
 TIMELINE = "time"
 CLASS_LABELS = [f"{f.id} {f.name}" for f in FAULTS]
@@ -194,3 +196,92 @@ def _short(c: int) -> str:
 
 def open_recording(run_id: str) -> rr.RecordingStream:
     return rr.RecordingStream("jointdiag", recording_id=run_id, send_properties=True)
+
+
+def default_rrd(log_path: Path) -> Path:
+    """Beside the log: run.mcap -> run.rrd (a bag folder: folder.rrd beside it)."""
+    log_path = Path(log_path)
+    return log_path.parent / f"{log_path.name if log_path.is_dir() else log_path.stem}.rrd"
+
+
+def replay_to_rerun(log_path, model_path, *, save=None, spawn=False, serve=False, port=9876, web_port=9090,
+                    speed=None, start_s=None, end_s=None, joint=None, read_options=None):
+    """Replay a log into a recording delivered to a file, a spawned viewer and/or a local server.
+
+    ``model`` is a checkpoint path or a loaded :class:`Diagnoser`. Returns the
+    :class:`RunDiagnosis`, the saved path (or None) and the server process (or None).
+    """
+    from replay.dataset_sim import prepare_out_dir
+    from replay.joint_log import read_joint_log
+    from replay.mcap_write import atomic_path
+
+    from .replay_run import diagnose_log, load_model
+
+    diag = model_path if isinstance(model_path, Diagnoser) else load_model(model_path)
+    log = read_joint_log(log_path, joints=[joint] if joint else None, **(read_options or {}))
+    out = Path(save) if save else (None if spawn or serve else default_rrd(log_path))
+    rec = open_recording(log.run_id)
+    sinks, proxy = [], None
+    if spawn:
+        rec.spawn(port=port, connect=False)
+        sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{port}/proxy"))
+    if serve:
+        proxy = _start_proxy(port, web_port)
+        sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{port}/proxy"))
+    bp = blueprint(log.names, list(diag.tsne))
+
+    def run(file_path=None):
+        rec.set_sinks(*sinks, *([rr.FileSink(str(file_path))] if file_path else []), default_blueprint=bp)
+
+        def make_sink(lg, res):
+            sink = RerunSink(rec, lg, res, diag.tsne, live=speed is not None)
+            sink.start({"run": log.run or {"file": str(log_path)},
+                        "model": {"kind": diag.kind, "identity": diag.identity,
+                                  "window": diag.window, "stride": diag.stride, "rate_hz": diag.rate_hz,
+                                  "channels": ",".join(diag.channels), "created": diag.created}})
+            return sink
+
+        result = diagnose_log(log_path, diag, sink=make_sink, speed=speed, start_s=start_s, end_s=end_s, log=log)
+        summary = result.summary()
+        rec.send_property("result", rr.AnyValues(**{
+            "windows": str(summary["windows"]),
+            "accuracy": "n/a (no ground truth)" if summary["accuracy"] is None else f"{summary['accuracy']:.4f}",
+            **{f"verdict_{r['joint']}": f"{r['verdict']} {r['verdict_name']}" for r in summary["per_joint"]}}))
+        rec.flush()
+        rec.disconnect()
+        return result
+
+    if out is not None:
+        if out.exists() and out.is_dir():
+            raise ConfigError("is a folder; give a file name ending in .rrd", out)
+        prepare_out_dir(out.parent)  # a folder we can write, or one clear line
+        with atomic_path(out) as tmp:  # the recording streams to a temporary name, renamed on success
+            result = run(tmp)
+        if out.stat().st_size == 0:
+            raise ConfigError("the recording came out empty", out)
+    else:
+        result = run()
+    return result, out, proxy
+
+
+def _start_proxy(port: int, web_port: int):
+    """The Rerun CLI as a gRPC proxy and web viewer, bound to 127.0.0.1 only."""
+    import socket
+    import subprocess
+    import sys
+
+    exe = Path(sys.executable).parent / "rerun"
+    proxy = subprocess.Popen([str(exe) if exe.exists() else "rerun", "--serve-web", "--bind", "127.0.0.1",
+                              "--port", str(port), "--web-viewer-port", str(web_port)],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    for _ in range(100):
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return proxy
+        if proxy.poll() is not None:
+            break
+        time.sleep(0.1)
+    proxy.kill()
+    raise ConfigError(f"could not start the Rerun server on 127.0.0.1:{port} (port in use?)")
+
+

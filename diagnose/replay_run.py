@@ -134,8 +134,11 @@ def diagnose_log(path, diag: Diagnoser, *, sink=None, speed: float | None = None
 
     def run(batch) -> None:
         x = np.concatenate([s.x for s in batch])  # [K * J, C, L]
-        proba, feats = view_features(diag, x)
-        pos = place(diag.tsne, feats) if diag.tsne else {}
+        if rec and diag.tsne:  # the maps only matter to a recording
+            proba, feats = view_features(diag, x)
+            pos = place(diag.tsne, feats)
+        else:
+            proba, pos = diag.predict_proba(x), {}
         J = len(log.names)
         proba = proba.reshape(len(batch), J, -1)
         pos = {v: p.reshape(len(batch), J, 2) for v, p in pos.items()}

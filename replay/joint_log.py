@@ -319,6 +319,8 @@ def _read_joint_log(path: Path, *, joint_topic: str = JOINT_STATES_TOPIC,
         return _decode_joint_states(chans, merged, fast)
 
     js = decode_topic(joint_topic)
+    if (js is None or not len(js.time_ns)) and any(s.truncated for s in scans):
+        raise LogError("the recording is cut off before its first complete chunk: nothing to recover", path)
     if js is None or not len(js.time_ns):
         have = ", ".join(f"{t} ({typ})" for t, (typ, _n) in sorted(topics.items())) or "none"
         raise MissingTopicError(f"no messages on {joint_topic}; the log's topics: {have}", path)

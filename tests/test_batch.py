@@ -1,0 +1,133 @@
+"""`jointdiag batch`: tables read with Polars, bad logs as error rows, resume, both engines agree."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import polars as pl
+import pytest
+
+from diagnose.classifier import TrainConfig
+from diagnose.embeddings import attach_maps
+from diagnose.train import fit_on_windows, load_windows
+from replay import get_fault
+from replay.dataset_sim import simulate_folder
+from replay.simulate import SimulationConfig
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory):
+    root = tmp_path_factory.mktemp("batch")
+    faults = [get_fault(f) for f in ("F3", "F8", "F10")]
+    simulate_folder(root / "train", faults, 3, SimulationConfig(duration_s=8.0), seed=1, progress=False)
+    ws = load_windows(root / "train", "multi", window=100, stride=25, cache_dir=False, progress=False)
+    res = fit_on_windows(ws, "resnet", "multi", "run", TrainConfig(epochs=3), progress=False)
+    attach_maps(res.diagnoser, ws.x[res.train_idx], ws.y[res.train_idx])
+    model = root / "m.pt"
+    res.diagnoser.save(model)
+    logs = root / "logs"
+    simulate_folder(logs, faults, 2, SimulationConfig(duration_s=6.0), seed=50, progress=False)
+    simulate_folder(logs, [get_fault("F3")], 1, SimulationConfig(duration_s=6.0), onset_s=3.0, seed=51, progress=False)
+    good = sorted(logs.glob("*.mcap"))[0].read_bytes()
+    (logs / "truncated.mcap").write_bytes(good[: len(good) // 3])
+    (logs / "notes.mcap").write_text("not a log")
+    from foreign import write_foreign_log
+    import numpy as np
+    t = 10**18 + np.arange(300, dtype=np.int64) * 10_000_000
+    write_foreign_log(logs / "foreign.mcap", t, [["a"]] * 300, np.zeros((300, 1)), np.zeros((300, 1)), np.zeros((300, 1)))
+    return model, logs
+
+
+def test_batch_tables_and_summary(cli, setup, tmp_path):
+    model, logs = setup
+    out = tmp_path / "report"
+    proc = cli("batch", logs, "--model", model, "--out", out, "--json", check_rc=0)
+    s = json.loads(proc.stdout)
+    assert s["runs"] == 10 and s["errors"] == 3 and s["ok"] == 7 and s["skipped"] == 0
+    runs = pl.read_parquet(out / "runs.parquet")
+    assert runs.height == 10 and set(runs["status"]) == {"ok", "error"}
+    errors = runs.filter(pl.col("status") == "error")
+    msgs = " ".join(errors["message"])
+    assert "not an MCAP file" in msgs and "need the reference and command topic" in msgs
+    assert "cut off" in msgs
+    ok = runs.filter(pl.col("status") == "ok")
+    assert ok["content_hash"].str.len_chars().min() == 64 and ok["model_id"].n_unique() == 1
+    assert ok.filter(pl.col("truth") == "F3")["detection_delay_s"].drop_nulls().len() >= 1
+    onset = ok.filter(pl.col("onset_s") == 3.0)
+    assert onset.height == 1 and onset["truth"][0] == "F3"
+    windows = pl.read_parquet(out / "windows.parquet")
+    assert windows.height == ok["windows"].sum()
+    assert {"run_id", "file", "joint", "start_s", "end_s", "class_id", "class_name", "confidence", "p_F1",
+            "p_F10", "truth_id"} <= set(windows.columns)
+    total = windows.select(sum(pl.col(f"p_F{i}") for i in range(1, 11)).alias("s"))["s"]
+    assert (total - 1).abs().max() < 1e-4
+    assert s["run_accuracy"] is not None and len(s["confusion"]) == 10
+
+
+def test_rerun_skips_what_is_done(cli, setup, tmp_path):
+    model, logs = setup
+    out = tmp_path / "report"
+    cli("batch", logs, "--model", model, "--out", out, check_rc=0)
+    before = pl.read_parquet(out / "runs.parquet").sort("file")
+    proc = cli("batch", logs, "--model", model, "--out", out, check_rc=0)
+    assert "0 processed, 10 skipped (already done)" in proc.stdout
+    after = pl.read_parquet(out / "runs.parquet").sort("file")
+    assert before.drop("processing_s").equals(after.drop("processing_s"))
+
+
+def test_interrupted_batch_keeps_finished_runs_and_resumes(setup, tmp_path):
+    model, logs = setup
+    many = tmp_path / "many"
+    simulate_folder(many, [get_fault("F10")], 12, SimulationConfig(duration_s=6.0), seed=3, progress=False)
+    out = tmp_path / "report"
+    cmd = [sys.executable, "-m", "diagnose.cli", "batch", str(many), "--model", str(model), "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    parts = out / "parts"
+    deadline = time.time() + 60
+    while time.time() < deadline and len(list(parts.glob("*.run.parquet")) if parts.exists() else []) < 2:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    done = len(list(parts.glob("*.run.parquet")))
+    assert 2 <= done
+    if done < 12:  # it was still running: the interruption was reported and the tables hold what finished
+        assert proc.returncode == 130 and "interrupted" in err
+        assert pl.read_parquet(out / "runs.parquet").height == done
+    again = subprocess.run(cmd, capture_output=True, text=True)
+    assert again.returncode == 0, again.stderr
+    assert f"{12 - done} processed, {done} skipped" in again.stdout
+    assert pl.read_parquet(out / "runs.parquet").height == 12
+
+
+def test_local_pool_and_ray_give_the_same_tables(cli, setup, tmp_path):
+    pytest.importorskip("ray", reason="the ray extra is installed by the README's test command")
+    model, logs = setup
+    a, b, c = tmp_path / "one", tmp_path / "pool", tmp_path / "ray"
+    cli("batch", logs, "--model", model, "--out", a, check_rc=0)
+    cli("batch", logs, "--model", model, "--out", b, "--workers", "2", check_rc=0)
+    env_proc = cli("batch", logs, "--model", model, "--out", c, "--engine", "ray", "--workers", "2")
+    assert env_proc.returncode == 0, env_proc.stderr
+    tables = []
+    for out in (a, b, c):
+        runs = pl.read_parquet(out / "runs.parquet").drop("processing_s").sort("file")
+        wins = pl.read_parquet(out / "windows.parquet").sort("file", "joint", "end_s")
+        tables.append((runs, wins))
+    for runs, wins in tables[1:]:
+        assert runs.equals(tables[0][0])
+        assert wins.equals(tables[0][1])
+
+
+def test_batch_with_recordings(cli, setup, tmp_path):
+    model, logs = setup
+    out = tmp_path / "report"
+    cli("batch", *sorted(logs.glob("F8-*.mcap")), "--model", model, "--out", out, "--rrd", check_rc=0)
+    assert sorted(p.name for p in (out / "rrd").glob("*.rrd")) == ["F8-sensor-stuck-0000.rrd", "F8-sensor-stuck-0001.rrd"]
+
+
+def test_batch_bad_model(cli, setup, tmp_path):
+    _, logs = setup
+    proc = cli("batch", logs, "--model", tmp_path / "none.pt", "--out", tmp_path / "r")
+    assert proc.returncode == 2 and "no such model file" in proc.stderr and proc.stderr.count("\n") == 1
