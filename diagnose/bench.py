@@ -179,6 +179,20 @@ class Bench:
                  f"val {100 * row['val_acc']:.2f} % test {100 * test_acc:.2f} % in {res.seconds:.0f} s")
         return row
 
+    def report_only(self) -> dict:
+        """Tables from the trials journalled so far, without training anything more."""
+        self.results["trials"] = list(self.done.values())
+        self.results["partial"] = True
+        self._inference()
+        self.results["seconds"] = sum(t["train_seconds"] for t in self.results["trials"])
+        return self.results
+
+    def _inference(self) -> None:
+        in_ch = len(self.windows("train", 10.0, "multi").channels) + 2  # + the two torque residuals
+        self.results["inference"] = {"matmul_gflop_per_s": matmul_gflops(),
+                                     "models": [inference_speed(k, in_ch, self.plan.window)
+                                                for k in self.plan.models if k != "svm"]}
+
     def run(self) -> dict:
         p = self.plan
         torch.set_num_threads(max(1, torch.get_num_threads()))
@@ -196,9 +210,7 @@ class Bench:
                     continue  # already in Table 3
                 trials.append(self.trial("resnet", seed, snr=snr))
         self.results["trials"] = trials
-        in_ch = self.windows("train", 10.0, "multi").x.shape[1] + 2  # + the two torque residuals
-        self.results["inference"] = {"matmul_gflop_per_s": matmul_gflops(),
-                                     "models": [inference_speed(k, in_ch, p.window) for k in p.models if k != "svm"]}
+        self._inference()
         self.results["seconds"] = time.perf_counter() - t0
         return self.results
 
@@ -215,6 +227,8 @@ class Bench:
         cnn_time = _mean_std([t["train_seconds"] for t in pick(model="cnn", input="multi", split="run", snr_db=10.0)])[0]
         for kind in self.plan.models:
             rows = pick(model=kind, input="multi", split="run", snr_db=10.0)
+            if not rows:
+                continue
             tr, te = _mean_std([t["train_acc"] for t in rows]), _mean_std([t["test_acc"] for t in rows])
             t3.append({"model": PAPER_NAMES[kind], "train_acc": _fmt(*tr), "test_acc": _fmt(*te),
                        "paper_test_acc": f"{PAPER_TABLE_3[kind]:.2f}", "seeds": len(rows),
@@ -263,8 +277,10 @@ class Bench:
               f"simulated with seed {p.test_seed}+ (never trained on), windows every 29 samples. "
               f"{p.seeds} training seeds; at most {p.epochs} epochs ({p.lstm_epochs} for the LSTM), early stopping "
               f"after {p.patience} without a better validation accuracy. "
-              f"Total {r['seconds'] / 60:.1f} min.", "",
+              f"Total {r['seconds'] / 60:.1f} min{' of training' if r.get('partial') else ''}.", "",
               "## Table 3: accuracy (%), mean ± std over seeds, SNR 10 dB, multi-channel input", "",
+              *(["**Partial**: tables from the trials finished before the bench was stopped "
+               "(`jointdiag bench --report`).", ""] if r.get("partial") else []),
               table(t3, ["model", "train_acc", "test_acc", "paper_test_acc", "seeds"],
                     ["model", "train", "test (unseen runs)", "paper's test", "seeds"]), "",
               "## Table 4: convergence and cost", "",
@@ -320,7 +336,7 @@ class Bench:
         plt.close(fig)
 
 
-def run_bench(out: str | Path, quick: bool = False, progress: bool = True) -> Path:
+def run_bench(out: str | Path, quick: bool = False, progress: bool = True, report: bool = False) -> Path:
     bench = Bench(Path(out), QUICK if quick else BenchPlan(), progress)
-    bench.run()
+    bench.report_only() if report else bench.run()
     return bench.write()

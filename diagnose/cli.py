@@ -141,7 +141,7 @@ def cmd_bench(args) -> int:
 
     out = replay.dataset_sim.prepare_out_dir(args.out)
     t0 = __import__("time").perf_counter()
-    md = run_bench(out, quick=args.quick)
+    md = run_bench(out, quick=args.quick, report=args.report)
     print(f"bench{' --quick' if args.quick else ''} done in {(__import__('time').perf_counter() - t0) / 60:.1f} min: "
           f"tables in {md}, CSV and PNG beside it")
     return 0
@@ -416,6 +416,8 @@ def build_parser() -> argparse.ArgumentParser:
         2 cores; --quick a small version in under 3 minutes."""))
     p.add_argument("--quick", action="store_true", help="small data, few epochs: a smoke test of the whole bench")
     p.add_argument("--out", default="recordings/bench", metavar="DIR", help="(default: recordings/bench)")
+    p.add_argument("--report", action="store_true",
+                   help="write the tables from the trials finished so far (a bench resumes where it stopped)")
     p.set_defaults(func=cmd_bench)
 
     p = verbs.add_parser("replay", help="replay a log through a model into a Rerun recording",

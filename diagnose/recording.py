@@ -58,13 +58,12 @@ def blueprint(joints: list[str], views: list[str]) -> rrb.Blueprint:
         top.append(rrb.TimeSeriesView(origin=f"/joints/{j}", contents=[f"/joints/{j}/probability",
                                                                      f"/joints/{j}/confidence"],
                                       name=f"{j}: class probabilities"))
-    lanes = rrb.StateTimelineView(origin="/joints", contents=["/joints/*/verdict", "/joints/*/ground_truth"],
-                                  name="verdict and ground truth")
+    lanes = rrb.StateTimelineView(origin="/joints", name="verdict and ground truth")
     maps = rrb.Grid(*[rrb.Spatial2DView(origin=f"/tsne/{v}", name=f"t-SNE: {v}", time_ranges=upto_cursor)
                       for v in views], grid_columns=min(5, max(1, len(views))), name="t-SNE maps")
     events = rrb.TextLogView(origin="/events", name="fault events")
     body = rrb.Vertical(rrb.Grid(*top, grid_columns=2), lanes, maps, events, row_shares=[3, 1, 4, 1.2])
-    return rrb.Blueprint(body, rrb.TimePanel(timeline=TIMELINE, expanded=True), collapse_panels=True)
+    return rrb.Blueprint(body, rrb.TimePanel(timeline=TIMELINE, expanded=False), collapse_panels=True)
 
 
 @dataclass
@@ -87,7 +86,7 @@ class RerunSink:
         rec.log("/tsne", rr.AnnotationContext([rr.AnnotationInfo(id=i, label=label, color=CLASS_COLORS[i])
                                                for i, label in enumerate(CLASS_LABELS)]), static=True)
         for view, m in self.maps.items():
-            rec.log(f"/tsne/{view}/reference", rr.Points2D(m["embedding"], class_ids=m["labels"], radii=0.6),
+            rec.log(f"/tsne/{view}/reference", rr.Points2D(m["embedding"], class_ids=m["labels"], radii=0.6, show_labels=False),
                     static=True)
         state_cfg = rr.StateConfiguration(values=CLASS_LABELS, labels=CLASS_LABELS,
                                           colors=[_rgba(c) for c in CLASS_COLORS])
@@ -164,7 +163,8 @@ class RerunSink:
                 pos = np.stack([r[2][view][j] for r in rows])
                 self.rec.send_columns(f"/tsne/{view}/{name}", indexes=_time(t),
                                       columns=rr.Points2D.columns(positions=pos, class_ids=cls[:, j],
-                                                                  radii=np.full(len(t), 1.6)))
+                                                                  radii=np.full(len(t), 1.6),
+                                                                  show_labels=np.zeros(len(t), bool)))
             self._verdicts(name, t, cls[:, j], proba[:, j].max(-1))
 
     def _verdicts(self, joint: str, t: np.ndarray, cls: np.ndarray, conf: np.ndarray) -> None:
