@@ -77,20 +77,27 @@ def test_window_labels_and_straddle(onset_log):
     assert np.all(w.labels[0, before] == 9) and np.all(w.labels[0, w.end_s >= 10.0] == 7)
     assert not w.straddle[0, before].any() and not w.straddle[0, after].any()
     assert w.straddle[0, ~before & ~after].all() and (~before & ~after).sum() == 3
-    np.testing.assert_array_equal(w.x[0, 5, 2], runs.effort[0, 250:450, 0].astype(np.float32))
+    effort = MULTI_CHANNELS.index("effort")
+    np.testing.assert_array_equal(w.x[0, 5, effort], runs.effort[0, 250:450, 0].astype(np.float32))
     with pytest.raises(TooShortError, match="fewer than one window of 5000"):
         window_log(resample(read_joint_log(path)), MULTI_CHANNELS, 5000, 50, path)
 
 
-def test_normaliser_uses_training_windows_only():
+def test_normaliser_uses_normal_training_windows_only():
     rng = np.random.default_rng(0)
-    train = rng.normal(3.0, 2.0, (50, 2, 20)).astype(np.float32)
+    normal = rng.normal(3.0, 2.0, (50, 2, 20)).astype(np.float32)
+    faulty = rng.normal(40.0, 9.0, (50, 2, 20)).astype(np.float32)
+    train, y = np.concatenate([normal, faulty]), np.array([9] * 50 + [2] * 50)
     test = rng.normal(-9.0, 0.1, (50, 2, 20)).astype(np.float32)
-    norm = Normalizer.fit(train)
-    np.testing.assert_allclose(norm.mean, train.mean(axis=(0, 2)), rtol=1e-5)
-    z = norm(train)
+    plain = Normalizer.fit(train, y)
+    plain.compress = 0.0
+    np.testing.assert_allclose(plain.mean, normal.mean(axis=(0, 2)), rtol=1e-5)  # the normal windows' statistics
+    z = plain(normal)
     np.testing.assert_allclose(z.mean(axis=(0, 2)), 0, atol=1e-5)
     np.testing.assert_allclose(z.std(axis=(0, 2)), 1, atol=1e-4)
-    assert norm(test).mean() < -3  # the test set's own statistics were never used
-    again = Normalizer.from_dict(norm.to_dict())
-    np.testing.assert_array_equal(again(test), norm(test))
+    assert plain(test).mean() < -3  # the test set's own statistics were never used
+    squashed = Normalizer.fit(train, y)  # default: k asinh(z / k) with k = 1
+    np.testing.assert_allclose(squashed(faulty), np.arcsinh(plain(faulty)), rtol=1e-5)
+    again = Normalizer.from_dict(squashed.to_dict())
+    np.testing.assert_array_equal(again(test), squashed(test))
+    assert Normalizer.fit(faulty).mean[0] == pytest.approx(faulty[:, 0].mean(), rel=1e-5)  # no labels: all windows
