@@ -128,23 +128,39 @@ def _init_worker(model_path: str, threads: int) -> None:
     _WORKER["diag"] = Diagnoser.load(model_path)
 
 
-def _work(path: str, content_hash: str, key: str, parts: str, rrd_dir: str | None) -> dict:
-    run, windows = analyse_log(path, _WORKER["diag"], content_hash, rrd_dir)
-    write_part(Path(parts), key, run, windows)
+def content_key(path: str, model_id: str) -> tuple[str, str]:
+    """(content sha256, part key) of a log; an unreadable file gets a key from its path."""
+    try:
+        h = file_hash(Path(path))
+    except OSError:  # analyse_log reports why in the log's error row
+        h = "unreadable-" + hashlib.sha256(path.encode()).hexdigest()
+    return h, part_key(h, model_id)
+
+
+def process_one(path: str, diag: Diagnoser, parts: Path, rrd_dir: str | None) -> dict:
+    """Hash one log, skip it when its part (and recording) exist, else analyse it and write its part."""
+    h, key = content_key(path, diag.identity)
+    if (parts / f"{key}.run.parquet").exists() and not (rrd_dir and not _rrd_exists(rrd_dir, path)):
+        return {"key": key, "status": "skipped", "windows": 0}
+    run, windows = analyse_log(path, diag, h, rrd_dir)
+    write_part(parts, key, run, windows)
     return {"key": key, "status": run["status"], "windows": run["windows"]}
 
 
-def run_local(todo: list[tuple[str, str, str]], model_path: str, parts: Path, rrd_dir: str | None, workers: int,
-              on_done) -> None:
-    """A process pool, the model loaded once per worker; ``todo`` holds (path, hash, key)."""
+def _work(path: str, parts: str, rrd_dir: str | None) -> dict:
+    return process_one(path, _WORKER["diag"], Path(parts), rrd_dir)
+
+
+def run_local(todo: list[str], model_path: str, parts: Path, rrd_dir: str | None, workers: int, on_done) -> None:
+    """A process pool, the model loaded once per worker; hashing is done in the workers too."""
     import multiprocessing as mp
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
     threads = max(1, (os.cpu_count() or 1) // workers)
     if workers == 1:  # no pool to pay for
         _init_worker(model_path, threads)
-        for path, h, key in todo:
-            on_done(_work(path, h, key, str(parts), rrd_dir))
+        for path in todo:
+            on_done(_work(path, str(parts), rrd_dir))
         return
     with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_init_worker,
                              initargs=(model_path, threads)) as pool:
@@ -152,8 +168,7 @@ def run_local(todo: list[tuple[str, str, str]], model_path: str, parts: Path, rr
         try:
             while queue or pending:
                 while queue and len(pending) < 2 * workers:  # a bounded queue: memory stays flat
-                    path, h, key = queue.pop(0)
-                    pending.add(pool.submit(_work, path, h, key, str(parts), rrd_dir))
+                    pending.add(pool.submit(_work, queue.pop(0), str(parts), rrd_dir))
                 done, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for f in done:
                     on_done(f.result())
@@ -205,22 +220,18 @@ def run_batch(inputs, model_path: str | Path, out: str | Path, *, rrd: bool = Fa
     logs = find_logs(inputs)
     if not logs:
         raise JointDiagError(f"{' '.join(map(str, inputs))}: no .mcap logs found")
-    keyed = []
-    for p in logs:
-        try:
-            h = file_hash(p)
-        except OSError:  # analyse_log reports why in the log's error row
-            h = "unreadable-" + hashlib.sha256(str(p).encode()).hexdigest()
-        keyed.append((str(p), h, part_key(h, diag.identity)))
-    done_keys = {f.name[: -len(".run.parquet")] for f in parts.glob("*.run.parquet")}
-    # Missing: no part yet, or (with --rrd) no recording yet.
-    todo = [(p, h, k) for p, h, k in keyed if k not in done_keys or (rrd_dir and not _rrd_exists(rrd_dir, p))]
-    skipped = len(keyed) - len(todo)
-    counts = {"done": 0, "errors": 0, "windows": 0}
+    todo = [str(p) for p in logs]
+    counts = {"done": 0, "errors": 0, "windows": 0, "skipped": 0}
+    keys: list[str] = []
     t0 = time.perf_counter()
     bar = tqdm(total=len(todo), desc="batch", unit="log", disable=not progress or None, leave=False)
 
     def on_done(r: dict) -> None:
+        keys.append(r["key"])
+        if r["status"] == "skipped":
+            counts["skipped"] += 1
+            bar.update()
+            return
         counts["done"] += 1
         counts["errors"] += r["status"] != "ok"
         counts["windows"] += r["windows"] or 0
@@ -248,11 +259,14 @@ def run_batch(inputs, model_path: str | Path, out: str | Path, *, rrd: bool = Fa
     finally:
         bar.close()
     seconds = time.perf_counter() - t0
-    keys = [k for _, _, k in keyed]
+    if interrupted:  # logs never reached still have their finished parts from earlier runs
+        known = set(keys)
+        keys += [k for p in todo for k in [content_key(p, diag.identity)[1]] if k not in known]
     summary = consolidate(out, keys)
     summary.update(windows_per_s=counts["windows"] / seconds if seconds > 0 and counts["windows"] else None,
                    runs_per_s=counts["done"] / seconds if seconds > 0 and counts["done"] else None)
-    return BatchResult(out, len(keyed), counts["done"], skipped, counts["errors"], seconds, interrupted, summary)
+    return BatchResult(out, len(todo), counts["done"], counts["skipped"], counts["errors"], seconds, interrupted,
+                       summary)
 
 
 def _rrd_exists(rrd_dir: str, path: str) -> bool:
@@ -262,6 +276,7 @@ def _rrd_exists(rrd_dir: str, path: str) -> bool:
 def consolidate(out: Path, keys: list[str]) -> dict:
     """Rebuild runs.parquet and windows.parquet from the parts of ``keys`` (streaming) and summarise."""
     parts = out / PARTS
+    keys = list(dict.fromkeys(keys))  # the same content twice is one run
     run_files = [parts / f"{k}.run.parquet" for k in keys if (parts / f"{k}.run.parquet").exists()]
     win_files = [parts / f"{k}.windows.parquet" for k in keys if (parts / f"{k}.run.parquet").exists()]
     with atomic_path(out / "runs.parquet") as tmp:

@@ -258,9 +258,15 @@ def cmd_demo(args) -> int:
     train_dir, run_dir = root / "demo" / "train", root / "demo" / "run"
     fault = replay.get_fault(args.fault)
     config = replay.SimulationConfig()
-    if sum(next_indices(prepare := replay.dataset_sim.prepare_out_dir(train_dir)).values()) < 10 * args.runs_per_fault:
-        simulate_folder(prepare, list(replay.FAULTS), args.runs_per_fault, config, seed=args.seed)
-    print(f"1/4 simulated {10 * args.runs_per_fault} training runs (10 faults x {args.runs_per_fault}, 40 s, "
+    have = next_indices(replay.dataset_sim.prepare_out_dir(train_dir))
+    by_count: dict[int, list] = {}  # faults missing the same number of runs are simulated together
+    for f in replay.FAULTS:
+        by_count.setdefault(max(0, args.runs_per_fault - have.get(f.id, 0)), []).append(f)
+    for missing, faults in by_count.items():
+        if missing:
+            simulate_folder(train_dir, faults, missing, config, seed=args.seed)
+    reused = "reused" if not any(by_count.keys() - {0}) else "simulated"
+    print(f"1/4 {reused} {10 * args.runs_per_fault} training runs (10 faults x {args.runs_per_fault}, 40 s, "
           f"SNR 10 dB) in {train_dir}", flush=True)
     ws = load_windows(train_dir, "multi", 216, 76)
     res = fit_on_windows(ws, "resnet", "multi", "run", TrainConfig(epochs=args.epochs, patience=4, seed=args.seed))

@@ -26,16 +26,10 @@ class _Analyser:
         self.parts, self.rrd_dir = Path(parts), rrd_dir
 
     def __call__(self, batch: dict) -> dict:
-        from .batch import analyse_log, write_part
+        from .batch import process_one
 
-        status, windows, keys = [], [], []
-        for path, h, key in zip(batch["path"], batch["hash"], batch["key"]):
-            run, win = analyse_log(path, self.diag, h, self.rrd_dir)
-            write_part(self.parts, key, run, win)
-            status.append(run["status"])
-            windows.append(run["windows"] or 0)
-            keys.append(key)
-        return {"key": keys, "status": status, "windows": windows}
+        rows = [process_one(path, self.diag, self.parts, self.rrd_dir) for path in batch["path"]]
+        return {k: [r[k] for r in rows] for k in ("key", "status", "windows")}
 
 
 def run_with_ray(ray, todo, model_path: str, parts: str, rrd_dir: str | None, workers: int, on_done,
@@ -52,7 +46,7 @@ def run_with_ray(ray, todo, model_path: str, parts: str, rrd_dir: str | None, wo
     try:
         ctx = ray.data.DataContext.get_current()
         ctx.enable_progress_bars = False
-        ds = ray.data.from_items([{"path": p, "hash": h, "key": k} for p, h, k in todo],
+        ds = ray.data.from_items([{"path": p} for p in todo],
                                  override_num_blocks=max(1, min(len(todo), 4 * workers)))
         threads = max(1, (os.cpu_count() or 1) // max(1, workers))
         out = ds.map_batches(_Analyser, batch_size=1, compute=ray.data.ActorPoolStrategy(size=max(1, workers)),

@@ -52,7 +52,7 @@ def main() -> None:
         logs = sorted(str(p) for p in data.glob("*.mcap"))[: args.runs]
         quarter = logs[: len(logs) // 4]
         out = Path(tmp) / "out"
-        _, rss_quarter = batch(quarter, args.model, out, 2)
+        _, rss_quarter = batch(quarter, args.model, out, 1)
         t1, rss1 = batch(logs, args.model, out, 1)
         windows = pl.read_parquet(out / "windows.parquet").height
         t2, rss2 = batch(logs, args.model, out, 2)
@@ -60,8 +60,8 @@ def main() -> None:
     print(f"{n} logs, {windows:,} windows")
     print(f"1 worker : {t1:6.1f} s  {n / t1:6.2f} logs/s  {windows / t1:8,.0f} windows/s")
     print(f"2 workers: {t2:6.1f} s  {n / t2:6.2f} logs/s  {windows / t2:8,.0f} windows/s  speed-up {t1 / t2:.2f}x")
-    print(f"peak memory of the largest process: {rss_quarter:.0f} MB at {len(quarter)} logs, "
-          f"{max(rss1, rss2):.0f} MB at {n} logs")
+    print(f"peak memory, 1 worker (the batch process itself): {rss_quarter:.0f} MB at {len(quarter)} logs, "
+          f"{rss1:.0f} MB at {n} logs; 2 workers, largest process: {rss2:.0f} MB")
 
 
 if __name__ == "__main__":
