@@ -201,6 +201,8 @@ def cmd_replay(args) -> int:
         try:
             proxy.wait()
         except KeyboardInterrupt:
+            pass
+        finally:  # never leave the server behind
             proxy.terminate()
     return 0
 
