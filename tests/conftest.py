@@ -5,7 +5,11 @@ from pathlib import Path
 
 import pytest
 
+import tempfile
+
 os.environ.setdefault("RERUN_ANALYTICS", "0")  # keep the rerun CLI from printing its first-run banner
+# The window cache of CLI runs under test goes to a throw-away folder, not the user's ~/.cache.
+os.environ["JOINTDIAG_CACHE"] = tempfile.mkdtemp(prefix="jointdiag-test-cache-")
 VENV_BIN = Path(sys.executable).parent
 
 
