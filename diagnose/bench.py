@@ -113,7 +113,7 @@ class Bench:
     def __init__(self, out: Path, plan: BenchPlan, progress: bool = True):
         self.out, self.plan, self.progress = Path(out), plan, progress
         self.data = self.out / "data"
-        self.results: dict = {"plan": asdict(self.plan)}
+        self.results: dict = {"plan": json.loads(json.dumps(asdict(self.plan)))}  # as the journal stores it
         self._ws: dict = {}
         # Finished trials are kept in trials.jsonl: an interrupted bench resumes where it stopped.
         self.journal = self.out / "trials.jsonl"
