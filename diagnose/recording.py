@@ -116,7 +116,7 @@ class RerunSink:
     def _signals(self, until_s: float) -> None:
         """Send every sample up to ``until_s`` not sent yet, column-wise."""
         log, res = self.log, self.res
-        t_raw = (log.time_ns - log.time_ns[0]) / 1e9
+        t_raw = log.time_s
         b = int(np.searchsorted(t_raw, until_s, side="right"))
         raw = {"position": log.position, "velocity": log.velocity, "effort": log.effort,
                "reference": log.reference, "command": log.command}

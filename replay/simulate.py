@@ -176,7 +176,7 @@ def simulate_runs(config: SimulationConfig, specs: list[RunSpec]) -> SimulatedRu
 
     # Fault parameters change at most once per run (at its onset step): swap arrays then.
     onset_step = np.array([int(math.ceil(s.onset_s / dt - 1e-9)) for s in specs])
-    change_steps = sorted(set(onset_step.tolist()))
+    change_steps = set(onset_step.tolist()) - {0}  # a set: looked up at every step
 
     out = {name: np.empty((N, B, J)) for name in
            ("position", "velocity", "effort", "command", "reference", "reference_velocity", "true_position")}
@@ -190,7 +190,7 @@ def simulate_runs(config: SimulationConfig, specs: list[RunSpec]) -> SimulatedRu
         t = np.arange(j0 * sub, j1 * sub) * dt
         r_blk, rd_blk = _reference(t, centre, amplitude, freq, phase)
         for i in range(len(t)):
-            if step in change_steps and step > 0:
+            if step in change_steps:
                 params = _fault_arrays(specs, J, onset_step <= step)
             rho, f_a, lam, f_b = params
             yq = lam * q + f_b

@@ -1,7 +1,6 @@
 """`jointdiag batch`: tables read with Polars, bad logs as error rows, resume, both engines agree."""
 
 import json
-import os
 import signal
 import subprocess
 import sys

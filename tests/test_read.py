@@ -1,7 +1,6 @@
 """read_joint_log on our logs and on logs written the way real robots and other tools write them."""
 
 import math
-import warnings
 
 import numpy as np
 import pytest
