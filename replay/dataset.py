@@ -12,10 +12,10 @@ import numpy as np
 from tqdm import tqdm
 
 from .errors import ConfigError, LogError
-from .faults import FAULT_IDS
+from .faults import N_CLASSES, NORMAL_CLASS, class_of
+from .files import atomic_output, file_hash, find_logs
 from .joint_log import read_joint_log
-from .mcap_write import atomic_output
-from .runlog import __version__
+from .version import __version__
 from .windows import resample, window_log
 
 DEFAULT_WINDOW = 216  # the paper's ~216 samples a window
@@ -26,38 +26,6 @@ CACHE_ENV = "JOINTDIAG_CACHE"
 
 def default_cache_dir() -> Path:
     return Path(os.environ.get(CACHE_ENV) or Path.home() / ".cache" / "jointdiag")
-
-
-def file_hash(path: Path) -> str:
-    """sha256 of a file's content (of every file, in order, for a rosbag2 folder)."""
-    h = hashlib.sha256()
-    files = sorted(path.glob("*")) if path.is_dir() else [path]
-    for f in files:
-        if f.is_file():
-            with open(f, "rb") as fh:
-                for block in iter(lambda: fh.read(1 << 22), b""):
-                    h.update(block)
-    return h.hexdigest()
-
-
-def find_logs(inputs) -> list[Path]:
-    """The logs named by files, folders (their .mcap files and rosbag2 sub-folders) and globs."""
-    out: list[Path] = []
-    for item in [inputs] if isinstance(inputs, (str, Path)) else inputs:
-        p = Path(item)
-        if p.is_dir() and (p / "metadata.yaml").exists():
-            out.append(p)
-        elif p.is_dir():
-            out += sorted(p.glob("*.mcap"))
-            out += sorted(d for d in p.iterdir() if d.is_dir() and (d / "metadata.yaml").exists())
-        elif p.exists():
-            out.append(p)
-        elif any(ch in str(item) for ch in "*?["):
-            out += sorted(Path().glob(str(item)) if not p.is_absolute() else
-                          Path(p.anchor).glob(str(p.relative_to(p.anchor))))
-        else:
-            raise LogError("no such file or folder", p)
-    return sorted(dict.fromkeys(out))
 
 
 @dataclass
@@ -88,7 +56,7 @@ class WindowSet:
                          self.length, self.stride, self.joints)
 
     def class_counts(self) -> np.ndarray:
-        return np.bincount(self.y, minlength=len(FAULT_IDS))
+        return np.bincount(self.y, minlength=N_CLASSES)
 
 
 def build_windows(inputs, channels, length: int = DEFAULT_WINDOW, stride: int = DEFAULT_STRIDE,
@@ -127,13 +95,7 @@ def build_windows(inputs, channels, length: int = DEFAULT_WINDOW, stride: int = 
         keep = w.usable & (w.labels >= 0) & (keep_straddling | ~w.straddle)
         jj, ww = np.nonzero(keep)
         parts.append((w.x[jj, ww], w.labels[jj, ww], np.full(len(jj), r), jj, w.straddle[jj, ww], w.end_s[ww]))
-        fault_id = log.run.get("fault_id")
-        if fault_id in FAULT_IDS:
-            run_class.append(FAULT_IDS.index(fault_id))
-        else:  # a labelled log from elsewhere: the most common non-normal class, else normal
-            lab = w.labels[w.labels >= 0]
-            faulty = lab[lab != FAULT_IDS.index("F10")]
-            run_class.append(int(np.bincount(faulty).argmax()) if len(faulty) else FAULT_IDS.index("F10"))
+        run_class.append(_run_class(log.run.get("fault_id"), w.labels))
         joints.append(list(log.names))
     cat = [np.concatenate([p[i] for p in parts]) for i in range(6)]
     ws = WindowSet(cat[0].astype(np.float32), cat[1].astype(np.int64), cat[2].astype(np.int64),
@@ -149,6 +111,16 @@ def build_windows(inputs, channels, length: int = DEFAULT_WINDOW, stride: int = 
         except OSError:
             pass  # an unwritable cache only costs time
     return ws
+
+
+def _run_class(fault_id: str | None, labels: np.ndarray) -> int:
+    """The class a run is about: its simulated fault; for a labelled log from elsewhere, the most
+    common non-normal class of its windows, else normal."""
+    if class_of(fault_id) >= 0:
+        return class_of(fault_id)
+    lab = labels[labels >= 0]
+    faulty = lab[lab != NORMAL_CLASS]
+    return int(np.bincount(faulty).argmax()) if len(faulty) else NORMAL_CLASS
 
 
 def split_by_run(ws: WindowSet, ratios=DEFAULT_SPLIT, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

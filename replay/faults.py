@@ -15,6 +15,8 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
+from .errors import ConfigError
+
 
 @dataclass(frozen=True)
 class Fault:
@@ -62,8 +64,12 @@ FAULTS: tuple[Fault, ...] = (
     Fault("F10", "normal", "no fault"),
 )
 
+# The class constants, defined here once: class index i is FAULTS[i].
 FAULT_IDS: tuple[str, ...] = tuple(f.id for f in FAULTS)
+CLASS_LABELS: tuple[str, ...] = tuple(f.label for f in FAULTS)  # "F3 actuator stuck"
+N_CLASSES: int = len(FAULTS)
 NORMAL: Fault = FAULTS[-1]
+NORMAL_CLASS: int = FAULTS.index(NORMAL)  # the class index of "normal" (9)
 _BY_ID = {f.id: f for f in FAULTS}
 
 
@@ -74,8 +80,6 @@ def fault_catalog() -> tuple[Fault, ...]:
 
 def get_fault(fault_id: str) -> Fault:
     """Look a fault up by id (case-insensitive, ``f3`` or ``F3``)."""
-    from .errors import ConfigError
-
     fault = _BY_ID.get(fault_id.strip().upper())
     if fault is None:
         raise ConfigError(f"unknown fault id {fault_id!r}; known: {', '.join(FAULT_IDS)}")
@@ -85,6 +89,12 @@ def get_fault(fault_id: str) -> Fault:
 def class_index(fault_id: str) -> int:
     """Class index 0..9 of a fault id (``F1`` -> 0, ``F10`` -> 9)."""
     return FAULT_IDS.index(get_fault(fault_id).id)
+
+
+def class_of(fault_id: str | None) -> int:
+    """Class index of a ground-truth fault id, or -1 when it is not one of the ten (unknown)."""
+    fault = _BY_ID.get((fault_id or "").strip().upper())
+    return FAULT_IDS.index(fault.id) if fault is not None else -1
 
 
 def parse_faults(spec: str) -> list[Fault]:
@@ -98,16 +108,12 @@ def parse_faults(spec: str) -> list[Fault]:
             if fault not in out:
                 out.append(fault)
     if not out:
-        from .errors import ConfigError
-
         raise ConfigError(f"no fault ids in {spec!r}")
     return out
 
 
 def custom_fault(rho: float = 1.0, f_a: float = 0.0, lam: float = 1.0, f_b: float = 0.0) -> Fault:
     """A fault with user-given parameters (id ``custom``)."""
-    from .errors import ConfigError
-
     for name, value in (("rho", rho), ("f_a", f_a), ("lambda", lam), ("f_b", f_b)):
         if not math.isfinite(value):
             raise ConfigError(f"custom fault parameter {name} must be a finite number, got {value}")

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .faults import FAULT_IDS, FAULTS
+from .faults import FAULTS
 from .joint_log import read_joint_log
 from .windows import GAP_PERIODS, resample
 
@@ -22,7 +22,7 @@ def describe_log(path: str | Path, **read_options) -> dict:
     res = resample(log)
     faults = []
     for e in log.ground_truth:
-        name = FAULTS[FAULT_IDS.index(e.fault_id)].name if e.fault_id in FAULT_IDS else e.fault_id
+        name = FAULTS[e.class_index].name if e.class_index >= 0 else e.fault_id
         faults.append({"joint": e.joint, "fault_id": e.fault_id, "name": name,
                        "from_s": round((e.time_ns - int(log.time_ns[0])) / 1e9, 6)})
     return {

@@ -23,11 +23,11 @@ import numpy as np
 import yaml
 from mcap_ros2._dynamic import generate_dynamic
 
-from .cdr import JointStateLayout
 from .errors import CorruptLogError, LogError, MissingJointError, MissingTopicError
-from .faults import FAULT_IDS
-from .mcap_scan import ChannelInfo, MessageBlock, ScanResult, scan_mcap
-from .runlog import COMMAND_TOPIC, GROUND_TRUTH_TOPIC, JOINT_STATES_TOPIC, RUN_METADATA
+from .faults import NORMAL_CLASS, class_of
+from .mcap.cdr import JointStateLayout
+from .mcap.scan import ChannelInfo, MessageBlock, ScanResult, scan_mcap
+from .topics import COMMAND_TOPIC, GROUND_TRUTH_TOPIC, JOINT_STATES_TOPIC, RUN_METADATA
 
 MAX_LAYOUTS = 16  # distinct fixed layouts tried before the general decoder takes the rest
 FIELDS = ("position", "velocity", "effort")
@@ -39,9 +39,16 @@ class TruncatedLogWarning(UserWarning):
 
 @dataclass
 class GroundTruthEvent:
+    """From ``time_ns`` on, ``joint`` is in the state ``fault_id``."""
+
     time_ns: int
     joint: str
     fault_id: str  # F1..F10, or the message text when it is not one of ours
+
+    @property
+    def class_index(self) -> int:
+        """0..9, or -1 when the state is not one of the ten."""
+        return class_of(self.fault_id)
 
 
 @dataclass
@@ -94,22 +101,33 @@ class JointLog:
         dt = dt[dt > 0]
         return float(1e9 / np.median(dt)) if len(dt) else 0.0
 
+    def truth_changes(self) -> dict[str, list[tuple[int, int]]]:
+        """joint -> [(time_ns, class index)] of its known ground-truth states, in time order."""
+        out: dict[str, list[tuple[int, int]]] = {}
+        for e in sorted(self.ground_truth, key=lambda e: e.time_ns):  # stable: same-time events keep their order
+            if e.class_index >= 0:
+                out.setdefault(e.joint, []).append((e.time_ns, e.class_index))
+        return out
+
     def labels(self, time_ns: np.ndarray | None = None) -> np.ndarray:
         """Ground-truth class index (0..9) per joint at ``time_ns`` [N, J]; -1 where unknown."""
         t = self.time_ns if time_ns is None else np.asarray(time_ns)
         out = np.full((len(t), len(self.names)), -1, np.int64)
+        changes = self.truth_changes()
         for j, name in enumerate(self.names):
-            ev = [e for e in self.ground_truth if e.joint == name and e.fault_id in FAULT_IDS]
-            if not ev:
+            if name not in changes:
                 continue
-            times = np.array([e.time_ns for e in ev])
-            classes = np.array([FAULT_IDS.index(e.fault_id) for e in ev])
-            order = np.argsort(times, kind="stable")
-            times, classes = times[order], classes[order]
+            times, classes = (np.array(v) for v in zip(*changes[name]))
             k = np.searchsorted(times, t, side="right") - 1
             # Before the first event the state is the first event's (a log starts with one).
             out[:, j] = classes[np.clip(k, 0, None)]
         return out
+
+    def fault_onsets(self) -> dict[str, float]:
+        """joint -> seconds from the first sample to its first known fault (not normal) state."""
+        t0 = int(self.time_ns[0]) if len(self) else 0
+        return {joint: max(0.0, (next(t for t, c in ch if c != NORMAL_CLASS) - t0) / 1e9)
+                for joint, ch in self.truth_changes().items() if any(c != NORMAL_CLASS for _, c in ch)}
 
 
 @dataclass
@@ -130,56 +148,60 @@ def _general_decoder(channel: ChannelInfo):
     return generate_dynamic(channel.schema_name, channel.schema_text)[channel.schema_name]
 
 
-def _decode_joint_states(channels: list[ChannelInfo], scan: ScanResult, fast: bool) -> _Decoded:
-    """All JointState messages of ``channels`` into row-aligned arrays (rows in scan order)."""
-    blocks: list[MessageBlock] = [b for c in channels for b in scan.blocks.get(c.id, [])]
-    decoders = {c.id: _general_decoder(c) for c in channels}
-    block_channel = [c.id for c in channels for _ in scan.blocks.get(c.id, [])]
-    total = sum(len(b.start) for b in blocks)
-    names: list[str] = []
-    col: dict[str, int] = {}
-    parts: list[tuple[np.ndarray, list[int], dict[str, np.ndarray], np.ndarray]] = []  # rows, cols, values, stamp
-    time_ns = np.concatenate([b.log_time for b in blocks]) if blocks else np.zeros(0, np.int64)
-    base = np.cumsum([0] + [len(b.start) for b in blocks])
-    nonfinite = bulk = general = 0
+class _Columns:
+    """Joint name -> column, in order of first appearance across every message."""
 
-    def columns(msg_names) -> list[int]:
+    def __init__(self) -> None:
+        self.names: list[str] = []
+        self._col: dict[str, int] = {}
+
+    def __call__(self, msg_names) -> list[int]:
         for n in msg_names:
-            if n not in col:
-                col[n] = len(names)
-                names.append(n)
-        return [col[n] for n in msg_names]
+            if n not in self._col:
+                self._col[n] = len(self.names)
+                self.names.append(n)
+        return [self._col[n] for n in msg_names]
 
-    for bi, blk in enumerate(blocks):
-        decode = decoders[block_channel[bi]]
-        left = np.arange(len(blk.start))
-        layouts = 0
-        while fast and len(left) and layouts < MAX_LAYOUTS:
-            first = decode(blk.payload(int(left[0])))
-            layout = JointStateLayout.build(first.name, first.header.frame_id, len(first.position),
-                                            len(first.velocity), len(first.effort))
-            layouts += 1
-            match = _match_layout(blk, left, layout)
-            if not match.any():
-                break  # not our CDR flavour (e.g. big-endian): the general decoder takes it
-            rows = left[match]
-            rec = _rows(blk, rows, layout)
-            values = {f: np.array(rec[f], np.float64) for f in FIELDS if f in rec.dtype.names}
-            stamp = rec["sec"].astype(np.int64) * 1_000_000_000 + rec["nanosec"]
-            parts.append((base[bi] + rows, columns(layout.names), values, stamp))
-            bulk += len(rows)
-            left = left[~match]
-        for i in left:
-            msg = decode(blk.payload(int(i)))
-            values = {f: np.asarray(getattr(msg, f), np.float64)[None] for f in FIELDS if len(getattr(msg, f))}
-            for f, v in values.items():
-                if v.shape[1] != len(msg.name):
-                    raise LogError(f"a JointState message has {len(msg.name)} names but {v.shape[1]} {f} values")
-            stamp = np.array([msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec], np.int64)
-            parts.append((np.array([base[bi] + i]), columns(msg.name), values, stamp))
-            general += 1
 
-    J = len(names)
+# A decoded group of messages: (row numbers, their columns, field -> [rows, cols] values, header stamps).
+_Part = tuple[np.ndarray, list[int], dict[str, np.ndarray], np.ndarray]
+
+
+def _decode_block(blk: MessageBlock, decode, base: int, columns: _Columns, fast: bool) -> tuple[list[_Part], int, int]:
+    """One block's messages: fixed layouts in bulk (up to MAX_LAYOUTS), the rest one by one."""
+    parts: list[_Part] = []
+    left = np.arange(len(blk.start))
+    bulk = general = layouts = 0
+    while fast and len(left) and layouts < MAX_LAYOUTS:
+        first = decode(blk.payload(int(left[0])))
+        layout = JointStateLayout.build(first.name, first.header.frame_id, len(first.position),
+                                        len(first.velocity), len(first.effort))
+        layouts += 1
+        match = _match_layout(blk, left, layout)
+        if not match.any():
+            break  # not our CDR flavour (e.g. big-endian): the general decoder takes it
+        rows = left[match]
+        rec = _rows(blk, rows, layout)
+        values = {f: np.array(rec[f], np.float64) for f in FIELDS if f in rec.dtype.names}
+        stamp = rec["sec"].astype(np.int64) * 1_000_000_000 + rec["nanosec"]
+        parts.append((base + rows, columns(layout.names), values, stamp))
+        bulk += len(rows)
+        left = left[~match]
+    for i in left:
+        msg = decode(blk.payload(int(i)))
+        values = {f: np.asarray(getattr(msg, f), np.float64)[None] for f in FIELDS if len(getattr(msg, f))}
+        for f, v in values.items():
+            if v.shape[1] != len(msg.name):
+                raise LogError(f"a JointState message has {len(msg.name)} names but {v.shape[1]} {f} values")
+        stamp = np.array([msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec], np.int64)
+        parts.append((np.array([base + i]), columns(msg.name), values, stamp))
+        general += 1
+    return parts, bulk, general
+
+
+def _assemble(parts: list[_Part], total: int, J: int) -> tuple[dict[str, np.ndarray], np.ndarray, int]:
+    """The parts as [total, J] arrays per field (NaN where a message lacks a value), stamps, non-finite count."""
+    nonfinite = 0
     full = list(range(J))
     if parts and all(p[1] == full and set(p[2]) == set(parts[0][2]) for p in parts) and np.array_equal(
             np.concatenate([p[0] for p in parts]), np.arange(total)):
@@ -191,7 +213,7 @@ def _decode_joint_states(channels: list[ChannelInfo], scan: ScanResult, fast: bo
             if bad.any():
                 nonfinite += int(bad.sum())
                 values[f][bad] = np.nan
-        return _Decoded(time_ns, np.concatenate([p[3] for p in parts]), names, values, nonfinite, bulk, general)
+        return values, np.concatenate([p[3] for p in parts]), nonfinite
     values = {f: np.full((total, J), np.nan) for f in FIELDS}
     stamp_ns = np.zeros(total, np.int64)
     for rows, cols, vals, stamp in parts:
@@ -200,7 +222,24 @@ def _decode_joint_states(channels: list[ChannelInfo], scan: ScanResult, fast: bo
             bad = ~np.isfinite(v)
             nonfinite += int(bad.sum())
             values[f][rows[:, None], np.asarray(cols)[None, :]] = np.where(bad, np.nan, v)
-    return _Decoded(time_ns, stamp_ns, names, values, nonfinite, bulk, general)
+    return values, stamp_ns, nonfinite
+
+
+def _decode_joint_states(channels: list[ChannelInfo], scan: ScanResult, fast: bool) -> _Decoded:
+    """All JointState messages of ``channels`` into row-aligned arrays (rows in scan order)."""
+    blocks = [(b, _general_decoder(c)) for c in channels for b in scan.blocks.get(c.id, [])]
+    total = sum(len(b.start) for b, _ in blocks)
+    time_ns = np.concatenate([b.log_time for b, _ in blocks]) if blocks else np.zeros(0, np.int64)
+    base = np.cumsum([0] + [len(b.start) for b, _ in blocks])
+    columns = _Columns()
+    parts: list[_Part] = []
+    bulk = general = 0
+    for bi, (blk, decode) in enumerate(blocks):
+        p, nb, ng = _decode_block(blk, decode, int(base[bi]), columns, fast)
+        parts += p
+        bulk, general = bulk + nb, general + ng
+    values, stamp_ns, nonfinite = _assemble(parts, total, len(columns.names))
+    return _Decoded(time_ns, stamp_ns, columns.names, values, nonfinite, bulk, general)
 
 
 def _match_layout(blk: MessageBlock, rows: np.ndarray, layout: JointStateLayout) -> np.ndarray:
@@ -279,60 +318,95 @@ def read_joint_log(path: str | Path, **options) -> JointLog:
         raise CorruptLogError(f"cannot decode the log ({type(err).__name__}: {err})", path) from None
 
 
-def _read_joint_log(path: Path, *, joint_topic: str = JOINT_STATES_TOPIC,
-                   command_topic: str | None = COMMAND_TOPIC, ground_truth_topic: str | None = GROUND_TRUTH_TOPIC,
-                   joints: list[str] | None = None, start_s: float | None = None, end_s: float | None = None,
-                   time_source: str = "log", fast: bool = True) -> JointLog:
-    if not path.exists():
-        raise LogError("no such file or folder", path)
-    if time_source not in ("log", "header"):
-        raise TypeError(f"time_source must be 'log' or 'header', not {time_source!r}")
-    wanted = {t for t in (joint_topic, command_topic, ground_truth_topic) if t}
+def _scan_files(path: Path, wanted: set[str]) -> tuple[list[ScanResult], list[str]]:
+    """Scan every file of the log; a cut-off one is read to its last complete chunk, with a warning."""
     scans = [scan_mcap(p, wanted) for p in _bag_files(path)]
     notes = []
     for s in scans:
         if s.truncated:
             msg = (f"{s.path}: the recording is cut off; read {s.chunks} complete chunk(s), "
                    f"{s.recovered_bytes:,} of {s.file_bytes:,} bytes ({100 * s.recovered_bytes / max(1, s.file_bytes):.0f} %)")
-            warnings.warn(msg, TruncatedLogWarning, stacklevel=2)
+            warnings.warn(msg, TruncatedLogWarning, stacklevel=4)
             notes.append(msg)
+    return scans, notes
+
+
+def _topic_counts(scans: list[ScanResult]) -> dict[str, tuple[str, int]]:
     topics: dict[str, tuple[str, int]] = {}
     for s in scans:
         for t, (typ, n) in s.topics().items():
             topics[t] = (typ, topics.get(t, (typ, 0))[1] + n)
+    return topics
 
-    def decode_topic(topic: str) -> _Decoded | None:
-        merged = ScanResult(path)
-        chans = []
-        for s in scans:
-            for c in s.channels_on(topic):
-                key = len(merged.channels) + 1
-                merged.channels[key] = c
-                merged.blocks[key] = s.blocks.get(c.id, [])
-                chans.append(ChannelInfo(key, c.topic, c.message_encoding, c.schema_name, c.schema_encoding,
-                                         c.schema_text))
-        if not chans:
-            return None
-        for c in chans:
-            if not c.schema_name.replace("/msg/", "/").endswith("sensor_msgs/JointState"):
-                raise LogError(f"topic {topic} has type {c.schema_name}, not sensor_msgs/msg/JointState", path)
-        return _decode_joint_states(chans, merged, fast)
 
-    js = decode_topic(joint_topic)
+def _decode_topic(scans: list[ScanResult], topic: str, path: Path, fast: bool) -> _Decoded | None:
+    """The JointState messages of ``topic`` across every file, or None when no file has the topic."""
+    merged = ScanResult(path)
+    chans = []
+    for s in scans:
+        for c in s.channels_on(topic):
+            key = len(merged.channels) + 1
+            merged.channels[key] = c
+            merged.blocks[key] = s.blocks.get(c.id, [])
+            chans.append(ChannelInfo(key, c.topic, c.message_encoding, c.schema_name, c.schema_encoding,
+                                     c.schema_text))
+    if not chans:
+        return None
+    for c in chans:
+        if not c.schema_name.replace("/msg/", "/").endswith("sensor_msgs/JointState"):
+            raise LogError(f"topic {topic} has type {c.schema_name}, not sensor_msgs/msg/JointState", path)
+    return _decode_joint_states(chans, merged, fast)
+
+
+def _in_time_order(js: _Decoded, time_source: str) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray]:
+    t_sort = js.stamp_ns if time_source == "header" else js.time_ns
+    if np.all(t_sort[1:] >= t_sort[:-1]):  # already in time order (the usual case): no copies
+        return t_sort, js.values, js.stamp_ns
+    order = np.argsort(t_sort, kind="stable")
+    return t_sort[order], {f: v[order] for f, v in js.values.items()}, js.stamp_ns[order]
+
+
+def _time_range(time_ns: np.ndarray, start_s: float | None, end_s: float | None):
+    """Rows in [start, end) seconds after the first sample (all of them without bounds)."""
+    if start_s is None and end_s is None:
+        return slice(None)
+    lo = time_ns[0] + int(round((start_s or 0.0) * 1e9))
+    return (time_ns >= lo) & (time_ns < time_ns[0] + int(round(end_s * 1e9)) if end_s is not None else True)
+
+
+def _attach_reference(log: JointLog, cmd: _Decoded) -> None:
+    """Reference, reference velocity and command from the command topic, on the joint states' times."""
+    if not len(cmd.time_ns) or not all(n in cmd.names for n in log.names):
+        return
+    o = np.argsort(cmd.time_ns, kind="stable")
+    cols = [cmd.names.index(n) for n in log.names]
+    ct = cmd.time_ns[o]
+    for attr, f in (("reference", "position"), ("reference_velocity", "velocity"), ("command", "effort")):
+        v = cmd.values[f][o][:, cols]
+        if len(ct) == len(log.time_ns) and np.array_equal(ct, log.time_ns):
+            setattr(log, attr, v)
+        else:  # another clock: interpolate onto the joint states' times
+            setattr(log, attr, np.stack([np.interp(log.time_ns, ct, v[:, j], left=np.nan, right=np.nan)
+                                         for j in range(v.shape[1])], axis=1) if len(ct) > 1 else None)
+
+
+def _read_joint_log(path: Path, *, joint_topic: str = JOINT_STATES_TOPIC,
+                    command_topic: str | None = COMMAND_TOPIC, ground_truth_topic: str | None = GROUND_TRUTH_TOPIC,
+                    joints: list[str] | None = None, start_s: float | None = None, end_s: float | None = None,
+                    time_source: str = "log", fast: bool = True) -> JointLog:
+    if not path.exists():
+        raise LogError("no such file or folder", path)
+    if time_source not in ("log", "header"):
+        raise TypeError(f"time_source must be 'log' or 'header', not {time_source!r}")
+    scans, notes = _scan_files(path, {t for t in (joint_topic, command_topic, ground_truth_topic) if t})
+    topics = _topic_counts(scans)
+    js = _decode_topic(scans, joint_topic, path, fast)
     if (js is None or not len(js.time_ns)) and any(s.truncated for s in scans):
         raise LogError("the recording is cut off before its first complete chunk: nothing to recover", path)
     if js is None or not len(js.time_ns):
         have = ", ".join(f"{t} ({typ})" for t, (typ, _n) in sorted(topics.items())) or "none"
         raise MissingTopicError(f"no messages on {joint_topic}; the log's topics: {have}", path)
-    t_sort = js.stamp_ns if time_source == "header" else js.time_ns
-    if np.all(t_sort[1:] >= t_sort[:-1]):  # already in time order (the usual case): no copies
-        time_ns, values, stamp = t_sort, js.values, js.stamp_ns
-    else:
-        order = np.argsort(t_sort, kind="stable")
-        time_ns = t_sort[order]
-        values = {f: v[order] for f, v in js.values.items()}
-        stamp = js.stamp_ns[order]
-
+    time_ns, values, stamp = _in_time_order(js, time_source)
     names = js.names
     if joints is not None:
         missing = [j for j in joints if j not in names]
@@ -341,29 +415,15 @@ def _read_joint_log(path: Path, *, joint_topic: str = JOINT_STATES_TOPIC,
         cols = [names.index(j) for j in joints]
         values = {f: v[:, cols] for f, v in values.items()}
         names = list(joints)
-
-    keep = slice(None)
-    if start_s is not None or end_s is not None:
-        lo = time_ns[0] + int(round((start_s or 0.0) * 1e9))
-        keep = (time_ns >= lo) & (time_ns < time_ns[0] + int(round(end_s * 1e9)) if end_s is not None else True)
+    keep = _time_range(time_ns, start_s, end_s)
     log = JointLog(path=path, time_ns=time_ns[keep], names=list(names),
                    position=values["position"][keep], velocity=values["velocity"][keep],
                    effort=values["effort"][keep], header_stamp_ns=stamp[keep],
                    metadata={k: v for s in scans for k, v in s.metadata.items()}, topics=topics,
                    nonfinite=js.nonfinite, decoded_bulk=js.bulk, decoded_general=js.general, warnings=notes)
-
-    cmd = decode_topic(command_topic) if command_topic else None
-    if cmd is not None and len(cmd.time_ns) and all(n in cmd.names for n in log.names):
-        o = np.argsort(cmd.time_ns, kind="stable")
-        cols = [cmd.names.index(n) for n in log.names]
-        ct = cmd.time_ns[o]
-        for attr, f in (("reference", "position"), ("reference_velocity", "velocity"), ("command", "effort")):
-            v = cmd.values[f][o][:, cols]
-            if len(ct) == len(log.time_ns) and np.array_equal(ct, log.time_ns):
-                setattr(log, attr, v)
-            else:  # another clock: interpolate onto the joint states' times
-                setattr(log, attr, np.stack([np.interp(log.time_ns, ct, v[:, j], left=np.nan, right=np.nan)
-                                             for j in range(v.shape[1])], axis=1) if len(ct) > 1 else None)
+    cmd = _decode_topic(scans, command_topic, path, fast) if command_topic else None
+    if cmd is not None:
+        _attach_reference(log, cmd)
     if ground_truth_topic:
         log.ground_truth = _ground_truth(scans, ground_truth_topic)
     return log

@@ -31,6 +31,11 @@ GAP_PERIODS = 3.0  # a hole longer than this many sample periods is a gap, not i
 _NEEDS_COMMAND = {"tracking_error", "velocity_error", "reference", "command", "actuator_residual", "fused"}
 
 
+def fused_signal(reference: np.ndarray, position: np.ndarray, effort: np.ndarray) -> np.ndarray:
+    """The paper's Eq. 6 fault signal: a * (reference - position) + b * effort."""
+    return FUSED_A * (reference - position) + FUSED_B * effort
+
+
 def sliding_windows(array: np.ndarray, length: int, stride: int) -> np.ndarray:
     """Windows along axis 0 without copying: shape [W, length, *array.shape[1:]], read-only.
 
@@ -123,7 +128,7 @@ def input_channels(res: Resampled, channels: tuple[str, ...] | list[str], path=N
         "tracking_error": lambda: s["reference"] - s["position"],
         "velocity_error": lambda: s["reference_velocity"] - s["velocity"],
         "actuator_residual": lambda: s["effort"] - s["command"],
-        "fused": lambda: FUSED_A * (s["reference"] - s["position"]) + FUSED_B * s["effort"],
+        "fused": lambda: fused_signal(s["reference"], s["position"], s["effort"]),
     }
     out = []
     for c in channels:
@@ -164,40 +169,3 @@ def window_log(res: Resampled, channels, length: int, stride: int, path=None) ->
     starts = np.arange(win.shape[0]) * stride
     t = res.time_s
     return LogWindows(x, labels, straddle, valid, t[starts], t[starts + length - 1], list(res.names))
-
-
-@dataclass
-class Normalizer:
-    """Per-channel standardisation against *normal* behaviour, fitted on training windows only.
-
-    Mean and spread come from the training windows labelled normal (all of them when there
-    are none), and the standardised values z pass through ``k asinh(z / k)``: deviations up
-    to about k normal spreads stay linear, while a stuck actuator's 60 N m is compressed to a
-    logarithm instead of setting the scale and flattening a sensor offset's 0.4 N m.
-    """
-
-    mean: np.ndarray  # [C]
-    std: np.ndarray  # [C]
-    compress: float = 1.0  # k; 0 for plain standardisation
-
-    @classmethod
-    def fit(cls, x: np.ndarray, y: np.ndarray | None = None, normal_class: int = 9) -> "Normalizer":
-        """``x``: [N, C, L] training windows; ``y``: their classes (to find the normal ones)."""
-        if y is not None and np.any(y == normal_class):
-            x = x[y == normal_class]
-        x64 = x.astype(np.float64)
-        mean = x64.mean(axis=(0, 2))
-        std = x64.std(axis=(0, 2))
-        return cls(mean.astype(np.float32), np.where(std > 1e-9, std, 1.0).astype(np.float32))
-
-    def __call__(self, x: np.ndarray) -> np.ndarray:
-        z = (x - self.mean[None, :, None]) / self.std[None, :, None]
-        k = self.compress
-        return (k * np.arcsinh(z / k) if k else z).astype(np.float32)
-
-    def to_dict(self) -> dict:
-        return {"mean": self.mean.tolist(), "std": self.std.tolist(), "compress": self.compress}
-
-    @classmethod
-    def from_dict(cls, d: dict) -> "Normalizer":
-        return cls(np.asarray(d["mean"], np.float32), np.asarray(d["std"], np.float32), float(d.get("compress", 20.0)))

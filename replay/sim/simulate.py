@@ -22,8 +22,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .dynamics import ArmParams, PlanarArm
-from .errors import ConfigError
-from .faults import NORMAL, Fault
+from ..errors import ConfigError
+from ..faults import NORMAL, Fault
 
 MULTISINE_COMPONENTS = 4
 MULTISINE_FREQ_HZ = (0.05, 0.5)
@@ -156,19 +156,36 @@ def _fault_arrays(specs: list[RunSpec], joints: int, active: np.ndarray):
     return arrays["rho"], arrays["f_a"], arrays["lam"], arrays["f_b"]
 
 
-def simulate_runs(config: SimulationConfig, specs: list[RunSpec]) -> SimulatedRuns:
-    """Simulate every run in ``specs`` at once and return the recorded signals."""
+def _check_specs(config: SimulationConfig, specs: list[RunSpec]) -> None:
     for spec in specs:
         if not 0 <= spec.fault_joint < config.joints:
             raise ConfigError(f"fault joint {spec.fault_joint + 1} is not one of the {config.joints} joints")
         if not (math.isfinite(spec.onset_s) and spec.onset_s >= 0):
             raise ConfigError(f"onset must be >= 0 s, got {spec.onset_s}")
+
+
+def _pd_gains(arm: PlanarArm, bandwidth_rad_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Kp, Kd per joint: a critically damped loop at ``bandwidth_rad_s`` on the home-pose inertia."""
+    d_home = arm.home_inertia()
+    return bandwidth_rad_s**2 * d_home, 2 * bandwidth_rad_s * d_home
+
+
+def _hard_stops(q: np.ndarray, qd: np.ndarray, limit: float) -> tuple[np.ndarray, np.ndarray]:
+    """A joint past its limit halts there: clipped, with no velocity further into the stop."""
+    hit_hi, hit_lo = q > limit, q < -limit
+    if hit_hi.any() or hit_lo.any():
+        q = np.clip(q, -limit, limit)
+        qd = np.where(hit_hi, np.minimum(qd, 0.0), np.where(hit_lo, np.maximum(qd, 0.0), qd))
+    return q, qd
+
+
+def simulate_runs(config: SimulationConfig, specs: list[RunSpec]) -> SimulatedRuns:
+    """Simulate every run in ``specs`` at once and return the recorded signals."""
+    _check_specs(config, specs)
     arm = PlanarArm(config.arm_params)
     B, J, N, sub, dt = len(specs), config.joints, config.samples, config.substeps, config.dt
     limit, tau_max = config.joint_limit_rad, config.torque_limit
-    d_home = arm.home_inertia()
-    kp = config.bandwidth_rad_s**2 * d_home
-    kd = 2 * config.bandwidth_rad_s * d_home
+    kp, kd = _pd_gains(arm, config.bandwidth_rad_s)
 
     rngs = [np.random.default_rng(spec.seed) for spec in specs]
     ref = [_reference_params(rng, J, limit) for rng in rngs]
@@ -210,12 +227,7 @@ def simulate_runs(config: SimulationConfig, specs: list[RunSpec]) -> SimulatedRu
                 out["true_position"][k] = q
             qdd = arm.forward_dynamics(q, qd, delivered)
             qd = qd + dt * qdd
-            q = q + dt * qd
-            # Hard stops: the joint halts at its limit.
-            hit_hi, hit_lo = q > limit, q < -limit
-            if hit_hi.any() or hit_lo.any():
-                q = np.clip(q, -limit, limit)
-                qd = np.where(hit_hi, np.minimum(qd, 0.0), np.where(hit_lo, np.maximum(qd, 0.0), qd))
+            q, qd = _hard_stops(q + dt * qd, qd, limit)
             step += 1
 
     arrays = {name: np.ascontiguousarray(a.transpose(1, 0, 2)) for name, a in out.items()}

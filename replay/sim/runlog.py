@@ -1,4 +1,4 @@
-"""Simulated runs as ros2 MCAP logs, the way a robot would record them (DESIGN.md §4).
+"""Simulated runs as ros2 MCAP logs, the way a robot would record them.
 
 Topics:
   /joint_states              sensor_msgs/msg/JointState   what the sensors read (position, velocity)
@@ -14,35 +14,25 @@ Metadata record ``jointdiag.run``: every simulation parameter and the seed, as s
 from __future__ import annotations
 
 import json
-import math
-from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 import numpy as np
 from mcap.writer import LIBRARY_IDENTIFIER
 from mcap_ros2._dynamic import serialize_dynamic
 
-from . import ros2_types
-from .cdr import JointStateLayout, encode_joint_states
+from ..faults import NORMAL, Fault, get_fault
+from ..mcap import msgdefs
+from ..mcap.cdr import JointStateLayout, encode_joint_states
+from ..mcap.writer import Event, Stream, write_mcap
+from ..topics import COMMAND_TOPIC, GROUND_TRUTH_TOPIC, JOINT_STATES_TOPIC, RUN_METADATA
+from ..version import __version__
 from .dynamics import ArmParams
-from .errors import ConfigError
-from .faults import NORMAL, Fault, get_fault
-from .mcap_write import Event, Stream, write_mcap
 from .simulate import RunSpec, SimulatedRuns, SimulationConfig
 
-JOINT_STATES_TOPIC = "/joint_states"
-COMMAND_TOPIC = "/joint_command"
-GROUND_TRUTH_TOPIC = "/jointdiag/ground_truth"
-RUN_METADATA = "jointdiag.run"
 HARDWARE_ID = "jointdiag-sim"
 
-try:
-    __version__ = version("jointdiag")
-except PackageNotFoundError:  # running from a source tree that was never installed
-    __version__ = "0.0.0"
-
-_encode_diagnostics = serialize_dynamic(ros2_types.DIAGNOSTIC_ARRAY_TYPE,
-                                        ros2_types.DIAGNOSTIC_ARRAY)[ros2_types.DIAGNOSTIC_ARRAY_TYPE]
+_encode_diagnostics = serialize_dynamic(msgdefs.DIAGNOSTIC_ARRAY_TYPE,
+                                        msgdefs.DIAGNOSTIC_ARRAY)[msgdefs.DIAGNOSTIC_ARRAY_TYPE]
 
 
 def run_metadata(config: SimulationConfig, spec: RunSpec) -> dict[str, str]:
@@ -107,8 +97,8 @@ def write_run_log(path: str | Path, runs: SimulatedRuns, b: int) -> None:
     layout = JointStateLayout.build(config.joint_names)
     js = encode_joint_states(layout, time_ns, runs.position[b], runs.velocity[b], runs.effort[b])
     cmd = encode_joint_states(layout, time_ns, runs.reference[b], runs.reference_velocity[b], runs.command[b])
-    js_type, js_text = ros2_types.JOINT_STATE_TYPE, ros2_types.JOINT_STATE
-    gt_type, gt_text = ros2_types.DIAGNOSTIC_ARRAY_TYPE, ros2_types.DIAGNOSTIC_ARRAY
+    js_type, js_text = msgdefs.JOINT_STATE_TYPE, msgdefs.JOINT_STATE
+    gt_type, gt_text = msgdefs.DIAGNOSTIC_ARRAY_TYPE, msgdefs.DIAGNOSTIC_ARRAY
     onset_ns = t0 + int(round(spec.onset_s * 1e9))
     events = [Event(GROUND_TRUTH_TOPIC, gt_type, gt_text, t0, _ground_truth(config, spec, t0, spec.onset_s <= 0))]
     if 0 < spec.onset_s and onset_ns <= time_ns[-1] and not spec.fault.is_normal:
@@ -119,13 +109,3 @@ def write_run_log(path: str | Path, runs: SimulatedRuns, b: int) -> None:
                events, metadata={RUN_METADATA: run_metadata(config, spec)},
                library=f"jointdiag/{__version__} {LIBRARY_IDENTIFIER}")
 
-
-def check_snr(value: str) -> float:
-    """Parse an SNR in dB from the command line (``inf`` means no noise)."""
-    try:
-        snr = float(value)
-    except ValueError:
-        raise ConfigError(f"SNR must be a number in dB, got {value!r}") from None
-    if math.isnan(snr):
-        raise ConfigError(f"SNR must be a number in dB, got {value!r}")
-    return snr

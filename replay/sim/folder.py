@@ -9,8 +9,9 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from .errors import ConfigError
-from .faults import Fault
+from ..errors import ConfigError
+from ..faults import Fault
+from ..files import prepare_out_dir
 from .runlog import write_run_log
 from .simulate import RunSpec, SimulationConfig, run_seed, simulate_runs
 
@@ -25,21 +26,6 @@ class SimulationSummary:
     existing: int
     seconds: float
     samples: int
-
-
-def prepare_out_dir(out_dir: str | Path) -> Path:
-    """Create ``out_dir`` if needed and check it is a writable folder."""
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise ConfigError("is a file, not a folder", out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".jointdiag-write-test"
-        probe.touch()
-        probe.unlink()
-    except OSError as err:
-        raise ConfigError(f"cannot write here ({err.strerror or err})", out) from None
-    return out
 
 
 def next_indices(out_dir: Path) -> dict[str, int]:

@@ -19,7 +19,7 @@ import numpy as np
 import zstandard
 from mcap.opcode import Opcode
 
-from .errors import CorruptLogError, LogError, NotMcapError
+from ..errors import CorruptLogError, LogError, NotMcapError
 
 MAGIC = b"\x89MCAP0\r\n"
 _MSG_HEAD = 1 + 8 + 2 + 4 + 8 + 8  # opcode, length, channel, sequence, log time, publish time
@@ -98,7 +98,6 @@ class _Scanner:
         self.r = ScanResult(path)
         self.wanted = wanted_topics  # None: all
         self.schemas: dict[int, tuple[str, str, str]] = {}
-        self.pending: list[tuple[int, np.ndarray]] = []  # channel id -> messages found by top-level walk
 
     # -- records that matter wherever they are --------------------------------------------
     def schema(self, body) -> None:
@@ -259,8 +258,10 @@ class _Scanner:
                 finished = True
                 pos += 9 + length
                 break
-            elif op == 0 or op > 0x0F:
-                raise CorruptLogError(f"unknown record opcode 0x{op:02x} at byte {pos}", r.path)
+            elif op == 0:  # the spec reserves 0x00 as invalid: a damaged file
+                raise CorruptLogError(f"invalid record opcode 0x00 at byte {pos}", r.path)
+            # Anything else (attachments, indexes, statistics, the spec's user records 0x80-0xFF
+            # and opcodes of later versions) is skipped, as the mcap library's reader does.
             pos += 9 + length
         if pending_chunk is not None:
             self.chunk(*pending_chunk)

@@ -1,0 +1,80 @@
+"""Files: which logs a command names, their content hashes, and writing that never leaves half a file."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+
+from .errors import ConfigError, LogError
+
+
+@contextmanager
+def atomic_path(path: str | Path):
+    """Yield a temporary path beside ``path``; rename it into place only if the block succeeds."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+@contextmanager
+def atomic_output(path: str | Path, mode: str = "wb"):
+    """Yield a file open beside ``path``; rename it into place only if the block succeeds."""
+    with atomic_path(path) as tmp, open(tmp, mode) as f:
+        yield f
+
+
+def prepare_out_dir(out_dir: str | Path) -> Path:
+    """Create ``out_dir`` if needed and check it is a writable folder."""
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ConfigError("is a file, not a folder", out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".jointdiag-write-test"
+        probe.touch()
+        probe.unlink()
+    except OSError as err:
+        raise ConfigError(f"cannot write here ({err.strerror or err})", out) from None
+    return out
+
+
+def file_hash(path: str | Path) -> str:
+    """sha256 of a file's content (of every file, in order, for a rosbag2 folder)."""
+    path = Path(path)
+    h = hashlib.sha256()
+    files = sorted(path.glob("*")) if path.is_dir() else [path]
+    for f in files:
+        if f.is_file():
+            with open(f, "rb") as fh:
+                for block in iter(lambda: fh.read(1 << 22), b""):
+                    h.update(block)
+    return h.hexdigest()
+
+
+def find_logs(inputs) -> list[Path]:
+    """The logs named by files, folders (their .mcap files and rosbag2 sub-folders) and globs."""
+    out: list[Path] = []
+    for item in [inputs] if isinstance(inputs, (str, Path)) else inputs:
+        p = Path(item)
+        if p.is_dir() and (p / "metadata.yaml").exists():
+            out.append(p)
+        elif p.is_dir():
+            out += sorted(p.glob("*.mcap"))
+            out += sorted(d for d in p.iterdir() if d.is_dir() and (d / "metadata.yaml").exists())
+        elif p.exists():
+            out.append(p)
+        elif any(ch in str(item) for ch in "*?["):
+            out += sorted(Path().glob(str(item)) if not p.is_absolute() else
+                          Path(p.anchor).glob(str(p.relative_to(p.anchor))))
+        else:
+            raise LogError("no such file or folder", p)
+    return sorted(dict.fromkeys(out))
