@@ -3,15 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import textwrap
-from pathlib import Path
-
-import numpy as np
 
 import replay
-import replay.dataset_sim
 from replay import ConfigError, JointDiagError
+
+from .kinds import MODEL_KINDS
 
 
 class _Parser(argparse.ArgumentParser):
@@ -40,10 +39,14 @@ def _fault_joint(value: str) -> int:
 
 
 def _snr(value: str) -> float:
+    """``--snr-db``: a number in dB; ``inf`` means no noise."""
     try:
-        return replay.runlog.check_snr(value)
-    except ConfigError as err:
-        raise argparse.ArgumentTypeError(str(err))
+        snr = float(value)
+    except ValueError:
+        snr = math.nan
+    if math.isnan(snr):
+        raise argparse.ArgumentTypeError(f"SNR must be a number in dB, got {value!r}")
+    return snr
 
 
 def _add_simulation_args(p: argparse.ArgumentParser) -> None:
@@ -69,13 +72,11 @@ def _simulation_config(args) -> replay.SimulationConfig:
 
 
 def cmd_simulate(args) -> int:
-    from replay.dataset_sim import simulate_folder
-
     faults = replay.parse_faults(args.faults)
     config = _simulation_config(args)
     if args.fault_joint >= config.joints:
         raise ConfigError(f"--fault-joint {args.fault_joint + 1}: the arm has {config.joints} joint(s)")
-    summary = simulate_folder(args.out, faults, args.runs_per_fault, config, onset_s=args.onset,
+    summary = replay.simulate_folder(args.out, faults, args.runs_per_fault, config, onset_s=args.onset,
                               fault_joint=args.fault_joint, seed=args.seed)
     added = f" (the folder already held {summary.existing}; new runs are numbered after them)" if summary.existing else ""
     print(f"wrote {len(summary.files)} logs to {summary.out_dir}{added}: {len(faults)} fault(s) x "
@@ -85,12 +86,12 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_train(args) -> int:
-    from replay.dataset import find_logs
+    from .kinds import PAPER_NAMES
+    from .diagnoser import fit_on_windows, load_windows
+    from .embeddings import attach_maps
+    from .train import TrainConfig
 
-    from .classifier import PAPER_NAMES, TrainConfig
-    from .train import fit_on_windows, load_windows
-
-    if not find_logs(args.data):
+    if not replay.find_logs(args.data):
         raise ConfigError(f"{' '.join(args.data)}: holds no .mcap logs")
     ws = load_windows(args.data, args.input, args.window, args.stride, rate_hz=args.rate,
                       cache_dir=False if args.no_cache else None, **_read_options(args))
@@ -98,8 +99,6 @@ def cmd_train(args) -> int:
                       seed=args.seed)
     result = fit_on_windows(ws, args.model, args.input, args.split, cfg)
     diag = result.diagnoser
-    from .embeddings import attach_maps
-
     attach_maps(diag, ws.x[result.train_idx], ws.y[result.train_idx], seed=args.seed)
     diag.save(args.out)
     hist = diag.classifier.history
@@ -116,9 +115,8 @@ def cmd_train(args) -> int:
 def cmd_evaluate(args) -> int:
     import json
 
-    from .checkpoint import Diagnoser
+    from .diagnoser import Diagnoser, load_windows
     from .metrics import evaluate_predictions, format_metrics
-    from .train import load_windows
 
     diag = Diagnoser.load(args.model)
     diag.check_windows(args.window, args.stride, args.model)
@@ -137,12 +135,14 @@ def cmd_evaluate(args) -> int:
 
 
 def cmd_bench(args) -> int:
+    import time
+
     from .bench import run_bench
 
-    out = replay.dataset_sim.prepare_out_dir(args.out)
-    t0 = __import__("time").perf_counter()
+    out = replay.prepare_out_dir(args.out)
+    t0 = time.perf_counter()
     md = run_bench(out, quick=args.quick, report=args.report)
-    print(f"bench{' --quick' if args.quick else ''} done in {(__import__('time').perf_counter() - t0) / 60:.1f} min: "
+    print(f"bench{' --quick' if args.quick else ''} done in {(time.perf_counter() - t0) / 60:.1f} min: "
           f"tables in {md}, CSV and PNG beside it")
     return 0
 
@@ -162,26 +162,13 @@ def _speed(value: str) -> float | None:
 def _print_replay(result, out, args_json: bool) -> None:
     import json
 
+    from .diagnosis import format_run
+
     summary = result.summary()
     if args_json:
         print(json.dumps({"summary": summary, "windows": result.window_rows()}, indent=1))
         return
-    acc = "" if summary["accuracy"] is None else f", accuracy {100 * summary['accuracy']:.2f} % against ground truth"
-    print(f"replayed {summary['run_id']}: {summary['windows']} windows{acc}")
-    for r in summary["per_joint"]:
-        first = "" if r["first_fault_s"] is None else f", first fault verdict at {r['first_fault_s']:.2f} s"
-        truth = ""
-        if r["truth"]:
-            truth = f"; truth {r['truth']}"
-            if r["onset_s"] is not None:
-                truth += f" from {r['onset_s']:.2f} s"
-            if r["detection_delay_s"] is not None:
-                truth += f", detected {r['detection_delay_s']:.2f} s after the onset"
-        print(f"  {r['joint']}: {r['verdict']} {r['verdict_name']}{first}{truth}")
-    if summary["latency_ms"]:
-        lat = summary["latency_ms"]
-        print(f"  verdict latency after a window's last sample: median {lat['median']:.1f} ms, "
-              f"p95 {lat['p95']:.1f} ms, max {lat['max']:.1f} ms")
+    print(format_run(summary))
     if out:
         print(f"saved {out}; open it with: rerun {out}")
 
@@ -247,56 +234,10 @@ def cmd_batch(args) -> int:
 
 
 def cmd_demo(args) -> int:
-    import time
+    from .demo import run_demo
 
-    from replay.dataset_sim import next_indices, simulate_folder
-
-    from .classifier import TrainConfig
-    from .embeddings import attach_maps
-    from .train import fit_on_windows, load_windows
-
-    t0 = time.perf_counter()
-    root = Path(args.out)
-    train_dir, run_dir = root / "demo" / "train", root / "demo" / "run"
-    fault = replay.get_fault(args.fault)
-    config = replay.SimulationConfig()
-    have = next_indices(replay.dataset_sim.prepare_out_dir(train_dir))
-    by_count: dict[int, list] = {}  # faults missing the same number of runs are simulated together
-    for f in replay.FAULTS:
-        by_count.setdefault(max(0, args.runs_per_fault - have.get(f.id, 0)), []).append(f)
-    for missing, faults in by_count.items():
-        if missing:
-            simulate_folder(train_dir, faults, missing, config, seed=args.seed)
-    reused = "reused" if not any(by_count.keys() - {0}) else "simulated"
-    print(f"1/4 {reused} {10 * args.runs_per_fault} training runs (10 faults x {args.runs_per_fault}, 40 s, "
-          f"SNR 10 dB) in {train_dir}", flush=True)
-    ws = load_windows(train_dir, "multi", 216, 76)
-    res = fit_on_windows(ws, "resnet", "multi", "run", TrainConfig(epochs=args.epochs, patience=4, seed=args.seed))
-    attach_maps(res.diagnoser, ws.x[res.train_idx], ws.y[res.train_idx], seed=args.seed)
-    model = root / "demo" / "resnet.pt"
-    res.diagnoser.save(model)
-    best = max(r["val_acc"] for r in res.diagnoser.classifier.history)
-    print(f"2/4 trained a ResNet on {len(res.train_idx):,} windows in {res.seconds:.0f} s "
-          f"(validation {100 * best:.2f} %): {model}", flush=True)
-    for old in run_dir.glob("*.mcap") if run_dir.exists() else []:
-        old.unlink()  # the demo run is regenerated every time
-    summary = simulate_folder(run_dir, [fault], 1, config, onset_s=args.onset, seed=args.seed + 7919, progress=False)
-    log_path = summary.files[0]
-    print(f"3/4 simulated a fresh run, normal until {args.onset:g} s, then {fault.label}: {log_path}", flush=True)
-    from .recording import replay_to_rerun
-
-    out = root / "demo.rrd"
-    result, out, _ = replay_to_rerun(log_path, model, save=out)
-    print("4/4 ", end="")
-    _print_replay(result, None, False)
-    pred, end = result.smoothed()[:, 0], result.end_s
-    before = pred[end < args.onset]
-    after = pred[result.start_s >= args.onset]
-    fid = replay.FAULT_IDS.index(fault.id)
-    print(f"before the onset {100 * np.mean(before == 9):.0f} % of windows read normal; after it "
-          f"{100 * np.mean(after == fid):.0f} % read {fault.label}")
-    print(f"wrote {out} in {time.perf_counter() - t0:.0f} s. Open it with:  rerun {out}\n"
-          f"or serve it to a browser:  jointdiag replay {log_path} --model {model} --serve")
+    run_demo(args.out, args.fault, args.onset, args.runs_per_fault, args.epochs, args.seed,
+             say=lambda line: print(line, flush=True))
     return 0
 
 
@@ -320,23 +261,12 @@ def _read_options(args) -> dict:
 def cmd_inspect(args) -> int:
     import json
 
-    from replay.inspect_log import describe_log, format_description
-
-    d = describe_log(args.log, **_read_options(args))
-    print(json.dumps(d, indent=2) if args.json else format_description(d))
+    d = replay.describe_log(args.log, **_read_options(args))
+    print(json.dumps(d, indent=2) if args.json else replay.format_description(d))
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="jointdiag", formatter_class=_formatter, description=textwrap.dedent("""\
-        Robot joint fault diagnosis from logs (Pan, Qu & Peng, Sci. Rep. 2022).
-
-        Simulate joint runs with the paper's ten health states into ros2 MCAP logs, replay
-        logs through a 1-D ResNet, and inspect the verdicts in Rerun recordings."""),
-        epilog="Run 'jointdiag VERB --help' for the options of each verb.")
-    parser.add_argument("--version", action="version", version=f"jointdiag {replay.__version__}")
-    verbs = parser.add_subparsers(dest="verb", metavar="VERB", parser_class=_Parser)
-
+def _simulate_verb(verbs) -> None:
     p = verbs.add_parser("simulate", help="simulate runs into ros2 MCAP logs", formatter_class=_formatter,
                          description=textwrap.dedent("""\
         Simulate a planar arm under PD + gravity-compensation control with one of the paper's
@@ -354,6 +284,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_simulation_args(p)
     p.set_defaults(func=cmd_simulate)
 
+
+def _inspect_verb(verbs) -> None:
     p = verbs.add_parser("inspect", help="what is in a log", formatter_class=_formatter,
                          description=textwrap.dedent("""\
         Show what a log holds: topics with types and message counts, joints, duration, rate
@@ -365,8 +297,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_read_args(p)
     p.set_defaults(func=cmd_inspect)
 
-    from .classifier import MODEL_KINDS
 
+def _train_verb(verbs) -> None:
     p = verbs.add_parser("train", help="train a model on a folder of labelled logs", formatter_class=_formatter,
                          description=textwrap.dedent("""\
         Train a diagnoser on labelled logs (ours, or any with a ground-truth topic): cut them
@@ -401,6 +333,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_read_args(p)
     p.set_defaults(func=cmd_train)
 
+
+def _evaluate_verb(verbs) -> None:
     p = verbs.add_parser("evaluate", help="measure a model on labelled logs", formatter_class=_formatter,
                          description="Accuracy, per-class precision and recall and the confusion matrix of "
                                      "MODEL on the windows of DATA (windows straddling a fault onset are left out).",
@@ -413,6 +347,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_read_args(p)
     p.set_defaults(func=cmd_evaluate)
 
+
+def _bench_verb(verbs) -> None:
     p = verbs.add_parser("bench", help="reproduce the paper's comparison (Tables 3 and 4)", formatter_class=_formatter,
                          description=textwrap.dedent("""\
         Simulate a training pool and a test pool (another seed), then train SVM, ANN, CNN,
@@ -428,6 +364,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="write the tables from the trials finished so far (a bench resumes where it stopped)")
     p.set_defaults(func=cmd_bench)
 
+
+def _replay_verb(verbs) -> None:
     p = verbs.add_parser("replay", help="replay a log through a model into a Rerun recording",
                          formatter_class=_formatter, description=textwrap.dedent("""\
         Stream LOG window by window through MODEL, as a live system would see it, and send
@@ -455,6 +393,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_read_args(p)
     p.set_defaults(func=cmd_replay)
 
+
+def _batch_verb(verbs) -> None:
     p = verbs.add_parser("batch", help="diagnose many logs into Parquet tables", formatter_class=_formatter,
                          description=textwrap.dedent("""\
         Diagnose every log in INPUTS (files, folders, globs) with MODEL and write
@@ -477,6 +417,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(func=cmd_batch)
 
+
+def _demo_verb(verbs) -> None:
     p = verbs.add_parser("demo", help="the main job on built-in defaults: simulate, train, replay to demo.rrd",
                          formatter_class=_formatter, description=textwrap.dedent("""\
         Simulate a training set (10 faults x --runs-per-fault runs of 40 s), train a ResNet on
@@ -489,6 +431,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--epochs", type=int, default=12, metavar="N", help="(default: 12)")
     p.add_argument("--seed", type=int, default=0, metavar="S")
     p.set_defaults(func=cmd_demo)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="jointdiag", formatter_class=_formatter, description=textwrap.dedent("""\
+        Robot joint fault diagnosis from logs (Pan, Qu & Peng, Sci. Rep. 2022).
+
+        Simulate joint runs with the paper's ten health states into ros2 MCAP logs, replay
+        logs through a 1-D ResNet, and inspect the verdicts in Rerun recordings."""),
+        epilog="Run 'jointdiag VERB --help' for the options of each verb.")
+    parser.add_argument("--version", action="version", version=f"jointdiag {replay.__version__}")
+    verbs = parser.add_subparsers(dest="verb", metavar="VERB", parser_class=_Parser)
+    _simulate_verb(verbs)
+    _inspect_verb(verbs)
+    _train_verb(verbs)
+    _evaluate_verb(verbs)
+    _bench_verb(verbs)
+    _replay_verb(verbs)
+    _batch_verb(verbs)
+    _demo_verb(verbs)
     return parser
 
 

@@ -12,15 +12,11 @@ from pathlib import Path
 
 import numpy as np
 
-from replay import FAULT_IDS, FAULTS, LogError
-from replay.joint_log import JointLog, read_joint_log
-from replay.stream import stream_windows
-from replay.windows import resample
+from replay import FAULT_IDS, FAULTS, N_CLASSES, NORMAL_CLASS, JointLog, LogError, read_joint_log, resample, stream_windows
 
-from .checkpoint import Diagnoser, ModelError
+from .diagnoser import Diagnoser, ModelError
 from .embeddings import place, view_features
 
-NORMAL = FAULT_IDS.index("F10")
 SMOOTH = 3  # windows in the causal majority vote behind run verdicts
 BATCH = 64  # windows a forward pass when replaying as fast as possible
 
@@ -52,39 +48,33 @@ class RunDiagnosis:
         for w in range(1, len(c)):
             win = c[max(0, w - SMOOTH + 1):w + 1]
             for j in range(c.shape[1]):
-                counts = np.bincount(win[:, j], minlength=10)
+                counts = np.bincount(win[:, j], minlength=N_CLASSES)
                 best = np.flatnonzero(counts == counts.max())
                 out[w, j] = c[w, j] if c[w, j] in best else best[0]
         return out
 
     def joint_summary(self) -> list[dict]:
         sm = self.smoothed()
-        rows = []
-        for j, name in enumerate(self.joints):
-            s = sm[:, j]
-            faulty = s != NORMAL
-            runs = np.diff(np.flatnonzero(np.diff(np.concatenate([[0], faulty.astype(int), [0]]))))[::2] if faulty.any() else []
-            verdict = NORMAL
-            if len(runs) and max(runs) >= SMOOTH:
-                verdict = int(np.bincount(s[faulty], minlength=10).argmax())
-            first = float(self.end_s[np.argmax(faulty)]) if faulty.any() else None
-            truth = self.truth[:, j]
-            known = truth >= 0
-            true_class = int(np.bincount(truth[known], minlength=10).argmax()) if known.any() else None
-            if known.any() and (truth[known] != NORMAL).any():
-                true_class = int(np.bincount(truth[known & (truth != NORMAL)], minlength=10).argmax())
-            onset = self.onset_s.get(name)
-            delay = None
-            if true_class is not None and true_class != NORMAL and onset is not None:
-                hit = (s == true_class) & (self.end_s >= onset)
-                delay = float(self.end_s[np.argmax(hit)] - onset) if hit.any() else None
-            ok = known & ~self.straddle[:, j]
-            rows.append({"joint": name, "verdict": FAULT_IDS[verdict], "verdict_name": FAULTS[verdict].name,
-                         "first_fault_s": first, "truth": FAULT_IDS[true_class] if true_class is not None else None,
-                         "onset_s": onset, "detection_delay_s": delay,
-                         "accuracy": float((self.predicted[ok, j] == truth[ok]).mean()) if ok.any() else None,
-                         "windows": int(len(s))})
-        return rows
+        return [self._joint_row(j, name, sm[:, j]) for j, name in enumerate(self.joints)]
+
+    def _joint_row(self, j: int, name: str, s: np.ndarray) -> dict:
+        """One joint's verdict (a fault must hold ``SMOOTH`` windows), first alarm, truth and delay."""
+        faulty = s != NORMAL_CLASS
+        runs = np.diff(np.flatnonzero(np.diff(np.concatenate([[0], faulty.astype(int), [0]]))))[::2] if faulty.any() else []
+        verdict = NORMAL_CLASS
+        if len(runs) and max(runs) >= SMOOTH:
+            verdict = int(np.bincount(s[faulty], minlength=N_CLASSES).argmax())
+        first = float(self.end_s[np.argmax(faulty)]) if faulty.any() else None
+        true_class = _true_class(self.truth[:, j])
+        onset = self.onset_s.get(name)
+        delay = detection_delay(s, self.end_s, true_class, onset)
+        known = self.truth[:, j] >= 0
+        ok = known & ~self.straddle[:, j]
+        return {"joint": name, "verdict": FAULT_IDS[verdict], "verdict_name": FAULTS[verdict].name,
+                "first_fault_s": first, "truth": FAULT_IDS[true_class] if true_class is not None else None,
+                "onset_s": onset, "detection_delay_s": delay,
+                "accuracy": float((self.predicted[ok, j] == self.truth[ok, j]).mean()) if ok.any() else None,
+                "windows": int(len(s))}
 
     def summary(self) -> dict:
         ok = (self.truth >= 0) & ~self.straddle
@@ -106,6 +96,26 @@ class RunDiagnosis:
                              "confidence": float(self.proba[w, j, c]),
                              "truth": FAULT_IDS[self.truth[w, j]] if self.truth[w, j] >= 0 else None})
         return rows
+
+
+def _true_class(truth: np.ndarray) -> int | None:
+    """A joint's true class over the run: its (most common) fault if it has one, else normal; None unknown."""
+    known = truth >= 0
+    if not known.any():
+        return None
+    faulty = truth[known & (truth != NORMAL_CLASS)]
+    return int(np.bincount(faulty if len(faulty) else truth[known], minlength=N_CLASSES).argmax())
+
+
+def detection_delay(verdicts: np.ndarray, end_s: np.ndarray, true_class: int | None, onset_s: float | None):
+    """Seconds from the fault's onset to the first window (ending at or after it) with the right verdict.
+
+    None when the joint is normal, the onset is unknown, or the fault is never named.
+    """
+    if true_class is None or true_class == NORMAL_CLASS or onset_s is None:
+        return None
+    hit = (verdicts == true_class) & (end_s >= onset_s)
+    return float(end_s[np.argmax(hit)] - onset_s) if hit.any() else None
 
 
 def check_compatible(log: JointLog, diag: Diagnoser) -> None:
@@ -163,14 +173,31 @@ def diagnose_log(path, diag: Diagnoser, *, sink=None, speed: float | None = None
         rec.finish(end_s)
     if not ends:
         raise LogError("no window falls inside the chosen --start/--end range", log.path)
-    t0 = int(log.time_ns[0])
-    onset = {}
-    for e in log.ground_truth:
-        if e.fault_id in FAULT_IDS and e.fault_id != "F10" and e.joint not in onset:
-            onset[e.joint] = max(0.0, (e.time_ns - t0) / 1e9)
+    onset = log.fault_onsets()
     return RunDiagnosis(Path(path), log.run_id, list(log.names), diag.rate_hz, log.duration_s,
                         np.array(starts), np.array(ends), np.stack(probas), np.stack(truths).astype(np.int64),
                         np.stack(straddles), np.array(lat), onset, resampled_from)
+
+
+def format_run(summary: dict) -> str:
+    """The lines ``jointdiag replay`` prints for one run's summary."""
+    acc = "" if summary["accuracy"] is None else f", accuracy {100 * summary['accuracy']:.2f} % against ground truth"
+    lines = [f"replayed {summary['run_id']}: {summary['windows']} windows{acc}"]
+    for r in summary["per_joint"]:
+        first = "" if r["first_fault_s"] is None else f", first fault verdict at {r['first_fault_s']:.2f} s"
+        truth = ""
+        if r["truth"]:
+            truth = f"; truth {r['truth']}"
+            if r["onset_s"] is not None:
+                truth += f" from {r['onset_s']:.2f} s"
+            if r["detection_delay_s"] is not None:
+                truth += f", detected {r['detection_delay_s']:.2f} s after the onset"
+        lines.append(f"  {r['joint']}: {r['verdict']} {r['verdict_name']}{first}{truth}")
+    if summary["latency_ms"]:
+        lat = summary["latency_ms"]
+        lines.append(f"  verdict latency after a window's last sample: median {lat['median']:.1f} ms, "
+                     f"p95 {lat['p95']:.1f} ms, max {lat['max']:.1f} ms")
+    return "\n".join(lines)
 
 
 def load_model(path) -> Diagnoser:

@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from replay import FAULTS
-
-N_CLASSES = len(FAULTS)
+from replay import FAULTS, N_CLASSES
 
 
 def confusion(y_true: np.ndarray, y_pred: np.ndarray) -> np.ndarray:

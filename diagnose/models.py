@@ -6,9 +6,10 @@ t-SNE maps are drawn from (``input``, ``block1`` .. ``block8``, ``output``).
 
 ResNet1D reads like torchvision's ``resnet.py``: a ``BasicBlock1d`` (two 3-wide
 convolutions with BN and ReLU, a 1x1 projection shortcut where width or length changes),
-a ``_make_stage`` that stacks them, and the network as a list of stages. The paper does not
-give the widths; ours grow 16 -> 128 and every second stage halves the length, which keeps a
-window at ~8 MFLOP (an unstrided stack costs ~104 MFLOP and 4x the training time here).
+``_make_blocks`` that stacks them, and the network as stem, blocks, pooling and head. The paper
+does not give the widths; ours grow 16 -> 128 and every second block halves the length, which
+keeps a window at 9.6 MFLOP for the 11 input channels (an unstrided stack costs ~104 MFLOP and
+4x the training time here).
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ class ArchConfig:
     """Hyper-parameters of every network kind (each uses the fields it needs)."""
 
     kind: str = "resnet"
-    in_channels: int = 6
+    in_channels: int = 11  # the multi input's 9 channels + the 2 torque residuals
     length: int = 216
     classes: int = 10
     widths: tuple[int, ...] = (16, 16, 32, 32, 64, 64, 128, 128)
@@ -70,6 +71,15 @@ class BasicBlock1d(nn.Module):
         return self.relu(out)
 
 
+def _make_blocks(cfg: ArchConfig, residual: bool) -> nn.ModuleList:
+    """The eight basic blocks, each taking the previous one's width."""
+    blocks, cin = [], cfg.stem_width
+    for width, stride in zip(cfg.widths, cfg.strides):
+        blocks.append(BasicBlock1d(cin, width, stride, residual))
+        cin = width
+    return nn.ModuleList(blocks)
+
+
 class ConvNet1d(nn.Module):
     """Stem, eight basic blocks, global average pooling, dropout, dense. ``residual=False`` is the CNN."""
 
@@ -79,14 +89,10 @@ class ConvNet1d(nn.Module):
             nn.Conv1d(cfg.in_channels, cfg.stem_width, cfg.stem_kernel, stride=cfg.stem_stride,
                       padding=cfg.stem_kernel // 2, bias=False),
             nn.BatchNorm1d(cfg.stem_width), nn.ReLU(inplace=True))
-        blocks, cin = [], cfg.stem_width
-        for width, stride in zip(cfg.widths, cfg.strides):
-            blocks.append(BasicBlock1d(cin, width, stride, residual))
-            cin = width
-        self.blocks = nn.ModuleList(blocks)
+        self.blocks = _make_blocks(cfg, residual)
         self.pool = nn.AdaptiveAvgPool1d(1)
         self.dropout = nn.Dropout(cfg.dropout)
-        self.fc = nn.Linear(cin, cfg.classes)
+        self.fc = nn.Linear(cfg.widths[-1], cfg.classes)
         for m in self.modules():
             if isinstance(m, nn.Conv1d):
                 nn.init.kaiming_normal_(m.weight, mode="fan_out", nonlinearity="relu")

@@ -22,11 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from replay import FAULT_IDS
-from replay.windows import Normalizer
-
-NORMAL_CLASS = FAULT_IDS.index("F10")
+from replay import NORMAL_CLASS
 _NEEDS = ("reference", "reference_velocity", "command")
+COMPRESS = 1.0  # k of the asinh compression: linear within one normal spread, logarithmic beyond
 
 
 def _features(r: np.ndarray, rd: np.ndarray, rate_hz: float) -> np.ndarray:
@@ -65,6 +63,43 @@ class TorqueModel:
 
 
 @dataclass
+class Normalizer:
+    """Per-channel standardisation against *normal* behaviour, fitted on training windows only.
+
+    Mean and spread come from the training windows labelled normal (all of them when there
+    are none), and the standardised values z pass through ``k asinh(z / k)``: deviations up
+    to about k normal spreads stay linear, while a stuck actuator's 60 N m is compressed to a
+    logarithm instead of setting the scale and flattening a sensor offset's 0.4 N m.
+    """
+
+    mean: np.ndarray  # [C]
+    std: np.ndarray  # [C]
+    compress: float = COMPRESS  # k; 0 for plain standardisation
+
+    @classmethod
+    def fit(cls, x: np.ndarray, y: np.ndarray | None = None) -> "Normalizer":
+        """``x``: [N, C, L] training windows; ``y``: their classes (to find the normal ones)."""
+        if y is not None and np.any(y == NORMAL_CLASS):
+            x = x[y == NORMAL_CLASS]
+        x64 = x.astype(np.float64)
+        mean = x64.mean(axis=(0, 2))
+        std = x64.std(axis=(0, 2))
+        return cls(mean.astype(np.float32), np.where(std > 1e-9, std, 1.0).astype(np.float32))
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        z = (x - self.mean[None, :, None]) / self.std[None, :, None]
+        k = self.compress
+        return (k * np.arcsinh(z / k) if k else z).astype(np.float32)
+
+    def to_dict(self) -> dict:
+        return {"mean": self.mean.tolist(), "std": self.std.tolist(), "compress": self.compress}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Normalizer":
+        return cls(np.asarray(d["mean"], np.float32), np.asarray(d["std"], np.float32), float(d["compress"]))
+
+
+@dataclass
 class Preprocessor:
     """Raw windows [N, C, L] -> network input [N, C', L]: append the torque residual, standardise."""
 
@@ -76,7 +111,7 @@ class Preprocessor:
     def fit(cls, x: np.ndarray, y: np.ndarray, channels, rate_hz: float) -> "Preprocessor":
         torque = TorqueModel.fit(x, y, channels, rate_hz) if all(c in channels for c in _NEEDS + ("effort",)) else None
         pre = cls(tuple(channels), torque, Normalizer(np.zeros(1, np.float32), np.ones(1, np.float32)))
-        pre.normalizer = Normalizer.fit(pre._extend(x), y, NORMAL_CLASS)
+        pre.normalizer = Normalizer.fit(pre._extend(x), y)
         return pre
 
     @property

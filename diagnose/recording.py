@@ -26,14 +26,12 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from replay import FAULTS, ConfigError
-from replay.joint_log import JointLog
-from replay.windows import FUSED_A, FUSED_B, Resampled
+from replay import CLASS_LABELS, FAULTS, ConfigError, JointLog, Resampled, atomic_path, fused_signal, prepare_out_dir, read_joint_log
 
-from .checkpoint import Diagnoser
+from .diagnoser import Diagnoser
+from .diagnosis import diagnose_log, load_model
 
 TIMELINE = "time"
-CLASS_LABELS = [f"{f.id} {f.name}" for f in FAULTS]
 # Ten distinct colours (Tableau 10), normal last in grey.
 CLASS_COLORS = [(31, 119, 180), (255, 127, 14), (214, 39, 40), (148, 103, 189), (140, 86, 75),
                 (227, 119, 194), (188, 189, 34), (23, 190, 207), (44, 160, 44), (127, 127, 127)]
@@ -105,13 +103,13 @@ class RerunSink:
 
     def _ground_truth(self) -> None:
         t0 = int(self.log.time_ns[0])
-        for j in self.log.names:
-            ev = [e for e in self.log.ground_truth if e.joint == j and e.fault_id in {f.id for f in FAULTS}]
-            if ev:
-                t = [max(0.0, (e.time_ns - t0) / 1e9) for e in ev]
-                labels = [CLASS_LABELS[[f.id for f in FAULTS].index(e.fault_id)] for e in ev]
-                self.rec.send_columns(f"/joints/{j}/ground_truth", indexes=_time(t),
-                                      columns=rr.StateChange.columns(state=labels))
+        truth = self.log.truth_changes()
+        for j in [n for n in self.log.names if n in truth]:
+            changes = truth[j]
+            t = [max(0.0, (t_ns - t0) / 1e9) for t_ns, _ in changes]
+            labels = [CLASS_LABELS[c] for _, c in changes]
+            self.rec.send_columns(f"/joints/{j}/ground_truth", indexes=_time(t),
+                                  columns=rr.StateChange.columns(state=labels))
 
     def _signals(self, until_s: float) -> None:
         """Send every sample up to ``until_s`` not sent yet, column-wise."""
@@ -132,8 +130,8 @@ class RerunSink:
         g = int(np.searchsorted(t_grid, until_s, side="right"))
         if g > self._sent_grid and "reference" in res.signals:
             a = self._sent_grid
-            fused = FUSED_A * (res.signals["reference"][a:g] - res.signals["position"][a:g]) \
-                + FUSED_B * res.signals["effort"][a:g]
+            fused = fused_signal(res.signals["reference"][a:g], res.signals["position"][a:g],
+                                 res.signals["effort"][a:g])
             for j, name in enumerate(log.names):
                 self.rec.send_columns(f"/joints/{name}/signals/fused", indexes=_time(t_grid[a:g]),
                                       columns=rr.Scalars.columns(scalars=fused[:, j]))
@@ -211,12 +209,6 @@ def replay_to_rerun(log_path, model_path, *, save=None, spawn=False, serve=False
     ``model`` is a checkpoint path or a loaded :class:`Diagnoser`. Returns the
     :class:`RunDiagnosis`, the saved path (or None) and the server process (or None).
     """
-    from replay.dataset_sim import prepare_out_dir
-    from replay.joint_log import read_joint_log
-    from replay.mcap_write import atomic_path
-
-    from .replay_run import diagnose_log, load_model
-
     diag = model_path if isinstance(model_path, Diagnoser) else load_model(model_path)
     log = read_joint_log(log_path, joints=[joint] if joint else None, **(read_options or {}))
     out = Path(save) if save else (None if spawn or serve else default_rrd(log_path))
