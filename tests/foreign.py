@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 from mcap_ros2.writer import Writer
 
-from replay import ros2_types
+from replay.mcap import msgdefs
 
 STRING_SCHEMA = "string data\n"
 
@@ -18,7 +18,7 @@ def write_foreign_log(path: Path, t_ns: np.ndarray, names_per_msg, position, vel
     """JointState on /joint_states with per-message joint lists; values are lists per message."""
     with open(path, "wb") as f:
         w = Writer(f, chunk_size=chunk_size)
-        js = w.register_msgdef(ros2_types.JOINT_STATE_TYPE, ros2_types.JOINT_STATE)
+        js = w.register_msgdef(msgdefs.JOINT_STATE_TYPE, msgdefs.JOINT_STATE)
         text = w.register_msgdef("std_msgs/msg/String", STRING_SCHEMA) if extra_topics else None
         for i, t in enumerate(t_ns):
             stamp = int(t) + header_offset_ns

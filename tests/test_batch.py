@@ -9,12 +9,12 @@ import time
 import polars as pl
 import pytest
 
-from diagnose.classifier import TrainConfig
-from diagnose.embeddings import attach_maps
-from diagnose.train import fit_on_windows, load_windows
+from diagnose import TrainConfig
+from diagnose import attach_maps
+from diagnose import fit_on_windows, load_windows
 from replay import get_fault
-from replay.dataset_sim import simulate_folder
-from replay.simulate import SimulationConfig
+from replay import simulate_folder
+from replay import SimulationConfig
 
 
 @pytest.fixture(scope="module")

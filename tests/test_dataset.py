@@ -7,11 +7,11 @@ import pytest
 
 import replay.dataset as dataset_module
 from replay import FAULTS
-from replay.dataset import build_windows, find_logs, split_by_run, split_by_window
-from replay.dataset_sim import simulate_folder
-from replay.simulate import SimulationConfig
-from replay.stream import stream_windows
-from replay.windows import MULTI_CHANNELS
+from replay import build_windows, find_logs, split_by_run, split_by_window
+from replay import simulate_folder
+from replay import SimulationConfig
+from replay import stream_windows
+from replay import MULTI_CHANNELS
 
 
 @pytest.fixture(scope="module")

@@ -9,7 +9,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from replay import JointDiagError, RunSpec, SimulationConfig, simulate_runs, write_run_log
-from replay.joint_log import read_joint_log
+from replay import read_joint_log
 
 
 @pytest.fixture(scope="module")

@@ -4,13 +4,13 @@ import numpy as np
 import pytest
 import torch
 
-from diagnose.checkpoint import Diagnoser, ModelError
-from diagnose.classifier import SVMClassifier, TorchClassifier, TrainConfig
+from diagnose import Diagnoser, ModelError
+from diagnose import SVMClassifier, TorchClassifier, TrainConfig
 from diagnose.models import CNN1D, LSTM, MLP, ArchConfig, ResNet1D, flops_per_window
-from diagnose.train import fit_on_windows, load_windows
+from diagnose import fit_on_windows, load_windows
 from replay import get_fault
-from replay.dataset_sim import simulate_folder
-from replay.simulate import SimulationConfig
+from replay import simulate_folder
+from replay import SimulationConfig
 
 
 def test_resnet_has_eight_blocks_with_projection_shortcuts_and_per_block_outputs():
@@ -94,3 +94,28 @@ def test_bad_checkpoints(tmp_path, small_windows):
         Diagnoser.load(old)
     with pytest.raises(ModelError, match="trained on a window of 100 samples, not 128"):
         Diagnoser.load(good).check_windows(window=128)
+
+
+@pytest.mark.parametrize("kind", ["resnet", "svm"])
+def test_the_classifier_contract(kind, small_windows):
+    """fit -> self with the history on an attribute, predict, score = accuracy, no global side effects."""
+    import warnings
+
+    from diagnose import ArchConfig, Classifier, make_classifier
+
+    x, y = small_windows.x[:, :, :], small_windows.y
+    x = (x - x.mean((0, 2), keepdims=True)) / (x.std((0, 2), keepdims=True) + 1e-6)
+    arch = ArchConfig(kind=kind, in_channels=x.shape[1], length=x.shape[2])
+    make_classifier(kind, arch, TrainConfig(epochs=1)).fit(x[::5], y[::5], progress=False)  # imports done
+    torch.manual_seed(123)
+    before = torch.get_rng_state()
+    filters = list(warnings.filters)
+    clf = make_classifier(kind, arch, TrainConfig(epochs=2, seed=3))
+    assert torch.equal(torch.get_rng_state(), before) and warnings.filters == filters  # the constructor
+    assert isinstance(clf, Classifier)
+    assert clf.fit(x, y, x, y, progress=False) is clf
+    assert torch.equal(torch.get_rng_state(), before) and warnings.filters == filters  # and fit
+    assert len(clf.history) >= 1 and {"epoch", "val_acc", "seconds"} <= set(clf.history[0])
+    pred = clf.predict(x)
+    assert pred.shape == (len(y),) and np.array_equal(pred, clf.predict_proba(x).argmax(1))
+    assert clf.score(x, y) == pytest.approx(float((pred == y).mean()))

@@ -9,7 +9,7 @@ from foreign import write_foreign_log
 
 from replay import (CorruptLogError, LogError, MissingJointError, MissingTopicError, NotMcapError, RunSpec,
                     SimulationConfig, get_fault, simulate_runs, write_run_log)
-from replay.joint_log import TruncatedLogWarning, read_joint_log
+from replay import TruncatedLogWarning, read_joint_log
 
 
 @pytest.fixture(scope="module")
@@ -139,10 +139,10 @@ def test_crc_failure_is_never_silent(tmp_path):
     from mcap.writer import CompressionType
     from mcap_ros2.writer import Writer
 
-    from replay import ros2_types
+    from replay.mcap import msgdefs
     with open(path, "wb") as f:
         w = Writer(f, compression=CompressionType.NONE)
-        s = w.register_msgdef(ros2_types.JOINT_STATE_TYPE, ros2_types.JOINT_STATE)
+        s = w.register_msgdef(msgdefs.JOINT_STATE_TYPE, msgdefs.JOINT_STATE)
         for i, ti in enumerate(t):
             w.write_message("/joint_states", s, {"name": ["a"], "position": [float(i)], "velocity": [0.0],
                                                   "effort": [0.0]}, log_time=int(ti), publish_time=int(ti))
@@ -180,7 +180,40 @@ def test_nonfinite_samples_are_counted_and_missing(tmp_path):
 
 def test_foreign_writer_chunks_hold_schemas_and_channels(robot_log):
     # mcap_ros2 puts Schema and Channel records inside chunks; the scanner must find them there.
-    from replay.mcap_scan import scan_mcap
+    from replay.mcap.scan import scan_mcap
     scan = scan_mcap(robot_log[0])
     assert {c.topic for c in scan.channels.values()} == {"/joint_states", "/rosout_text"}
     assert scan.chunks > 1 and not scan.truncated
+
+
+def test_user_and_unknown_records_are_skipped_as_the_mcap_reader_does(tmp_path):
+    """The MCAP spec reserves opcodes 0x80-0xFF for user records; readers skip them (and unknown ones)."""
+    import struct
+
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+
+    from replay.mcap import msgdefs
+    from replay.mcap.cdr import JointStateLayout, encode_joint_states
+
+    t = 10**18 + np.arange(400, dtype=np.int64) * 10_000_000
+    pos = np.sin(np.arange(400) / 30.0)[:, None]
+    payloads = encode_joint_states(JointStateLayout.build(["a"]), t, pos, pos * 0, pos * 0)
+    path = tmp_path / "user-records.mcap"
+    with open(path, "wb") as f:
+        w = Writer(f, chunk_size=4096, enable_data_crcs=False)
+        w.start(profile="ros2")
+        sid = w.register_schema(msgdefs.JOINT_STATE_TYPE, "ros2msg", msgdefs.JOINT_STATE.encode())
+        cid = w.register_channel("/joint_states", "cdr", sid)
+        for i, ti in enumerate(t):
+            w.add_message(cid, log_time=int(ti), data=payloads[i].tobytes(), publish_time=int(ti))
+            if i in (100, 250):  # between chunks: a user record and a record of a later spec version
+                w.flush()
+                for opcode, body in ((0x80, b"vendor extension"), (0x42, b"\x00" * 12)):
+                    f.write(struct.pack("<BQ", opcode, len(body)) + body)
+        w.finish()
+    with open(path, "rb") as f:  # the mcap library's own reader accepts the file ...
+        assert sum(1 for _ in make_reader(f).iter_messages()) == 400
+    log = read_joint_log(path)  # ... and so do we, with every value
+    np.testing.assert_array_equal(log.position, pos)
+    np.testing.assert_array_equal(log.time_ns, t)

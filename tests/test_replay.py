@@ -8,14 +8,14 @@ import pytest
 from foreign import write_foreign_log
 from rrd import read_rrd, seconds
 
-from diagnose.checkpoint import Diagnoser
-from diagnose.classifier import TrainConfig
-from diagnose.embeddings import attach_maps
-from diagnose.train import fit_on_windows, load_windows
+from diagnose import Diagnoser
+from diagnose import TrainConfig
+from diagnose import attach_maps
+from diagnose import fit_on_windows, load_windows
 from replay import get_fault
-from replay.dataset_sim import simulate_folder
-from replay.joint_log import read_joint_log
-from replay.simulate import SimulationConfig
+from replay import simulate_folder
+from replay import read_joint_log
+from replay import SimulationConfig
 
 FAULT_IDS = ("F3", "F6", "F9", "F10")
 
@@ -72,9 +72,16 @@ def test_replay_writes_a_recording_that_reads_back(cli, model, onset_log, tmp_pa
     events = [e for e in ents["/events"].get("TextLog:text", []) if e]
     assert events and all(" s joint_1: " in e[0] and ", p = " in e[0] for e in events)
     assert "/__properties/model" in ents and "/__properties/run" in ents
-    assert read_rrd  # blueprint: embedded as its own store
+    # The blueprint is embedded as its own store, with the views the recording is read through.
     import rerun.chunk as rc
-    assert rc.RrdReader(out).blueprints()
+
+    reader = rc.RrdReader(out)
+    (bp,) = reader.blueprints()
+    views = {n for ch in reader.stream(store=bp) for col in [ch.to_record_batch()]
+             if "ViewBlueprint:display_name" in col.schema.names
+             for v in col.column("ViewBlueprint:display_name").to_pylist() if v for n in v}
+    assert {"joint_1: signals", "joint_1: class probabilities", "verdict and ground truth",
+            "t-SNE: block8", "fault events"} <= views
 
 
 def test_replay_json_and_default_sink(cli, model, onset_log, tmp_path):

@@ -7,9 +7,9 @@ import pytest
 from foreign import write_foreign_log
 
 from replay import RunSpec, SimulationConfig, TooShortError, get_fault, simulate_runs, write_run_log
-from replay.joint_log import read_joint_log
-from replay.windows import (FUSED_A, FUSED_B, MULTI_CHANNELS, Normalizer, input_channels, resample,
-                            sliding_windows, window_log)
+from replay import read_joint_log
+from diagnose.preprocess import Normalizer
+from replay import FUSED_A, FUSED_B, MULTI_CHANNELS, input_channels, resample, sliding_windows, window_log
 
 
 def test_sliding_windows_are_views_with_the_right_values():

@@ -19,8 +19,8 @@ from pathlib import Path
 import polars as pl
 
 from replay import FAULTS
-from replay.dataset_sim import simulate_folder
-from replay.simulate import SimulationConfig
+from replay import simulate_folder
+from replay import SimulationConfig
 
 
 def batch(inputs: list[str], model: str, out: Path, workers: int) -> tuple[float, float]:

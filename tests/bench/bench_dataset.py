@@ -10,10 +10,10 @@ import time
 from pathlib import Path
 
 from replay import FAULTS
-from replay.dataset import build_windows
-from replay.dataset_sim import simulate_folder
-from replay.simulate import SimulationConfig
-from replay.windows import MULTI_CHANNELS
+from replay import build_windows
+from replay import simulate_folder
+from replay import SimulationConfig
+from replay import MULTI_CHANNELS
 
 
 def main() -> None:

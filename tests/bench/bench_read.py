@@ -15,10 +15,10 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-from replay import ros2_types
-from replay.cdr import JointStateLayout, encode_joint_states
-from replay.joint_log import read_joint_log
-from replay.mcap_write import Stream, write_mcap
+from replay.mcap import msgdefs
+from replay.mcap.cdr import JointStateLayout, encode_joint_states
+from replay import read_joint_log
+from replay.mcap.writer import Stream, write_mcap
 
 JOINTS = [f"arm_joint_{i}" for i in range(1, 7)]
 
@@ -28,7 +28,7 @@ def write_log(path: Path, n: int) -> None:
     t = 1_700_000_000 * 10**9 + np.arange(n, dtype=np.int64) * 2_000_000  # 500 Hz
     layout = JointStateLayout.build(JOINTS, "base_link")
     payloads = encode_joint_states(layout, t, *rng.standard_normal((3, n, 6)))
-    write_mcap(path, t, [Stream("/joint_states", ros2_types.JOINT_STATE_TYPE, ros2_types.JOINT_STATE, payloads)])
+    write_mcap(path, t, [Stream("/joint_states", msgdefs.JOINT_STATE_TYPE, msgdefs.JOINT_STATE, payloads)])
 
 
 def read_rerun(path: Path) -> dict[str, np.ndarray]:

@@ -15,11 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
-from diagnose.checkpoint import Diagnoser
-from diagnose.recording import replay_to_rerun
+from diagnose import Diagnoser
+from diagnose import replay_to_rerun
 from replay import get_fault
-from replay.dataset_sim import simulate_folder
-from replay.simulate import SimulationConfig
+from replay import simulate_folder
+from replay import SimulationConfig
 
 
 def main() -> None:

@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 from mcap.writer import CompressionType, Writer
 
-from replay import ros2_types
-from replay.cdr import JointStateLayout, encode_joint_states
+from replay.mcap import msgdefs
+from replay.mcap.cdr import JointStateLayout, encode_joint_states
 
 RUNS, SAMPLES = 100, 4000
 
@@ -31,7 +31,7 @@ def floor_seconds(out_dir: Path) -> float:
         with open(out_dir / f"floor-{r}.mcap", "wb") as f:
             w = Writer(f, compression=CompressionType.ZSTD)
             w.start(profile="ros2")
-            sid = w.register_schema(ros2_types.JOINT_STATE_TYPE, "ros2msg", ros2_types.JOINT_STATE.encode())
+            sid = w.register_schema(msgdefs.JOINT_STATE_TYPE, "ros2msg", msgdefs.JOINT_STATE.encode())
             cid = w.register_channel("/joint_states", "cdr", sid)
             for i, blob in enumerate(blobs):
                 w.add_message(cid, i * 10_000_000, blob, i * 10_000_000)

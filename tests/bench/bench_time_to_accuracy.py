@@ -12,11 +12,11 @@ import argparse
 import tempfile
 from pathlib import Path
 
-from diagnose.classifier import TrainConfig
-from diagnose.train import fit_on_windows, load_windows
+from diagnose import TrainConfig
+from diagnose import fit_on_windows, load_windows
 from replay import FAULTS
-from replay.dataset_sim import simulate_folder
-from replay.simulate import SimulationConfig
+from replay import simulate_folder
+from replay import SimulationConfig
 
 
 def main() -> None:
