@@ -12,7 +12,7 @@ import importlib
 
 _EXPORTS = {
     "Diagnoser": ".diagnoser", "ModelError": ".diagnoser", "fit_on_windows": ".diagnoser",
-    "load_windows": ".diagnoser", "TrainResult": ".diagnoser",
+    "load_windows": ".dataset", "LogSet": ".dataset", "TrainResult": ".diagnoser",
     "diagnose_log": ".diagnosis", "RunDiagnosis": ".diagnosis", "load_model": ".diagnosis",
     "replay_to_rerun": ".recording",
     "analyse_log": ".batch", "run_batch": ".batch", "BatchResult": ".batch",

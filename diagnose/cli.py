@@ -86,20 +86,19 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_train(args) -> int:
+    from .dataset import load_windows
+    from .diagnoser import fit_on_windows
     from .kinds import PAPER_NAMES
-    from .diagnoser import fit_on_windows, load_windows
-    from .embeddings import attach_maps
     from .train import TrainConfig
 
     if not replay.find_logs(args.data):
         raise ConfigError(f"{' '.join(args.data)}: holds no .mcap logs")
-    ws = load_windows(args.data, args.input, args.window, args.stride, rate_hz=args.rate,
-                      cache_dir=False if args.no_cache else None, **_read_options(args))
+    ws = load_windows(args.data, args.input, args.window, args.stride, rate_hz=args.rate, **_read_options(args))
     cfg = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, patience=args.patience,
                       seed=args.seed)
     result = fit_on_windows(ws, args.model, args.input, args.split, cfg)
     diag = result.diagnoser
-    attach_maps(diag, ws.x[result.train_idx], ws.y[result.train_idx], seed=args.seed)
+    result.attach_maps(seed=args.seed)
     diag.save(args.out)
     hist = diag.classifier.history
     best = max(hist, key=lambda r: r["val_acc"])
@@ -115,22 +114,41 @@ def cmd_train(args) -> int:
 def cmd_evaluate(args) -> int:
     import json
 
-    from .diagnoser import Diagnoser, load_windows
-    from .metrics import evaluate_predictions, format_metrics
+    from .dataset import load_windows
+    from .diagnoser import Diagnoser
+    from .metrics import evaluate_verdicts, format_metrics
 
     diag = Diagnoser.load(args.model)
     diag.check_windows(args.window, args.stride, args.model)
-    ws = load_windows(args.data, diag.input_name if diag.input_name in ("multi", "fused") else "multi",
-                      diag.window, diag.stride, rate_hz=diag.rate_hz, **_read_options(args))
-    if tuple(ws.channels) != tuple(diag.channels):
-        raise ConfigError(f"the model reads channels {', '.join(diag.channels)}; the data gives {', '.join(ws.channels)}")
-    m = evaluate_predictions(ws.y, diag.predict_proba(ws.x))
+    data = load_windows(args.data, diag.input_name if diag.input_name in ("multi", "fused") else "multi",
+                        diag.window, diag.stride, rate_hz=diag.rate_hz, **_read_options(args))
+    ws = diag.windows(data)
+    proba, health, verdict, _ = diag.assess(ws.x)
+    m = evaluate_verdicts(ws.y, verdict, proba, health, diag.health and diag.health.threshold, ws.run, ws.joint)
     m.update(model=str(args.model), identity=diag.identity, runs=len(ws.files))
     if args.json:
         print(json.dumps(m, indent=2))
     else:
         print(f"{args.model} ({diag.identity}) on {len(ws.files)} logs")
         print(format_metrics(m))
+    return 0
+
+
+def cmd_calibrate(args) -> int:
+    from .calibrate import calibrate
+    from .dataset import load_windows
+    from .diagnoser import Diagnoser
+
+    diag = Diagnoser.load(args.model)
+    data = load_windows(args.logs, diag.input_name, diag.window, diag.stride, rate_hz=diag.rate_hz,
+                        labelled=False, **_read_options(args))
+    calibrated, rep = calibrate(diag, data, args.false_alarms_per_hour)
+    calibrated.save(args.out)
+    print(f"calibrated {args.model} ({diag.identity}) to {len(data)} log(s) of {', '.join(rep['joints'])}: "
+          f"{rep['seconds'] / 60:.1f} min of normal operation, {rep['windows']['fit']:,} windows fitted, "
+          f"{rep['windows']['held_out']:,} held out; health threshold {rep['threshold']:.3g} for "
+          f"{rep['false_alarms_per_hour']:g} false alarms an hour a joint ({100 * rep['held_out_normal_verdicts']:.2f} % "
+          f"of held-out windows read normal); saved {args.out} ({calibrated.identity})")
     return 0
 
 
@@ -141,9 +159,14 @@ def cmd_bench(args) -> int:
 
     out = replay.prepare_out_dir(args.out)
     t0 = time.perf_counter()
-    md = run_bench(out, quick=args.quick, report=args.report)
-    print(f"bench{' --quick' if args.quick else ''} done in {(time.perf_counter() - t0) / 60:.1f} min: "
-          f"tables in {md}, CSV and PNG beside it")
+    if args.transfer:
+        from .bench.transfer import run_transfer
+
+        md = run_transfer(out, quick=args.quick)
+    else:
+        md = run_bench(out, quick=args.quick, report=args.report)
+    print(f"bench{' --transfer' if args.transfer else ''}{' --quick' if args.quick else ''} done in "
+          f"{(time.perf_counter() - t0) / 60:.1f} min: tables in {md}")
     return 0
 
 
@@ -220,11 +243,14 @@ def cmd_batch(args) -> int:
                 f"; mean detection delay {s['mean_detection_delay_s']:.2f} s over {s['detected_runs']} runs"
             win = "" if s["window_accuracy"] is None else f", window accuracy {100 * s['window_accuracy']:.2f} %"
             print(f"  against ground truth: run verdict accuracy {100 * s['run_accuracy']:.2f} %{win}{delay}")
+            if s["faulty_runs"]:
+                print(f"  faulty joint named in {s['localised_runs']} of {s['faulty_runs']} faulty runs; "
+                      f"{s['false_alarm_runs']} normal runs with a fault verdict")
             print("  confusion of run verdicts (rows: truth):")
-            print("        " + "".join(f"{c:>5}" for c in s["classes"]))
+            print("        " + "".join(f"{c:>8}" for c in s["verdict_classes"]))
             for c, row in zip(s["classes"], s["confusion"]):
                 if sum(row):
-                    print(f"  {c:>5} " + "".join(f"{v:>5}" for v in row))
+                    print(f"  {c:>5} " + "".join(f"{v:>8}" for v in row))
         print(f"tables: {r.out / 'runs.parquet'}, {r.out / 'windows.parquet'}")
     if r.interrupted:
         print(f"jointdiag batch: {r.interrupted}: the {r.processed} logs finished are kept; run the same command "
@@ -329,7 +355,6 @@ def _train_verb(verbs) -> None:
     p.add_argument("--patience", type=int, default=6, metavar="N",
                    help="stop after N epochs without a better validation accuracy (default: 6)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the split and the training")
-    p.add_argument("--no-cache", action="store_true", help="decode the logs again instead of using the window cache")
     _add_read_args(p)
     p.set_defaults(func=cmd_train)
 
@@ -348,6 +373,31 @@ def _evaluate_verb(verbs) -> None:
     p.set_defaults(func=cmd_evaluate)
 
 
+def _calibrate_verb(verbs) -> None:
+    from .health import DEFAULT_FALSE_ALARMS_PER_HOUR
+
+    p = verbs.add_parser("calibrate", help="fit a model's normal part to your robot from its normal logs",
+                         formatter_class=_formatter, description=textwrap.dedent("""\
+        Fit MODEL to the robot that recorded LOGS (normal operation; no labels needed): its
+        torque model (the whole arm's inverse dynamics), the normalisation of the channels whose
+        scale depends on the robot, and the health check with its false-alarm threshold. The
+        network's weights are kept. Each log's first 70 % fits, its last 30 % sets the threshold;
+        about two minutes of normal operation is the least that works. Writes a checkpoint that
+        every verb takes like any model, recording the logs (and their sha256) it was fitted on.
+        A log whose ground truth or whose windows show a fault is refused."""),
+                         epilog=textwrap.dedent("""\
+        examples:
+          jointdiag calibrate recordings/any-arm.pt robot/normal/*.mcap --out recordings/my-robot.pt
+          jointdiag calibrate m.pt bag1 bag2 --out robot.pt --false-alarms-per-hour 1"""))
+    p.add_argument("model", metavar="MODEL", help="a checkpoint from jointdiag train")
+    p.add_argument("logs", nargs="+", metavar="LOGS", help="the robot's normal logs: files, folders or globs")
+    p.add_argument("--out", required=True, metavar="ROBOT.pt", help="the calibrated checkpoint to write")
+    p.add_argument("--false-alarms-per-hour", type=float, default=DEFAULT_FALSE_ALARMS_PER_HOUR, metavar="F",
+                   help="fault windows a joint may show in an hour of normal operation (default: %(default)g)")
+    _add_read_args(p)
+    p.set_defaults(func=cmd_calibrate)
+
+
 def _bench_verb(verbs) -> None:
     p = verbs.add_parser("bench", help="reproduce the paper's comparison (Tables 3 and 4)", formatter_class=_formatter,
                          description=textwrap.dedent("""\
@@ -357,11 +407,23 @@ def _bench_verb(verbs) -> None:
         CNN, time to 99 % validation accuracy), split by run against the paper's split by
         window, multi-channel against the fused channel, accuracy against SNR (-5 to 20 dB)
         and inference speed, as Markdown, CSV and PNG. The full run takes about an hour on
-        2 cores; --quick a small version in under 3 minutes."""))
+        2 cores; --quick a small version in under 3 minutes.
+
+        --transfer instead measures a model for any arm: trained on randomised arms, then
+        calibrated on 10 normal runs of each held-out target arm and tested there, against
+        the same model uncalibrated; with false alarms on long normal runs, faults outside
+        the ten and detection delays of mid-run onsets (transfer.md)."""),
+                         epilog=textwrap.dedent("""\
+        examples:
+          jointdiag bench --quick
+          jointdiag bench --transfer --quick --out recordings/bench"""))
     p.add_argument("--quick", action="store_true", help="small data, few epochs: a smoke test of the whole bench")
     p.add_argument("--out", default="recordings/bench", metavar="DIR", help="(default: recordings/bench)")
     p.add_argument("--report", action="store_true",
                    help="write the tables from the trials finished so far (a bench resumes where it stopped)")
+    p.add_argument("--transfer", action="store_true",
+                   help="the transfer benchmark: train on randomised arms, calibrate to held-out arms (1, 3, 6 "
+                        "joints; inside and outside the ranges), uncalibrated against calibrated")
     p.set_defaults(func=cmd_bench)
 
 
@@ -446,6 +508,7 @@ def build_parser() -> argparse.ArgumentParser:
     _inspect_verb(verbs)
     _train_verb(verbs)
     _evaluate_verb(verbs)
+    _calibrate_verb(verbs)
     _bench_verb(verbs)
     _replay_verb(verbs)
     _batch_verb(verbs)

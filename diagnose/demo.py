@@ -15,9 +15,9 @@ import numpy as np
 from replay import FAULTS, NORMAL_CLASS, SimulationConfig, class_index, get_fault, next_indices, prepare_out_dir, \
     simulate_folder
 
-from .diagnoser import fit_on_windows, load_windows
+from .dataset import load_windows
+from .diagnoser import fit_on_windows
 from .diagnosis import format_run
-from .embeddings import attach_maps
 from .train import TrainConfig
 
 DEMO_WINDOW, DEMO_STRIDE = 216, 76  # a sparser stride than the paper's 29: 4x fewer windows, as accurate
@@ -49,7 +49,7 @@ def run_demo(out: str | Path, fault_id: str = "F6", onset_s: float = 20.0, runs_
         f"({len(FAULTS)} faults x {runs_per_fault}, 40 s, SNR 10 dB) in {train_dir}")
     ws = load_windows(train_dir, "multi", DEMO_WINDOW, DEMO_STRIDE)
     res = fit_on_windows(ws, "resnet", "multi", "run", TrainConfig(epochs=epochs, patience=4, seed=seed))
-    attach_maps(res.diagnoser, ws.x[res.train_idx], ws.y[res.train_idx], seed=seed)
+    res.attach_maps(seed=seed)
     model = root / "demo" / "resnet.pt"
     res.diagnoser.save(model)
     best = max(r["val_acc"] for r in res.diagnoser.classifier.history)

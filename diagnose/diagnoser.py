@@ -23,18 +23,20 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from replay import (DEFAULT_STRIDE, DEFAULT_WINDOW, FAULTS, INPUTS, ConfigError, JointDiagError, WindowSet,
-                    atomic_output, build_windows, split)
+from replay import DEFAULT_STRIDE, FAULTS, NORMAL_CLASS, ConfigError, JointDiagError, Resampled, WindowSet, atomic_output, split
 
 from .classifier import Classifier, classifier_from_state, make_classifier
+from .dataset import LogSet
+from .embeddings import network_features
+from .health import HealthModel, KnownFaults, health_view, verdicts
 from .kinds import MODEL_KINDS
 from .metrics import evaluate_predictions
 from .models import ArchConfig
-from .preprocess import Preprocessor
+from .preprocess import Normalizer, Preprocessor
 from .train import TrainConfig
 
 FORMAT = "jointdiag-checkpoint"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: the whole-arm torque model, the health check and known-fault reach, calibration
 
 
 class ModelError(JointDiagError):
@@ -65,6 +67,9 @@ class Diagnoser:
     data: dict = field(default_factory=dict)  # training files and their hashes, split, seed
     metrics: dict = field(default_factory=dict)  # validation / test results at training time
     tsne: dict = field(default_factory=dict)  # view -> {"embedding", "reference", "labels", ...}: embeddings.py
+    health: HealthModel | None = None  # normal or fault, for the robot it was fitted on (health.py)
+    known: KnownFaults | None = None  # how far each known fault reaches; beyond: unknown fault
+    calibration: dict = field(default_factory=dict)  # the robot it was calibrated to: logs, hashes, joints
     created: str = field(default_factory=lambda: time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))
     versions: dict = field(default_factory=library_versions)
 
@@ -81,13 +86,48 @@ class Diagnoser:
                           self.created], sort_keys=True)
         return f"{self.kind}-{hashlib.sha256(key.encode()).hexdigest()[:12]}"
 
+    @property
+    def replay_stride(self) -> int:
+        """The stride logs are diagnosed at: the paper's 29 samples, or the training stride when finer
+        (a sparser training stride only thins out the training windows)."""
+        return replay_stride(self.stride)
+
     def predict_proba(self, x_raw: np.ndarray) -> np.ndarray:
-        """Class probabilities [N, 10] of raw (not normalised) windows [N, C, L]."""
+        """Class probabilities [N, 10] of windows [N, C, L] with the torque channels (not normalised)."""
         return self.classifier.predict_proba(self.preprocess(x_raw))
 
     def predict(self, x_raw: np.ndarray) -> np.ndarray:
-        """Class index (0..9, ``replay.FAULTS[i]``) of raw windows [N, C, L]."""
+        """Class index (0..9, ``replay.FAULTS[i]``) of windows [N, C, L] (see :meth:`predict_proba`)."""
         return self.predict_proba(x_raw).argmax(1)
+
+    def assess(self, x_raw: np.ndarray, with_views: bool = False):
+        """(probabilities [N, 10], health score [N], verdict [N], views) of windows [N, C, L].
+
+        The verdict is a class index, ``replay.UNKNOWN_CLASS`` for an unknown fault; views
+        are every feature view (for the t-SNE maps) when ``with_views``, else {}.
+        """
+        proba, feats = network_features(self.classifier, self.preprocess(x_raw))
+        if self.health is None:  # a model without a health check: the network's class alone
+            return proba, np.full(len(proba), np.nan), proba.argmax(1), feats if with_views else {}
+        score, verdict = verdicts(proba, health_view(feats), self.health, self.known)
+        return proba, score, verdict, feats if with_views else {}
+
+    def extra_channels(self, res: Resampled) -> np.ndarray | None:
+        """The channels this model computes on a resampled log before windowing (its torque residuals)."""
+        try:
+            return self.preprocess.extra(res)
+        except ValueError as err:  # a log the model cannot read as it is: one line, as any model error
+            raise ModelError(str(err)) from None
+
+    def windows(self, data: LogSet) -> WindowSet:
+        """The labelled windows of ``data`` as this model reads them (with its own torque model)."""
+        if data.channels != self.channels or data.length != self.window:
+            raise ModelError(f"the model reads {self.input_name} windows of {self.window} samples; the data was "
+                             f"loaded as {data.input_name} windows of {data.length}")
+        if Preprocessor.uses_torque(self.channels) and self.preprocess.torque is None:
+            raise ModelError("the model has no torque model of this robot (it was trained on arms of several "
+                             "sizes); calibrate it on the robot's normal logs first (jointdiag calibrate)")
+        return data.windows(lambda r: self.preprocess.torque)
 
     def check_windows(self, window: int | None = None, stride: int | None = None, path=None) -> None:
         for name, mine, asked in (("window", self.window, window), ("stride", self.stride, stride)):
@@ -103,11 +143,18 @@ class Diagnoser:
             for k, v in d.items():
                 if isinstance(v, np.ndarray):
                     tensors[f"tsne.{view}.{k}"] = torch.from_numpy(np.ascontiguousarray(v))
+        health_meta = None
+        if self.health is not None:
+            health_meta, arrays = self.health.state("health")
+            tensors.update({k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in arrays.items()})
+        if self.known is not None:
+            _, arrays = self.known.state("known")
+            tensors.update({k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in arrays.items()})
         meta = {"model": config, "classes": [{"id": f.id, "name": f.name} for f in FAULTS],
                 "channels": list(self.channels), "input": self.input_name, "rate_hz": self.rate_hz,
                 "window": self.window, "stride": self.stride, "preprocess": self.preprocess.to_dict(),
-                "data": self.data, "metrics": self.metrics, "tsne": tsne_meta, "created": self.created,
-                "versions": self.versions}
+                "data": self.data, "metrics": self.metrics, "tsne": tsne_meta, "health": health_meta,
+                "calibration": self.calibration, "created": self.created, "versions": self.versions}
         path = Path(path)
         if path.parent and not path.parent.exists():
             path.parent.mkdir(parents=True, exist_ok=True)
@@ -139,10 +186,13 @@ class Diagnoser:
                 for k, v in tensors.items():
                     if k.startswith(prefix):
                         tsne[view][k[len(prefix):]] = v.numpy()
+            arrays = {k: v.numpy() for k, v in tensors.items() if k.startswith(("health.", "known."))}
+            health = HealthModel.from_state(meta["health"], arrays, "health") if meta.get("health") else None
+            known = KnownFaults.from_state(arrays, "known") if "known.means" in arrays else None
             return cls(classifier, Preprocessor.from_dict(meta["preprocess"]), tuple(meta["channels"]),
                        meta["input"], float(meta["rate_hz"]), int(meta["window"]), int(meta["stride"]),
-                       meta.get("data", {}), meta.get("metrics", {}), tsne, meta.get("created", ""),
-                       meta.get("versions", {}))
+                       meta.get("data", {}), meta.get("metrics", {}), tsne, health, known,
+                       meta.get("calibration", {}), meta.get("created", ""), meta.get("versions", {}))
         except (KeyError, TypeError, ValueError, RuntimeError) as err:
             raise ModelError(f"checkpoint is damaged ({type(err).__name__}: {err})", path) from None
 
@@ -150,53 +200,103 @@ class Diagnoser:
 @dataclass
 class TrainResult:
     diagnoser: Diagnoser
-    windows: WindowSet
+    windows: WindowSet  # every window, with each arm's torque residuals (not normalised)
+    network_input: np.ndarray  # the same windows as the network saw them (each arm's normalisation)
     train_idx: np.ndarray
     val_idx: np.ndarray
     test_idx: np.ndarray
     seconds: float
 
+    def attach_maps(self, seed: int = 0) -> None:
+        """The t-SNE reference maps, from the training windows."""
+        from .embeddings import attach_maps
 
-def load_windows(data, input_name: str = "multi", window: int = DEFAULT_WINDOW, stride: int = DEFAULT_STRIDE,
-                 rate_hz: float | None = None, cache_dir=None, progress: bool = True, **read_options) -> WindowSet:
-    """The windows of labelled logs for one of the model inputs (``multi`` or ``fused``)."""
-    if input_name not in INPUTS:
-        raise ConfigError(f"unknown input {input_name!r}; use one of {', '.join(INPUTS)}")
-    if window < 8 or stride < 1:
-        raise ConfigError(f"window must be >= 8 samples and stride >= 1, got {window} and {stride}")
-    return build_windows(data, INPUTS[input_name], window, stride, rate_hz=rate_hz, cache_dir=cache_dir,
-                         progress=progress, **read_options)
+        attach_maps(self.diagnoser, self.network_input[self.train_idx], self.windows.y[self.train_idx], seed=seed)
 
 
-def fit_on_windows(ws: WindowSet, kind: str, input_name: str, split_how: str = "run",
+def _normal_parts(data: LogSet, ws_raw: WindowSet, train: np.ndarray):
+    """Each arm's torque model (from its normal training runs), the windows with their residuals,
+    the network input (each arm's normalisation) and the default normal part (all arms pooled)."""
+    uses_torque = Preprocessor.uses_torque(data.channels)
+    train_runs = np.unique(ws_raw.run[train])
+    torque = {a: data.fit_torque(np.intersect1d(data.runs_of(a), train_runs)) for a in data.arms} if uses_torque else {}
+    ws = data.windows(lambda r: torque.get(data.arm[r]))
+    channels = ws.channels
+    pooled = Normalizer.fit(ws.x[train], ws.y[train])  # what carries the class: every arm's statistics
+    x_in = np.empty_like(ws.x)
+    arm_of = ws.run_arm[ws.run]
+    for k, a in enumerate(ws.arms):
+        mine = arm_of == k
+        on_arm = train[mine[train]]
+        norm = pooled.with_robot(Normalizer.fit(ws.x[on_arm], ws.y[on_arm]), channels) if len(on_arm) else pooled
+        x_in[mine] = norm(ws.x[mine])
+    if len(data.arms) == 1:  # one robot: its normal part is the model's
+        default_torque = torque.get(data.arms[0])
+        default_norm = pooled
+    else:  # many: the model's own normal part is of all of them pooled (calibration replaces it)
+        joints = {len(data.logs[r].names) for r in train_runs}
+        default_torque = data.fit_torque(train_runs) if uses_torque and len(joints) == 1 else None
+        normal_train = data.normal_runs(train_runs)
+        if default_torque is not None:
+            wp = data.windows(lambda r: default_torque, runs=normal_train)
+            default_norm = pooled.with_robot(Normalizer.fit(wp.x, wp.y), channels)
+        else:
+            default_norm = pooled
+    return ws, x_in, Preprocessor(data.channels, default_torque, default_norm)
+
+
+def replay_stride(train_stride: int) -> int:
+    return min(train_stride, DEFAULT_STRIDE)
+
+
+def fit_health(clf, x_in: np.ndarray, y: np.ndarray, train: np.ndarray, val: np.ndarray, rate_hz: float,
+               stride: int) -> tuple[HealthModel | None, KnownFaults | None]:
+    """The health check on the training arms' normal windows (threshold on the validation ones) and the
+    reach of every known fault, in the network's last feature view."""
+    normal_tr, normal_va = train[y[train] == NORMAL_CLASS], val[y[val] == NORMAL_CLASS]
+    if not len(normal_tr) or not len(normal_va):
+        return None, None
+    def view(idx):
+        return health_view(network_features(clf, x_in[idx])[1])
+    health = HealthModel.fit(view(normal_tr), view(normal_va), rate_hz, replay_stride(stride))
+    tr = train[np.random.default_rng(0).permutation(len(train))[:4000]]
+    known = KnownFaults.fit(view(tr), y[tr], view(val), y[val])
+    return health, known
+
+
+def fit_on_windows(data: LogSet, kind: str, input_name: str | None = None, split_how: str = "run",
                    train_cfg: TrainConfig | None = None, arch: ArchConfig | None = None, progress: bool = True,
                    desc: str | None = None) -> TrainResult:
-    """Split ``ws``, fit a ``kind`` model on the training part, keep validation and test metrics."""
+    """Split ``data``, fit each arm's normal part and a ``kind`` model on the training part, and measure it."""
     if kind not in MODEL_KINDS:
         raise ConfigError(f"unknown model {kind!r}; use one of {', '.join(MODEL_KINDS)}")
-    present = np.unique(ws.y)
+    train_cfg = train_cfg or TrainConfig()
+    ws_raw = data.windows(lambda r: None)  # the split is decided on the windows themselves
+    present = np.unique(ws_raw.y)
     if len(present) < 2:
         only = FAULTS[int(present[0])].label if len(present) else "none"
         raise ConfigError(f"the data holds windows of one class only ({only}); a classifier needs at least two")
-    train_cfg = train_cfg or TrainConfig()
-    tr, va, te = split(ws, split_how, seed=train_cfg.seed)
+    tr, va, te = split(ws_raw, split_how, seed=train_cfg.seed)
     if not len(tr) or not len(va):
         raise ConfigError(f"too few runs to split by {split_how}: {len(tr)} training and {len(va)} validation "
                           "windows; simulate more runs per fault")
-    pre = Preprocessor.fit(ws.x[tr], ws.y[tr], ws.channels, ws.rate_hz)
+    ws, x_in, pre = _normal_parts(data, ws_raw, tr)
     arch = arch or ArchConfig(kind=kind)
     arch.kind, arch.in_channels, arch.length = kind, len(pre.input_channels), ws.length
     clf = make_classifier(kind, arch, train_cfg)
     t0 = time.perf_counter()
-    clf.fit(pre(ws.x[tr]), ws.y[tr], pre(ws.x[va]), ws.y[va], progress=progress, desc=desc)
+    clf.fit(x_in[tr], ws.y[tr], x_in[va], ws.y[va], progress=progress, desc=desc)
     seconds = time.perf_counter() - t0
+    health, known = fit_health(clf, x_in, ws.y, tr, va, ws.rate_hz, ws.stride)
     metrics = {"train_seconds": seconds}
     for name, idx in (("train", tr), ("val", va), ("test", te)):
         if len(idx):
-            m = evaluate_predictions(ws.y[idx], clf.predict_proba(pre(ws.x[idx])))
+            m = evaluate_predictions(ws.y[idx], clf.predict_proba(x_in[idx]))
             metrics[name] = {"accuracy": m["accuracy"], "windows": m["windows"]}
     train_runs = sorted(set(ws.run[tr].tolist()))
-    data = {"files": [Path(ws.files[r]).name for r in train_runs], "hashes": [ws.hashes[r] for r in train_runs],
-            "split": split_how, "seed": train_cfg.seed, "windows": {"train": len(tr), "val": len(va), "test": len(te)}}
-    diag = Diagnoser(clf, pre, ws.channels, input_name, ws.rate_hz, ws.length, ws.stride, data, metrics)
-    return TrainResult(diag, ws, tr, va, te, seconds)
+    info = {"files": [Path(ws.files[r]).name for r in train_runs], "hashes": [ws.hashes[r] for r in train_runs],
+            "split": split_how, "seed": train_cfg.seed, "arms": len(data.arms),
+            "windows": {"train": len(tr), "val": len(va), "test": len(te)}}
+    diag = Diagnoser(clf, pre, data.channels, input_name or data.input_name, ws.rate_hz, ws.length, ws.stride,
+                     info, metrics, health=health, known=known)
+    return TrainResult(diag, ws, x_in, tr, va, te, seconds)

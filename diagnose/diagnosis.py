@@ -12,10 +12,11 @@ from pathlib import Path
 
 import numpy as np
 
-from replay import FAULT_IDS, FAULTS, N_CLASSES, NORMAL_CLASS, JointLog, LogError, read_joint_log, resample, stream_windows
+from replay import (FAULT_IDS, N_CLASSES, NORMAL_CLASS, UNKNOWN_CLASS, VERDICT_IDS, VERDICT_LABELS, JointLog, LogError,
+                    read_joint_log, resample, stream_windows)
 
 from .diagnoser import Diagnoser, ModelError
-from .embeddings import place, view_features
+from .embeddings import place
 
 SMOOTH = 3  # windows in the causal majority vote behind run verdicts
 BATCH = 64  # windows a forward pass when replaying as fast as possible
@@ -30,7 +31,10 @@ class RunDiagnosis:
     duration_s: float
     start_s: np.ndarray  # [W]
     end_s: np.ndarray  # [W]
-    proba: np.ndarray  # [W, J, 10]
+    proba: np.ndarray  # [W, J, 10]: the network's class probabilities
+    health: np.ndarray  # [W, J]: distance from the robot's normal behaviour (NaN: the model has no health check)
+    verdict: np.ndarray  # [W, J]: normal where the health is within the threshold, else the fault or unknown
+    threshold: float | None  # the health score above which a window is a fault
     truth: np.ndarray  # [W, J], -1 unknown
     straddle: np.ndarray  # [W, J]
     latency_s: np.ndarray  # [W]: from a window's last sample being due to its verdict being out
@@ -39,16 +43,22 @@ class RunDiagnosis:
 
     @property
     def predicted(self) -> np.ndarray:
+        """The verdict of every window [W, J] (class index, ``UNKNOWN_CLASS`` for an unknown fault)."""
+        return self.verdict
+
+    @property
+    def network_class(self) -> np.ndarray:
+        """The network's own top class [W, J], before the health check."""
         return self.proba.argmax(-1)
 
     def smoothed(self) -> np.ndarray:
-        """Causal majority over the last ``SMOOTH`` windows (ties: the newest window wins)."""
-        c = self.predicted
+        """Causal majority over the last ``SMOOTH`` verdicts (ties: the newest window wins)."""
+        c = self.verdict
         out = c.copy()
         for w in range(1, len(c)):
             win = c[max(0, w - SMOOTH + 1):w + 1]
             for j in range(c.shape[1]):
-                counts = np.bincount(win[:, j], minlength=N_CLASSES)
+                counts = np.bincount(win[:, j], minlength=N_CLASSES + 1)
                 best = np.flatnonzero(counts == counts.max())
                 out[w, j] = c[w, j] if c[w, j] in best else best[0]
         return out
@@ -63,18 +73,18 @@ class RunDiagnosis:
         runs = np.diff(np.flatnonzero(np.diff(np.concatenate([[0], faulty.astype(int), [0]]))))[::2] if faulty.any() else []
         verdict = NORMAL_CLASS
         if len(runs) and max(runs) >= SMOOTH:
-            verdict = int(np.bincount(s[faulty], minlength=N_CLASSES).argmax())
+            verdict = int(np.bincount(s[faulty], minlength=N_CLASSES + 1).argmax())
         first = float(self.end_s[np.argmax(faulty)]) if faulty.any() else None
         true_class = _true_class(self.truth[:, j])
         onset = self.onset_s.get(name)
         delay = detection_delay(s, self.end_s, true_class, onset)
         known = self.truth[:, j] >= 0
         ok = known & ~self.straddle[:, j]
-        return {"joint": name, "verdict": FAULT_IDS[verdict], "verdict_name": FAULTS[verdict].name,
+        return {"joint": name, "verdict": VERDICT_IDS[verdict], "verdict_name": _name(verdict),
                 "first_fault_s": first, "truth": FAULT_IDS[true_class] if true_class is not None else None,
                 "onset_s": onset, "detection_delay_s": delay,
                 "accuracy": float((self.predicted[ok, j] == self.truth[ok, j]).mean()) if ok.any() else None,
-                "windows": int(len(s))}
+                "windows": int(len(s)), "fault_windows": int(faulty.sum())}
 
     def summary(self) -> dict:
         ok = (self.truth >= 0) & ~self.straddle
@@ -90,12 +100,21 @@ class RunDiagnosis:
         rows = []
         for w in range(len(self.end_s)):
             for j, name in enumerate(self.joints):
-                c = int(self.proba[w, j].argmax())
+                c, v = int(self.proba[w, j].argmax()), int(self.verdict[w, j])
                 rows.append({"joint": name, "start_s": float(self.start_s[w]), "end_s": float(self.end_s[w]),
-                             "class_id": FAULT_IDS[c], "class_name": FAULTS[c].name,
-                             "confidence": float(self.proba[w, j, c]),
+                             "verdict": VERDICT_IDS[v], "class_id": FAULT_IDS[c], "class_name": _name(c),
+                             "confidence": float(self.proba[w, j, c]), "health": _float(self.health[w, j]),
                              "truth": FAULT_IDS[self.truth[w, j]] if self.truth[w, j] >= 0 else None})
         return rows
+
+
+def _name(verdict: int) -> str:
+    """``normal``, ``sensor offset``, ..., ``unknown fault``."""
+    return VERDICT_LABELS[verdict].split(" ", 1)[1] if verdict != UNKNOWN_CLASS else VERDICT_LABELS[verdict]
+
+
+def _float(v) -> float | None:
+    return None if not np.isfinite(v) else float(v)
 
 
 def _true_class(truth: np.ndarray) -> int | None:
@@ -119,7 +138,11 @@ def detection_delay(verdicts: np.ndarray, end_s: np.ndarray, true_class: int | N
 
 
 def check_compatible(log: JointLog, diag: Diagnoser) -> None:
-    """Refuse what resampling cannot fix."""
+    """Refuse what resampling cannot fix, and a robot the model was not calibrated for."""
+    joints = diag.calibration.get("joints")
+    if joints and list(log.names) != list(joints):
+        raise ModelError(f"the model is calibrated for the joints {', '.join(joints)}; this log has "
+                         f"{', '.join(log.names)}: calibrate it for this robot (jointdiag calibrate)", log.path)
     if log.rate_hz < 0.5 * diag.rate_hz:
         raise LogError(f"the log runs at {log.rate_hz:.1f} Hz, the model at {diag.rate_hz:g} Hz: too coarse to "
                        "resample (it would invent signal); train a model at the log's rate", log.path)
@@ -137,27 +160,27 @@ def diagnose_log(path, diag: Diagnoser, *, sink=None, speed: float | None = None
     res = resample(log, diag.rate_hz)
     resampled_from = None if abs(log.rate_hz - diag.rate_hz) < 1e-3 * diag.rate_hz else log.rate_hz
     rec = sink(log, res) if sink else None
-    steps = stream_windows(log, diag.channels, diag.window, diag.stride, resampled=res, speed=speed,
-                           start_s=start_s, end_s=end_s)
-    starts, ends, probas, truths, straddles, lat = [], [], [], [], [], []
+    steps = stream_windows(log, diag.channels, diag.window, diag.replay_stride, resampled=res, speed=speed,
+                           start_s=start_s, end_s=end_s, extra=diag.extra_channels(res))
+    starts, ends, probas, scores, verdicts, truths, straddles, lat = [], [], [], [], [], [], [], []
     pending = []
+    J = len(log.names)
 
     def run(batch) -> None:
         x = np.concatenate([s.x for s in batch])  # [K * J, C, L]
-        if rec and diag.tsne:  # the maps only matter to a recording
-            proba, feats = view_features(diag, x)
-            pos = place(diag.tsne, feats)
-        else:
-            proba, pos = diag.predict_proba(x), {}
-        J = len(log.names)
-        proba = proba.reshape(len(batch), J, -1)
+        maps = bool(rec and diag.tsne)  # the maps only matter to a recording
+        proba, score, verdict, views = diag.assess(x, with_views=maps)
+        pos = place(diag.tsne, views) if maps else {}
+        proba, score, verdict = proba.reshape(len(batch), J, -1), score.reshape(-1, J), verdict.reshape(-1, J)
         pos = {v: p.reshape(len(batch), J, 2) for v, p in pos.items()}
         for k, s in enumerate(batch):
             if rec:
-                rec.add(s.end_s, proba[k], {v: p[k] for v, p in pos.items()})
+                rec.add(s.end_s, proba[k], {v: p[k] for v, p in pos.items()}, score[k], verdict[k])
             starts.append(s.start_s)
             ends.append(s.end_s)
             probas.append(proba[k])
+            scores.append(score[k])
+            verdicts.append(verdict[k])
             truths.append(s.labels)
             straddles.append(s.straddle)
             lat.append(time.perf_counter() - s.arrived if speed else np.nan)
@@ -175,7 +198,8 @@ def diagnose_log(path, diag: Diagnoser, *, sink=None, speed: float | None = None
         raise LogError("no window falls inside the chosen --start/--end range", log.path)
     onset = log.fault_onsets()
     return RunDiagnosis(Path(path), log.run_id, list(log.names), diag.rate_hz, log.duration_s,
-                        np.array(starts), np.array(ends), np.stack(probas), np.stack(truths).astype(np.int64),
+                        np.array(starts), np.array(ends), np.stack(probas), np.stack(scores), np.stack(verdicts),
+                        diag.health.threshold if diag.health else None, np.stack(truths).astype(np.int64),
                         np.stack(straddles), np.array(lat), onset, resampled_from)
 
 

@@ -80,18 +80,21 @@ def place(maps: dict[str, dict], features: dict[str, np.ndarray]) -> dict[str, n
     return out
 
 
-def view_features(diagnoser, x_raw: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """Probabilities and per-view features of raw windows through a diagnoser."""
-    clf = diagnoser.classifier
-    x = diagnoser.preprocess(x_raw)
-    if hasattr(clf, "features"):
-        return clf.features(x)
-    proba = clf.predict_proba(x)
+def network_features(classifier, x: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Probabilities and per-view features of network input ``x`` (a model without views: its input)."""
+    if hasattr(classifier, "features"):
+        return classifier.features(x)
+    proba = classifier.predict_proba(x)
     return proba, {"input": np.concatenate([x.mean(-1), x.max(-1)], 1), "output": proba}
 
 
-def attach_maps(diagnoser, x_raw: np.ndarray, y: np.ndarray, seed: int = 0) -> None:
-    """Fit the reference maps on a balanced sample of training windows and store them in the diagnoser."""
+def view_features(diagnoser, x_raw: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Probabilities and per-view features of windows through a diagnoser (its normalisation first)."""
+    return network_features(diagnoser.classifier, diagnoser.preprocess(x_raw))
+
+
+def attach_maps(diagnoser, x_input: np.ndarray, y: np.ndarray, seed: int = 0) -> None:
+    """Fit the reference maps on a balanced sample of training windows (as the network saw them)."""
     idx = balanced_sample(y, seed=seed)
-    _, feats = view_features(diagnoser, x_raw[idx])
+    _, feats = network_features(diagnoser.classifier, x_input[idx])
     diagnoser.tsne = fit_maps(feats, y[idx], seed=seed)

@@ -2,10 +2,15 @@
 
 Entity tree (time line ``time``: seconds since the log's first sample, from its own stamps):
 
-    /joints/<joint>/signals/{reference,position,velocity,effort,command,fused}   Scalars, every sample
+    /joints/<joint>/angle/{reference,position}              Scalars (rad), every sample
+    /joints/<joint>/velocity/{reference_velocity,velocity}  Scalars (rad/s), every sample
+    /joints/<joint>/torque/{command,effort}                 Scalars (N m, or the robot's unit), every sample
+    /joints/<joint>/fused                                   Scalars, the paper's Eq. 6 signal, on the grid
     /joints/<joint>/probability        Scalars, one series per class, every window (at its end)
     /joints/<joint>/confidence         Scalars, the top probability
-    /joints/<joint>/verdict            StateChange lane of the predicted class
+    /joints/<joint>/health/{score,threshold}  Scalars: distance from normal behaviour and the fault threshold
+    /joints/<joint>/health_state       StateChange lane: normal / fault
+    /joints/<joint>/verdict            StateChange lane of the verdict (a class, or unknown fault)
     /joints/<joint>/ground_truth       StateChange lane of the true class (when the log has it)
     /events                            TextLog: a line each time a verdict changes
     /tsne                              AnnotationContext: class id -> name and colour
@@ -26,16 +31,22 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from replay import CLASS_LABELS, FAULTS, ConfigError, JointLog, Resampled, atomic_path, fused_signal, prepare_out_dir, read_joint_log
+from replay import (CLASS_LABELS, NORMAL_CLASS, VERDICT_LABELS, ConfigError, JointLog, Resampled, atomic_path,
+                    fused_signal, prepare_out_dir, read_joint_log)
 
 from .diagnoser import Diagnoser
 from .diagnosis import diagnose_log, load_model
 
 TIMELINE = "time"
-# Ten distinct colours (Tableau 10), normal last in grey.
+# Ten distinct colours (Tableau 10), normal last in grey; an unknown fault in black.
 CLASS_COLORS = [(31, 119, 180), (255, 127, 14), (214, 39, 40), (148, 103, 189), (140, 86, 75),
                 (227, 119, 194), (188, 189, 34), (23, 190, 207), (44, 160, 44), (127, 127, 127)]
-SIGNALS = ("reference", "position", "velocity", "effort", "command", "fused")
+VERDICT_COLORS = [*CLASS_COLORS, (0, 0, 0)]
+# Signals of one unit share a plot: the log attribute behind each series, by plot.
+SIGNAL_PLOTS = {"angle": ("reference", "position"), "velocity": ("reference_velocity", "velocity"),
+                "torque": ("command", "effort")}
+HEALTH_STATES = ("normal", "fault")
+HEALTH_COLORS = [(44, 160, 44), (214, 39, 40)]
 
 
 def _rgba(c) -> int:
@@ -47,20 +58,23 @@ def _time(seconds) -> list:
 
 
 def blueprint(joints: list[str], views: list[str]) -> rrb.Blueprint:
-    """Signals and probabilities on top, the state lanes, the grid of maps, the event log."""
+    """A tab per joint (angles, velocities, torques, class probabilities, health), the state lanes of
+    every joint, the grid of maps, the event log."""
     upto_cursor = rrb.VisibleTimeRange(TIMELINE, start=rrb.TimeRangeBoundary.infinite(),
                                        end=rrb.TimeRangeBoundary.cursor_relative())
-    top = []
+    tabs = []
     for j in joints:
-        top.append(rrb.TimeSeriesView(origin=f"/joints/{j}/signals", name=f"{j}: signals"))
-        top.append(rrb.TimeSeriesView(origin=f"/joints/{j}", contents=[f"/joints/{j}/probability",
-                                                                     f"/joints/{j}/confidence"],
-                                      name=f"{j}: class probabilities"))
-    lanes = rrb.StateTimelineView(origin="/joints", name="verdict and ground truth")
+        plots = [rrb.TimeSeriesView(origin=f"/joints/{j}/{plot}", name=f"{j}: {plot}") for plot in SIGNAL_PLOTS]
+        plots.append(rrb.TimeSeriesView(origin=f"/joints/{j}", contents=[f"/joints/{j}/probability",
+                                                                       f"/joints/{j}/confidence"],
+                                        name=f"{j}: class probabilities"))
+        plots.append(rrb.TimeSeriesView(origin=f"/joints/{j}/health", name=f"{j}: health score and threshold"))
+        tabs.append(rrb.Grid(*plots, grid_columns=3, name=j))
+    lanes = rrb.StateTimelineView(origin="/joints", name="verdict, health and ground truth")
     maps = rrb.Grid(*[rrb.Spatial2DView(origin=f"/tsne/{v}", name=f"t-SNE: {v}", time_ranges=upto_cursor)
                       for v in views], grid_columns=min(5, max(1, len(views))), name="t-SNE maps")
     events = rrb.TextLogView(origin="/events", name="fault events")
-    body = rrb.Vertical(rrb.Grid(*top, grid_columns=2), lanes, maps, events, row_shares=[3, 1, 4, 1.2])
+    body = rrb.Vertical(rrb.Tabs(*tabs), lanes, maps, events, row_shares=[3, 1.5, 3.5, 1.2])
     return rrb.Blueprint(body, rrb.TimePanel(timeline=TIMELINE, expanded=False), collapse_panels=True)
 
 
@@ -72,6 +86,7 @@ class RerunSink:
     log: JointLog
     res: Resampled
     maps: dict
+    threshold: float | None = None  # the health threshold (None: the model has no health check)
     live: bool = False
     _sent_raw: int = 0
     _sent_grid: int = 0
@@ -81,22 +96,31 @@ class RerunSink:
     def start(self, properties: dict[str, dict]) -> None:
         rec = self.rec
         rec.set_log_time_enabled(False)  # no wall-clock timeline: the same replay gives the same file
-        rec.log("/tsne", rr.AnnotationContext([rr.AnnotationInfo(id=i, label=label, color=CLASS_COLORS[i])
-                                               for i, label in enumerate(CLASS_LABELS)]), static=True)
+        rec.log("/tsne", rr.AnnotationContext([rr.AnnotationInfo(id=i, label=label, color=VERDICT_COLORS[i])
+                                               for i, label in enumerate(VERDICT_LABELS)]), static=True)
         for view, m in self.maps.items():
             rec.log(f"/tsne/{view}/reference", rr.Points2D(m["embedding"], class_ids=m["labels"], radii=0.6, show_labels=False),
                     static=True)
-        state_cfg = rr.StateConfiguration(values=CLASS_LABELS, labels=CLASS_LABELS,
-                                          colors=[_rgba(c) for c in CLASS_COLORS])
+        verdict_cfg = rr.StateConfiguration(values=list(VERDICT_LABELS), labels=list(VERDICT_LABELS),
+                                            colors=[_rgba(c) for c in VERDICT_COLORS])
+        health_cfg = rr.StateConfiguration(values=list(HEALTH_STATES), labels=list(HEALTH_STATES),
+                                           colors=[_rgba(c) for c in HEALTH_COLORS])
         for j in self.log.names:
             base = f"/joints/{j}"
             rec.log(f"{base}/probability", rr.SeriesLines(names=CLASS_LABELS, colors=CLASS_COLORS), static=True)
             rec.log(f"{base}/confidence", rr.SeriesLines(names="confidence", colors=[(0, 0, 0)], widths=2.0),
                     static=True)
-            for s in SIGNALS:
-                rec.log(f"{base}/signals/{s}", rr.SeriesLines(names=s), static=True)
-            rec.log(f"{base}/verdict", state_cfg, static=True)
-            rec.log(f"{base}/ground_truth", state_cfg, static=True)
+            for plot, signals in SIGNAL_PLOTS.items():
+                for sig in signals:
+                    rec.log(f"{base}/{plot}/{sig}", rr.SeriesLines(names=sig), static=True)
+            rec.log(f"{base}/fused", rr.SeriesLines(names="fused"), static=True)
+            rec.log(f"{base}/health/score", rr.SeriesLines(names="health score", colors=[(31, 119, 180)]),
+                    static=True)
+            rec.log(f"{base}/health/threshold", rr.SeriesLines(names="threshold", colors=[(214, 39, 40)]),
+                    static=True)
+            rec.log(f"{base}/verdict", verdict_cfg, static=True)
+            rec.log(f"{base}/health_state", health_cfg, static=True)
+            rec.log(f"{base}/ground_truth", verdict_cfg, static=True)
         self._ground_truth()
         for name, values in properties.items():
             rec.send_property(name, rr.AnyValues(**{k: str(v) for k, v in values.items()}))
@@ -116,15 +140,15 @@ class RerunSink:
         log, res = self.log, self.res
         t_raw = log.time_s
         b = int(np.searchsorted(t_raw, until_s, side="right"))
-        raw = {"position": log.position, "velocity": log.velocity, "effort": log.effort,
-               "reference": log.reference, "command": log.command}
         if b > self._sent_raw:
             a = self._sent_raw
             for j, name in enumerate(log.names):
-                for s, arr in raw.items():
-                    if arr is not None and np.isfinite(arr[a:b, j]).any():
-                        self.rec.send_columns(f"/joints/{name}/signals/{s}", indexes=_time(t_raw[a:b]),
-                                              columns=rr.Scalars.columns(scalars=arr[a:b, j]))
+                for plot, signals in SIGNAL_PLOTS.items():
+                    for sig in signals:
+                        arr = getattr(log, sig)
+                        if arr is not None and np.isfinite(arr[a:b, j]).any():
+                            self.rec.send_columns(f"/joints/{name}/{plot}/{sig}", indexes=_time(t_raw[a:b]),
+                                                  columns=rr.Scalars.columns(scalars=arr[a:b, j]))
             self._sent_raw = b
         t_grid = res.time_s
         g = int(np.searchsorted(t_grid, until_s, side="right"))
@@ -133,13 +157,14 @@ class RerunSink:
             fused = fused_signal(res.signals["reference"][a:g], res.signals["position"][a:g],
                                  res.signals["effort"][a:g])
             for j, name in enumerate(log.names):
-                self.rec.send_columns(f"/joints/{name}/signals/fused", indexes=_time(t_grid[a:g]),
+                self.rec.send_columns(f"/joints/{name}/fused", indexes=_time(t_grid[a:g]),
                                       columns=rr.Scalars.columns(scalars=fused[:, j]))
             self._sent_grid = g
 
-    def add(self, end_s: float, proba: np.ndarray, positions: dict[str, np.ndarray]) -> None:
-        """One window step: ``proba`` [J, 10], ``positions`` view -> [J, 2]."""
-        self._rows.append((end_s, proba, positions))
+    def add(self, end_s: float, proba: np.ndarray, positions: dict[str, np.ndarray], health: np.ndarray,
+            verdict: np.ndarray) -> None:
+        """One window step: ``proba`` [J, 10], ``positions`` view -> [J, 2], ``health`` and ``verdict`` [J]."""
+        self._rows.append((end_s, proba, positions, health, verdict))
         if self.live:
             self.flush()
 
@@ -149,37 +174,51 @@ class RerunSink:
         rows, self._rows = self._rows, []
         t = np.array([r[0] for r in rows])
         proba = np.stack([r[1] for r in rows])  # [K, J, 10]
+        health = np.stack([r[3] for r in rows])  # [K, J]
+        verdict = np.stack([r[4] for r in rows])  # [K, J]
         self._signals(float(t[-1]))
-        cls = proba.argmax(-1)
         for j, name in enumerate(self.log.names):
             base = f"/joints/{name}"
             self.rec.send_columns(f"{base}/probability", indexes=_time(t),
                                   columns=rr.Scalars.columns(scalars=proba[:, j]))
             self.rec.send_columns(f"{base}/confidence", indexes=_time(t),
                                   columns=rr.Scalars.columns(scalars=proba[:, j].max(-1)))
+            if self.threshold is not None:
+                self.rec.send_columns(f"{base}/health/score", indexes=_time(t),
+                                      columns=rr.Scalars.columns(scalars=health[:, j]))
+                self.rec.send_columns(f"{base}/health/threshold", indexes=_time(t),
+                                      columns=rr.Scalars.columns(scalars=np.full(len(t), self.threshold)))
             for view in rows[0][2]:
                 pos = np.stack([r[2][view][j] for r in rows])
                 self.rec.send_columns(f"/tsne/{view}/{name}", indexes=_time(t),
-                                      columns=rr.Points2D.columns(positions=pos, class_ids=cls[:, j],
+                                      columns=rr.Points2D.columns(positions=pos, class_ids=verdict[:, j],
                                                                   radii=np.full(len(t), 1.6),
                                                                   show_labels=np.zeros(len(t), bool)))
-            self._verdicts(name, t, cls[:, j], proba[:, j].max(-1))
+            self._verdicts(name, t, verdict[:, j], proba[:, j].max(-1))
+
+    def _lane(self, path: str, key: str, t: np.ndarray, states: np.ndarray, labels) -> np.ndarray:
+        """Send the changes of a state lane; returns the indices where it changed."""
+        prev = self._last.get(key)
+        change = np.flatnonzero(np.concatenate([[prev is None or states[0] != prev], states[1:] != states[:-1]]))
+        if len(change):
+            self._last[key] = int(states[-1])
+            self.rec.send_columns(path, indexes=_time(t[change]),
+                                  columns=rr.StateChange.columns(state=[labels[c] for c in states[change]]))
+        return change
 
     def _verdicts(self, joint: str, t: np.ndarray, cls: np.ndarray, conf: np.ndarray) -> None:
         prev = self._last.get(joint)
-        change = np.flatnonzero(np.concatenate([[prev is None or cls[0] != prev], cls[1:] != cls[:-1]]))
+        self._lane(f"/joints/{joint}/health_state", f"{joint}/health", t, (cls != NORMAL_CLASS).astype(int),
+                   HEALTH_STATES)
+        change = self._lane(f"/joints/{joint}/verdict", joint, t, cls, VERDICT_LABELS)
         if not len(change):
             return
-        self._last[joint] = int(cls[-1])
-        states = [CLASS_LABELS[c] for c in cls[change]]
-        self.rec.send_columns(f"/joints/{joint}/verdict", indexes=_time(t[change]),
-                              columns=rr.StateChange.columns(state=states))
         texts, levels = [], []
         for k in change:
             before = prev if k == change[0] else cls[k - 1]
             was = "start" if before is None else _short(int(before))
-            texts.append(f"{t[k]:.2f} s {joint}: {was} → {CLASS_LABELS[cls[k]]}, p = {conf[k]:.2f}")
-            levels.append("INFO" if FAULTS[cls[k]].is_normal else "WARN")
+            texts.append(f"{t[k]:.2f} s {joint}: {was} → {VERDICT_LABELS[cls[k]]}, p = {conf[k]:.2f}")
+            levels.append("INFO" if cls[k] == NORMAL_CLASS else "WARN")
         self.rec.send_columns("/events", indexes=_time(t[change]),
                               columns=rr.TextLog.columns(text=texts, level=levels))
 
@@ -189,7 +228,7 @@ class RerunSink:
 
 
 def _short(c: int) -> str:
-    return "normal" if FAULTS[c].is_normal else CLASS_LABELS[c]
+    return "normal" if c == NORMAL_CLASS else VERDICT_LABELS[c]
 
 
 def open_recording(run_id: str) -> rr.RecordingStream:
@@ -226,7 +265,8 @@ def replay_to_rerun(log_path, model_path, *, save=None, spawn=False, serve=False
         rec.set_sinks(*sinks, *([rr.FileSink(str(file_path))] if file_path else []), default_blueprint=bp)
 
         def make_sink(lg, res):
-            sink = RerunSink(rec, lg, res, diag.tsne, live=speed is not None)
+            sink = RerunSink(rec, lg, res, diag.tsne, diag.health.threshold if diag.health else None,
+                             live=speed is not None)
             sink.start({"run": log.run or {"file": str(log_path)},
                         "model": {"kind": diag.kind, "identity": diag.identity,
                                   "window": diag.window, "stride": diag.stride, "rate_hz": diag.rate_hz,

@@ -8,11 +8,11 @@ yields windows as a live system would see them. Everything a user or ``diagnose`
 """
 
 from .dataset import (DEFAULT_SPLIT, DEFAULT_STRIDE, DEFAULT_WINDOW, WindowSet, build_windows, default_cache_dir,
-                      split, split_by_run, split_by_window)
+                      run_class_of, split, split_by_run, split_by_window)
 from .errors import (ConfigError, CorruptLogError, JointDiagError, LogError, MissingJointError, MissingTopicError,
                      NotMcapError, TooShortError)
-from .faults import (CLASS_LABELS, FAULT_IDS, FAULTS, N_CLASSES, NORMAL, NORMAL_CLASS, Fault, class_index, class_of,
-                     custom_fault, fault_catalog, get_fault, parse_faults)
+from .faults import (CLASS_LABELS, FAULT_IDS, FAULTS, N_CLASSES, NORMAL, NORMAL_CLASS, UNKNOWN_CLASS, VERDICT_IDS,
+                     VERDICT_LABELS, Fault, class_index, class_of, custom_fault, fault_catalog, get_fault, parse_faults)
 from .files import atomic_output, atomic_path, file_hash, find_logs, prepare_out_dir
 from .inspect_log import describe_log, format_description
 from .joint_log import GroundTruthEvent, JointLog, TruncatedLogWarning, read_joint_log
@@ -28,7 +28,8 @@ from .windows import (FUSED_A, FUSED_B, FUSED_CHANNELS, GAP_PERIODS, INPUTS, MUL
 
 __all__ = [
     # faults and classes
-    "FAULTS", "FAULT_IDS", "CLASS_LABELS", "N_CLASSES", "NORMAL", "NORMAL_CLASS", "Fault", "class_index",
+    "FAULTS", "FAULT_IDS", "CLASS_LABELS", "N_CLASSES", "NORMAL", "NORMAL_CLASS", "UNKNOWN_CLASS", "VERDICT_IDS",
+    "VERDICT_LABELS", "Fault", "class_index",
     "class_of", "custom_fault", "fault_catalog", "get_fault", "parse_faults",
     # errors
     "ConfigError", "CorruptLogError", "JointDiagError", "LogError", "MissingJointError", "MissingTopicError",
@@ -45,7 +46,8 @@ __all__ = [
     "fused_signal", "input_channels", "resample", "sliding_windows", "window_log",
     "WindowStep", "stream_windows",
     # data sets
-    "DEFAULT_SPLIT", "DEFAULT_STRIDE", "DEFAULT_WINDOW", "WindowSet", "build_windows", "default_cache_dir", "split",
+    "DEFAULT_SPLIT", "DEFAULT_STRIDE", "DEFAULT_WINDOW", "WindowSet", "build_windows", "default_cache_dir",
+    "run_class_of", "split",
     "split_by_run", "split_by_window",
     # files
     "atomic_output", "atomic_path", "file_hash", "find_logs", "prepare_out_dir",

@@ -46,6 +46,8 @@ class WindowSet:
     length: int
     stride: int
     joints: list[list[str]] = field(default_factory=list)
+    run_arm: np.ndarray | None = None  # int64 [runs]: which robot (arm) each run is of, indexing ``arms``
+    arms: list[str] = field(default_factory=list)
 
     def __len__(self) -> int:
         return len(self.y)
@@ -53,7 +55,7 @@ class WindowSet:
     def subset(self, idx: np.ndarray) -> "WindowSet":
         return WindowSet(self.x[idx], self.y[idx], self.run[idx], self.joint[idx], self.straddle[idx],
                          self.end_s[idx], self.files, self.hashes, self.run_class, self.channels, self.rate_hz,
-                         self.length, self.stride, self.joints)
+                         self.length, self.stride, self.joints, self.run_arm, self.arms)
 
     def class_counts(self) -> np.ndarray:
         return np.bincount(self.y, minlength=N_CLASSES)
@@ -95,7 +97,7 @@ def build_windows(inputs, channels, length: int = DEFAULT_WINDOW, stride: int = 
         keep = w.usable & (w.labels >= 0) & (keep_straddling | ~w.straddle)
         jj, ww = np.nonzero(keep)
         parts.append((w.x[jj, ww], w.labels[jj, ww], np.full(len(jj), r), jj, w.straddle[jj, ww], w.end_s[ww]))
-        run_class.append(_run_class(log.run.get("fault_id"), w.labels))
+        run_class.append(run_class_of(log.run.get("fault_id"), w.labels))
         joints.append(list(log.names))
     cat = [np.concatenate([p[i] for p in parts]) for i in range(6)]
     ws = WindowSet(cat[0].astype(np.float32), cat[1].astype(np.int64), cat[2].astype(np.int64),
@@ -113,7 +115,7 @@ def build_windows(inputs, channels, length: int = DEFAULT_WINDOW, stride: int = 
     return ws
 
 
-def _run_class(fault_id: str | None, labels: np.ndarray) -> int:
+def run_class_of(fault_id: str | None, labels: np.ndarray) -> int:
     """The class a run is about: its simulated fault; for a labelled log from elsewhere, the most
     common non-normal class of its windows, else normal."""
     if class_of(fault_id) >= 0:

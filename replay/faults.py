@@ -70,6 +70,10 @@ CLASS_LABELS: tuple[str, ...] = tuple(f.label for f in FAULTS)  # "F3 actuator s
 N_CLASSES: int = len(FAULTS)
 NORMAL: Fault = FAULTS[-1]
 NORMAL_CLASS: int = FAULTS.index(NORMAL)  # the class index of "normal" (9)
+# A verdict is a class index, or UNKNOWN_CLASS: a fault unlike every one of the ten.
+UNKNOWN_CLASS: int = N_CLASSES
+VERDICT_IDS: tuple[str, ...] = (*FAULT_IDS, "unknown")
+VERDICT_LABELS: tuple[str, ...] = (*CLASS_LABELS, "unknown fault")
 _BY_ID = {f.id: f for f in FAULTS}
 
 

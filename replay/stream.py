@@ -35,12 +35,16 @@ class WindowStep:
 
 def stream_windows(log: JointLog | str | Path, channels, length: int, stride: int, rate_hz: float | None = None,
                    speed: float | None = None, start_s: float | None = None, end_s: float | None = None,
-                   resampled: Resampled | None = None, **read_options) -> Iterator[WindowStep]:
-    """Yield :class:`WindowStep` in time order; ``start_s``/``end_s`` bound the window ends."""
+                   resampled: Resampled | None = None, extra=None, **read_options) -> Iterator[WindowStep]:
+    """Yield :class:`WindowStep` in time order; ``start_s``/``end_s`` bound the window ends.
+
+    ``extra``: channels [M, J, K] on the resampled grid to append (see :func:`window_log`), or a
+    function of the :class:`Resampled` log that returns them.
+    """
     if not isinstance(log, JointLog):
         log = read_joint_log(log, **read_options)
     res = resampled or resample(log, rate_hz)
-    w = window_log(res, channels, length, stride, log.path)
+    w = window_log(res, channels, length, stride, log.path, extra=extra(res) if callable(extra) else extra)
     wall0 = time.perf_counter()
     first_end = None
     for k in range(len(w.end_s)):

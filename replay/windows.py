@@ -154,12 +154,19 @@ class LogWindows:
     names: list[str]
 
 
-def window_log(res: Resampled, channels, length: int, stride: int, path=None) -> LogWindows:
-    """Slice a resampled log into windows of ``length`` samples every ``stride`` samples."""
+def window_log(res: Resampled, channels, length: int, stride: int, path=None,
+               extra: np.ndarray | None = None) -> LogWindows:
+    """Slice a resampled log into windows of ``length`` samples every ``stride`` samples.
+
+    ``extra`` [M, J, K] are channels computed elsewhere on the same grid (a model's torque
+    residuals), appended after ``channels``.
+    """
     if len(res.time_ns) < length:
         raise TooShortError(f"the log has {len(res.time_ns)} samples at {res.rate_hz:g} Hz, fewer than one "
                             f"window of {length}", path)
     feats = input_channels(res, channels, path)  # [M, J, C]
+    if extra is not None:
+        feats = np.concatenate([feats, np.asarray(extra, feats.dtype)], axis=-1)
     win = sliding_windows(feats, length, stride)  # [W, L, J, C]
     x = np.ascontiguousarray(win.transpose(2, 0, 3, 1), dtype=np.float32)  # [J, W, C, L]
     valid = sliding_windows(res.valid & np.isfinite(feats).all(-1), length, stride).all(axis=1).T

@@ -10,7 +10,6 @@ import polars as pl
 import pytest
 
 from diagnose import TrainConfig
-from diagnose import attach_maps
 from diagnose import fit_on_windows, load_windows
 from replay import get_fault
 from replay import simulate_folder
@@ -22,9 +21,9 @@ def setup(tmp_path_factory):
     root = tmp_path_factory.mktemp("batch")
     faults = [get_fault(f) for f in ("F3", "F8", "F10")]
     simulate_folder(root / "train", faults, 3, SimulationConfig(duration_s=8.0), seed=1, progress=False)
-    ws = load_windows(root / "train", "multi", window=100, stride=25, cache_dir=False, progress=False)
+    ws = load_windows(root / "train", "multi", window=100, stride=25, progress=False)
     res = fit_on_windows(ws, "resnet", "multi", "run", TrainConfig(epochs=3), progress=False)
-    attach_maps(res.diagnoser, ws.x[res.train_idx], ws.y[res.train_idx])
+    res.attach_maps()
     model = root / "m.pt"
     res.diagnoser.save(model)
     logs = root / "logs"

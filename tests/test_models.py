@@ -46,7 +46,7 @@ def small_windows(tmp_path_factory):
     out = tmp_path_factory.mktemp("small")
     faults = [get_fault(f) for f in ("F3", "F9", "F10", "F1")]
     simulate_folder(out, faults, 4, SimulationConfig(duration_s=8.0), seed=5, progress=False)
-    return load_windows(out, "multi", window=100, stride=20, cache_dir=False, progress=False)
+    return load_windows(out, "multi", window=100, stride=20, progress=False)
 
 
 @pytest.mark.parametrize("kind", ["resnet", "cnn", "lstm", "mlp", "svm"])
@@ -59,7 +59,7 @@ def test_every_model_learns_and_round_trips_through_a_checkpoint(kind, small_win
     blob = torch.load(path, weights_only=True)  # no arbitrary unpickling
     assert blob["format"] == "jointdiag-checkpoint" and isinstance(blob["meta"], str)
     again = Diagnoser.load(path)
-    x = small_windows.x[res.test_idx]
+    x = res.windows.x[res.test_idx]
     np.testing.assert_array_equal(again.predict_proba(x), diag.predict_proba(x))
     assert again.window == 100 and again.stride == 20 and again.channels == small_windows.channels
     assert again.data["hashes"] and len(again.data["hashes"]) == len(again.data["files"])
@@ -103,7 +103,8 @@ def test_the_classifier_contract(kind, small_windows):
 
     from diagnose import ArchConfig, Classifier, make_classifier
 
-    x, y = small_windows.x[:, :, :], small_windows.y
+    ws = small_windows.windows(lambda r: None)
+    x, y = ws.x, ws.y
     x = (x - x.mean((0, 2), keepdims=True)) / (x.std((0, 2), keepdims=True) + 1e-6)
     arch = ArchConfig(kind=kind, in_channels=x.shape[1], length=x.shape[2])
     make_classifier(kind, arch, TrainConfig(epochs=1)).fit(x[::5], y[::5], progress=False)  # imports done

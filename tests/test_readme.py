@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from diagnose import TrainConfig, attach_maps, fit_on_windows, load_windows
+from diagnose import TrainConfig, fit_on_windows, load_windows
 from replay import RunSpec, SimulationConfig, get_fault, simulate_folder, simulate_runs, write_run_log
 
 README = Path(__file__).resolve().parents[1] / "README.md"
@@ -21,9 +21,9 @@ def workdir(tmp_path_factory):
     write_run_log(d / "run.mcap", runs, 0)
     simulate_folder(d / "train", [get_fault(f) for f in ("F1", "F6", "F10")], 3,
                     SimulationConfig(duration_s=12.0), progress=False)
-    ws = load_windows(d / "train", "multi", 216, 58, cache_dir=False, progress=False)
+    ws = load_windows(d / "train", "multi", 216, 58, progress=False)
     res = fit_on_windows(ws, "resnet", "multi", train_cfg=TrainConfig(epochs=1), progress=False)
-    attach_maps(res.diagnoser, ws.x[res.train_idx], ws.y[res.train_idx])
+    res.attach_maps()
     res.diagnoser.save(d / "model.pt")
     return d
 
@@ -42,6 +42,7 @@ def test_readme_blocks_run_in_order(workdir, monkeypatch):
     w, log = scope["w"], scope["log"]
     assert w.x.dtype == np.float32 and w.x.ndim == 4 and w.x.shape[0] == len(log.names)
     assert w.labels.shape == w.x.shape[:2]
-    assert scope["step"].x.shape == w.x.shape[:1] + w.x.shape[2:]
+    assert scope["step"].x.shape[0] == w.x.shape[0] and scope["step"].x.shape[-1] == w.x.shape[-1]
+    assert w.x.shape[2] == len(scope["model"].preprocess.input_channels)  # the model's channels, residuals too
     per_joint = scope["result"].summary()["per_joint"]
     assert [r["joint"] for r in per_joint] == log.names and per_joint[0]["truth"] == "F6"

@@ -10,7 +10,6 @@ from rrd import read_rrd, seconds
 
 from diagnose import Diagnoser
 from diagnose import TrainConfig
-from diagnose import attach_maps
 from diagnose import fit_on_windows, load_windows
 from replay import get_fault
 from replay import simulate_folder
@@ -25,9 +24,9 @@ def model(tmp_path_factory):
     root = tmp_path_factory.mktemp("model")
     simulate_folder(root / "train", [get_fault(f) for f in FAULT_IDS], 3, SimulationConfig(duration_s=10.0),
                     seed=2, progress=False)
-    ws = load_windows(root / "train", "multi", window=100, stride=20, cache_dir=False, progress=False)
+    ws = load_windows(root / "train", "multi", window=100, stride=20, progress=False)
     res = fit_on_windows(ws, "resnet", "multi", "run", TrainConfig(epochs=3, seed=0), progress=False)
-    attach_maps(res.diagnoser, ws.x[res.train_idx], ws.y[res.train_idx])
+    res.attach_maps()
     path = root / "model.pt"
     res.diagnoser.save(path)
     return path

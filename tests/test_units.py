@@ -6,7 +6,7 @@ import pytest
 from diagnose.diagnosis import detection_delay
 from diagnose.embeddings import _affinities, place
 from diagnose.preprocess import TorqueModel
-from replay import MULTI_CHANNELS, NORMAL_CLASS
+from replay import NORMAL_CLASS, ArmParams, PlanarArm, Resampled
 
 
 def test_affinities_are_distributions_with_the_asked_perplexity():
@@ -34,39 +34,52 @@ def test_a_window_lands_inside_the_island_of_its_neighbours():
     assert np.all(np.abs(pos[2]) < 21)  # an ambiguous window sits between or on them, never outside
 
 
-def _windows(weights, n=60, length=216, rate=100.0, seed=0):
-    """Raw multi-channel windows whose command is exactly the torque model with ``weights``."""
+def _resampled(arm: PlanarArm, seconds: float = 30.0, rate: float = 100.0, seed: int = 0,
+               effort_offset: float = 0.0) -> Resampled:
+    """A log on a grid whose command is the arm's exact inverse dynamics along a random motion."""
     rng = np.random.default_rng(seed)
-    t = np.arange(length) / rate
-    x = np.zeros((n, len(MULTI_CHANNELS), length), np.float32)
-    c = {name: i for i, name in enumerate(MULTI_CHANNELS)}
-    for k in range(n):
-        a, f, ph = rng.uniform(0.2, 1.0), rng.uniform(0.1, 0.5), rng.uniform(0, 6.3)
-        r = a * np.sin(2 * np.pi * f * t + ph)
-        rd = a * 2 * np.pi * f * np.cos(2 * np.pi * f * t + ph)
-        rdd = np.gradient(rd, 1 / rate)
-        feats = np.stack([np.cos(r), np.sin(r), rdd, rd, np.tanh(rd / 0.01), np.ones_like(r)], -1)
-        x[k, c["reference"]], x[k, c["reference_velocity"]] = r, rd
-        x[k, c["command"]] = x[k, c["effort"]] = feats @ weights
-    return x
+    t = np.arange(int(seconds * rate)) / rate
+    J = arm.n
+    amp, freq, phase = rng.uniform(0.1, 0.5, (J, 3)), rng.uniform(0.05, 0.5, (J, 3)), rng.uniform(0, 6.3, (J, 3))
+    arg = 2 * np.pi * freq[None] * t[:, None, None] + phase[None]
+    q = (amp[None] * np.sin(arg)).sum(-1)
+    qd = (amp[None] * 2 * np.pi * freq[None] * np.cos(arg)).sum(-1)
+    qdd = np.gradient(qd, 1 / rate, axis=0)  # as the model differentiates the reference velocity
+    tau = (np.einsum("mkl,ml->mk", arm.inertia(q), qdd) + np.einsum("mkl,ml->mk", arm.coriolis(q, qd), qd)
+           + arm.gravity(q) + arm.friction(qd))
+    signals = {"reference": q, "reference_velocity": qd, "position": q, "velocity": qd, "command": tau,
+               "effort": tau + effort_offset}
+    return Resampled((t * 1e9).astype(np.int64), rate, [f"joint_{i + 1}" for i in range(J)], signals,
+                     np.ones((len(t), J), bool), np.full((len(t), J), NORMAL_CLASS))
 
 
-def test_torque_model_recovers_the_arm_from_normal_windows_only():
-    weights = np.array([3.9, 0.2, 0.11, 0.05, 0.1, 0.0])  # gravity, inertia, viscous, Coulomb
-    x = _windows(weights)
-    faulty = x.copy()
-    faulty[:, MULTI_CHANNELS.index("command")] += 25.0  # windows of another class must not move the fit
-    y = np.r_[np.full(len(x), NORMAL_CLASS), np.zeros(len(x), int)]
-    model = TorqueModel.fit(np.concatenate([x, faulty]), y, MULTI_CHANNELS, 100.0)
-    np.testing.assert_allclose(model.weights, weights, atol=2e-3)
-    res = model.residuals(x, MULTI_CHANNELS)
-    assert res.shape == (len(x), 2, x.shape[-1]) and np.abs(res[..., 2:-2]).max() < 0.01
-    shifted = x.copy()
-    shifted[:, MULTI_CHANNELS.index("effort")] += 5.0  # an actuator offset shows in the effort residual only
-    res = model.residuals(shifted, MULTI_CHANNELS)
-    assert np.abs(res[:, 0, 2:-2]).max() < 0.01 and np.allclose(res[:, 1, 2:-2], 5.0, atol=0.01)
+@pytest.mark.parametrize("joints", [1, 3, 6])
+def test_the_regressors_span_a_serial_arms_inverse_dynamics(joints):
+    """Coupled joints: fitted on normal runs of an arm, the model predicts its torques on other motions."""
+    params = ArmParams.uniform(joints, mass=1.3, length=0.3)
+    arm = PlanarArm(ArmParams(params.mass, params.length, tuple(0.4 * v for v in params.length), params.inertia,
+                              params.viscous, params.coulomb))
+    model = TorqueModel.fit([_resampled(arm, seed=s) for s in range(3)])
+    new = _resampled(arm, seed=9, effort_offset=5.0)
+    res = model.residuals(new)[2:-2]
+    scale = np.abs(new.signals["command"]).max()
+    assert res.shape[1:] == (joints, 2) and np.abs(res[..., 0]).max() < 1e-6 * scale
+    np.testing.assert_allclose(res[..., 1], 5.0, atol=1e-6 * scale)  # an actuator offset, only in the effort residual
     again = TorqueModel.from_dict(model.to_dict())
-    np.testing.assert_array_equal(again.weights, model.weights)
+    np.testing.assert_allclose(again.residuals(new), model.residuals(new))
+
+
+def test_one_joints_own_model_misses_the_coupling_the_arm_model_sees():
+    arm = PlanarArm(ArmParams.uniform(3, mass=1.3, length=0.3))
+    fit = [_resampled(arm, seed=s) for s in range(3)]
+    coupled = np.abs(TorqueModel.fit(fit).residuals(_resampled(arm, seed=9))[2:-2, 0, 0]).max()
+    alone = [Resampled(r.time_ns, r.rate_hz, r.names[:1], {k: v[:, :1] for k, v in r.signals.items()},
+                       r.valid[:, :1], r.labels[:, :1]) for r in fit]  # joint 1 with the others' motion unseen
+    test = _resampled(arm, seed=9)
+    test1 = Resampled(test.time_ns, test.rate_hz, test.names[:1], {k: v[:, :1] for k, v in test.signals.items()},
+                      test.valid[:, :1], test.labels[:, :1])
+    single = np.abs(TorqueModel.fit(alone).residuals(test1)[2:-2, 0, 0]).max()
+    assert single > 100 * coupled
 
 
 def test_detection_delay_counts_from_the_onset_to_the_first_right_verdict():

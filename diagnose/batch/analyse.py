@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from replay import FAULT_IDS, FAULTS, NORMAL, JointDiagError
+from replay import FAULT_IDS, FAULTS, NORMAL, VERDICT_IDS, JointDiagError
 
 from ..diagnoser import Diagnoser
 from .parts import PROB_COLUMNS, RUN_SCHEMA, WINDOW_SCHEMA, content_key, write_part
@@ -51,9 +51,13 @@ def _fill(run: dict, windows: dict, result) -> None:
                verdicts=[r["verdict"] for r in per_joint], first_fault_s=[r["first_fault_s"] for r in per_joint],
                window_accuracy=summary["accuracy"])
     faulty = [r for r in per_joint if r["verdict"] != NORMAL.id]
-    run["verdict"], run["fault_joint"] = (faulty[0]["verdict"], faulty[0]["joint"]) if faulty else (NORMAL.id, None)
-    firsts = [r["first_fault_s"] for r in per_joint if r["first_fault_s"] is not None]
-    run["first_detection_s"] = min(firsts) if firsts else None
+    if faulty:  # the run's verdict is that of its most faulty joint: localisation
+        worst = max(faulty, key=lambda r: r["fault_windows"])
+        run["verdict"], run["fault_joint"] = worst["verdict"], worst["joint"]
+    else:
+        run["verdict"], run["fault_joint"] = NORMAL.id, None
+    firsts = [(r["first_fault_s"], r["joint"]) for r in per_joint if r["first_fault_s"] is not None]
+    run["first_alarm_s"], run["first_alarm_joint"] = min(firsts) if firsts else (None, None)
     true_faulty = [r for r in per_joint if r["truth"] not in (None, NORMAL.id)]
     if true_faulty:
         t = true_faulty[0]
@@ -61,13 +65,15 @@ def _fill(run: dict, windows: dict, result) -> None:
     elif all(r["truth"] == NORMAL.id for r in per_joint):
         run["truth"] = NORMAL.id
     w, j = result.proba.shape[:2]
-    cls = result.predicted
     windows["run_id"] = [result.run_id] * (w * j)
     windows["file"] = [str(result.path)] * (w * j)
     windows["joint"] = result.joints * w
     windows["start_s"] = np.repeat(result.start_s, j).tolist()
     windows["end_s"] = np.repeat(result.end_s, j).tolist()
-    flat = cls.reshape(-1)
+    windows["verdict"] = [VERDICT_IDS[v] for v in result.verdict.reshape(-1)]
+    windows["health"] = [None if not np.isfinite(h) else float(h) for h in result.health.reshape(-1)]
+    windows["health_threshold"] = [result.threshold] * (w * j)
+    flat = result.network_class.reshape(-1)
     windows["class_id"] = [FAULT_IDS[c] for c in flat]
     windows["class_name"] = [FAULTS[c].name for c in flat]
     p = result.proba.reshape(w * j, -1)

@@ -13,17 +13,19 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
-from replay import FAULT_IDS, FAULTS, N_CLASSES, atomic_path, file_hash
+from replay import FAULT_IDS, N_CLASSES, NORMAL, VERDICT_IDS, VERDICT_LABELS, atomic_path, file_hash
 
 PARTS = "parts"
 PROB_COLUMNS = [f"p_{f}" for f in FAULT_IDS]
 WINDOW_SCHEMA = {"run_id": pl.String, "file": pl.String, "joint": pl.String, "start_s": pl.Float64,
-                 "end_s": pl.Float64, "class_id": pl.String, "class_name": pl.String, "confidence": pl.Float64,
+                 "end_s": pl.Float64, "verdict": pl.String, "health": pl.Float64, "health_threshold": pl.Float64,
+                 "class_id": pl.String, "class_name": pl.String, "confidence": pl.Float64,
                  **{c: pl.Float64 for c in PROB_COLUMNS}, "truth_id": pl.String}
 RUN_SCHEMA = {"run_id": pl.String, "file": pl.String, "content_hash": pl.String, "status": pl.String,
               "message": pl.String, "duration_s": pl.Float64, "joints": pl.List(pl.String), "windows": pl.Int64,
               "verdict": pl.String, "fault_joint": pl.String, "verdicts": pl.List(pl.String),
-              "first_fault_s": pl.List(pl.Float64), "first_detection_s": pl.Float64, "truth": pl.String,
+              "first_fault_s": pl.List(pl.Float64), "first_alarm_s": pl.Float64, "first_alarm_joint": pl.String,
+              "truth": pl.String,
               "truth_joint": pl.String, "onset_s": pl.Float64, "detection_delay_s": pl.Float64,
               "window_accuracy": pl.Float64, "model_id": pl.String, "processing_s": pl.Float64}
 
@@ -65,20 +67,27 @@ def summarise(runs: pl.DataFrame, windows_path: Path) -> dict:
     ok = runs.filter(pl.col("status") == "ok")
     verdicts = {r["verdict"]: r["len"] for r in ok.group_by("verdict").len().sort("verdict").iter_rows(named=True)}
     out = {"runs": runs.height, "ok": ok.height, "errors": runs.height - ok.height,
-           "verdicts": {f"{fid} {FAULTS[FAULT_IDS.index(fid)].name}": n for fid, n in
-                        sorted(verdicts.items(), key=lambda kv: FAULT_IDS.index(kv[0]))},
+           "verdicts": {VERDICT_LABELS[VERDICT_IDS.index(v)]: n for v, n in
+                        sorted(verdicts.items(), key=lambda kv: VERDICT_IDS.index(kv[0]))},
            "error_messages": runs.filter(pl.col("status") != "ok")["message"].to_list()[:20]}
     labelled = ok.filter(pl.col("truth").is_not_null())
     if labelled.height:
-        cm = np.zeros((N_CLASSES, N_CLASSES), int)
+        # rows: the ten true classes; columns: the verdicts, unknown fault last
+        cm = np.zeros((N_CLASSES, len(VERDICT_IDS)), int)
         for t, v in labelled.select("truth", "verdict").iter_rows():
-            cm[FAULT_IDS.index(t), FAULT_IDS.index(v)] += 1
+            cm[FAULT_IDS.index(t), VERDICT_IDS.index(v)] += 1
         win = pl.scan_parquet(windows_path).filter(pl.col("truth_id").is_not_null()).select(
-            (pl.col("class_id") == pl.col("truth_id")).mean().alias("acc"), pl.len().alias("n")).collect()
+            (pl.col("verdict") == pl.col("truth_id")).mean().alias("acc"), pl.len().alias("n")).collect()
         delays = labelled["detection_delay_s"].drop_nulls()
-        out.update(run_accuracy=float(np.trace(cm) / cm.sum()), confusion=cm.tolist(), classes=list(FAULT_IDS),
+        faulty = labelled.filter(pl.col("truth") != NORMAL.id)
+        out.update(run_accuracy=float(np.trace(cm[:, :N_CLASSES]) / cm.sum()), confusion=cm.tolist(),
+                   classes=list(FAULT_IDS), verdict_classes=list(VERDICT_IDS),
                    window_accuracy=float(win["acc"][0]) if win["n"][0] else None,
                    mean_detection_delay_s=float(delays.mean()) if len(delays) else None,
                    detected_runs=len(delays),
-                   missed_faults=int(labelled.filter((pl.col("truth") != "F10") & pl.col("detection_delay_s").is_null()).height))
+                   missed_faults=int(faulty.filter(pl.col("detection_delay_s").is_null()).height),
+                   localised_runs=int(faulty.filter(pl.col("fault_joint") == pl.col("truth_joint")).height),
+                   faulty_runs=faulty.height,
+                   false_alarm_runs=int(labelled.filter((pl.col("truth") == NORMAL.id)
+                                                        & (pl.col("verdict") != NORMAL.id)).height))
     return out

@@ -17,7 +17,8 @@ import torch
 from replay import FAULTS, SimulationConfig, simulate_folder
 
 from ..kinds import MODEL_KINDS
-from ..diagnoser import fit_on_windows, load_windows
+from ..dataset import load_windows
+from ..diagnoser import fit_on_windows
 from ..metrics import evaluate_predictions
 from ..models import ArchConfig, build_network, flops_per_window
 from ..train import TrainConfig
@@ -126,8 +127,7 @@ class Trials:
         key = (kind, snr, input_name, stride)
         if key not in self._ws:
             self._ws[key] = load_windows(self.folder(kind, snr), input_name, self.plan.window,
-                                         stride or self.plan.stride, cache_dir=self.out / "cache",
-                                         progress=self.progress)
+                                         stride or self.plan.stride, progress=self.progress)
         return self._ws[key]
 
     def trial(self, kind: str, seed: int, input_name: str = "multi", split_how: str = "run", snr: float = 10.0) -> dict:
@@ -150,10 +150,11 @@ class Trials:
                              desc=f"{kind} seed {seed} {input_name}/{split_how} {snr:g} dB")
         diag = res.diagnoser
         hist = diag.classifier.history
-        test_acc = evaluate_predictions(test.y, diag.predict_proba(test.x))["accuracy"]
+        test_windows = diag.windows(test)  # the test runs through the trained model's own torque model
+        test_acc = evaluate_predictions(test_windows.y, diag.predict_proba(test_windows.x))["accuracy"]
         row = {"model": kind, "seed": seed, "input": input_name, "split": split_how, "snr_db": snr,
                "train_acc": diag.metrics["train"]["accuracy"], "val_acc": diag.metrics["val"]["accuracy"],
-               "test_acc": test_acc, "train_windows": len(res.train_idx), "test_windows": len(test),
+               "test_acc": test_acc, "train_windows": len(res.train_idx), "test_windows": len(test_windows),
                "epochs": len(hist), "best_val_acc": max(r["val_acc"] for r in hist),
                "stable_epoch": _stable_epoch([r["val_acc"] for r in hist]), "train_seconds": res.seconds,
                "time_to_99_s": _time_to(hist, TARGET), "history": hist}

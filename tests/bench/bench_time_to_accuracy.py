@@ -30,7 +30,7 @@ def main() -> None:
         data = Path(args.data) if args.data else Path(tmp) / "train"
         if not args.data:
             simulate_folder(data, list(FAULTS), 20, SimulationConfig(), seed=0, progress=False)
-        ws = load_windows(data, "multi", 216, 76, cache_dir=Path(tmp) / "cache", progress=False)
+        ws = load_windows(data, "multi", 216, 76, progress=False)
         rows = []
         for kind in args.models.split(","):
             epochs = args.lstm_epochs if kind == "lstm" else args.epochs

@@ -1,0 +1,209 @@
+"""``jointdiag bench --transfer``: a model for any arm, calibrated to arms it never saw.
+
+For each number of joints: simulate a training set on randomised arms (the fault on a random
+joint, every arm with its own normal runs), train a ResNet whose normal part is fitted per arm;
+then draw target arms inside the ranges and outside them (up to 1.5x beyond), never trained on
+(their own seeds), and for each: 10 normal runs to calibrate on, and test runs of every fault on
+a random joint. The model is measured on the test runs twice: as it is (its pooled normal part)
+and calibrated to the target. Normal runs of 120 s give the false alarms; faults outside the
+ten (a sensor gain of 0.5, an actuator gain of 0.5) give "fault" and "unknown" rates; runs
+with a mid-run onset give the detection delay.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from replay import FAULTS, NORMAL, SimulationConfig, custom_fault, draw_arms, simulate_folder
+
+from ..calibrate import calibrate
+from ..dataset import load_windows
+from ..diagnoser import Diagnoser, fit_on_windows
+from ..diagnosis import SMOOTH, diagnose_log
+from ..metrics import evaluate_verdicts
+from ..train import TrainConfig
+
+NOVEL_FAULTS = {"sensor gain 0.5": custom_fault(lam=0.5), "actuator gain 0.5": custom_fault(rho=0.5)}
+
+
+@dataclass
+class TransferPlan:
+    joints: tuple[int, ...] = (1, 3, 6)
+    train_arms: int = 8
+    runs_per_fault: int = 8  # training, one run a fault on each arm
+    normal_runs: int = 3  # per training arm, for its normal part
+    duration_s: float = 40.0
+    window: int = 216
+    stride: int = 76
+    epochs: int = 20
+    patience: int = 5
+    targets_inside: int = 3
+    targets_outside: int = 2
+    calibration_runs: int = 10  # normal runs of each target arm
+    test_runs_per_fault: int = 2  # per target arm
+    normal_test_runs: int = 5  # of 120 s, per target arm: false alarms
+    normal_test_s: float = 120.0
+    novel_runs: int = 3  # per novel fault and target arm
+    onset_runs: int = 3  # per fault and target arm, onset at onset_s
+    onset_s: float = 20.0
+    seed: int = 0
+    target_seed: int = 50_000  # target arms and their runs: seeds no training run uses
+
+
+QUICK_TRANSFER = TransferPlan(joints=(1, 3), train_arms=3, runs_per_fault=3, normal_runs=2, duration_s=12.0,
+                              stride=58, epochs=3, patience=3, targets_inside=1, targets_outside=1,
+                              calibration_runs=3, test_runs_per_fault=1, normal_test_runs=1, normal_test_s=20.0,
+                              novel_runs=1, onset_runs=1, onset_s=6.0)
+
+
+def _window_metrics(diag: Diagnoser, data) -> dict:
+    """Ten-class verdict accuracy, per-class recall, localisation and normal-window false alarms."""
+    ws = diag.windows(data)
+    proba, health, verdict, _ = diag.assess(ws.x)
+    m = evaluate_verdicts(ws.y, verdict, proba, health, diag.health and diag.health.threshold, ws.run, ws.joint)
+    return {"windows": m["windows"], "accuracy": m["accuracy"], "network_accuracy": m["network_accuracy"],
+            "recall": {k: c["recall"] for k, c in m["per_class"].items() if c["support"]},
+            "normal_window_fpr": m["health"]["normal_windows_false_alarms"], "localised": m["localisation"]["share"]}
+
+
+def _run_verdicts(diag: Diagnoser, files) -> list[dict]:
+    return [diagnose_log(f, diag).summary() for f in files]
+
+
+class Transfer:
+    def __init__(self, out: Path, plan: TransferPlan, progress: bool = True):
+        self.out, self.plan, self.progress = Path(out), plan, progress
+        self.data = self.out / "data"
+
+    def log(self, msg: str) -> None:
+        if self.progress:
+            print(f"[transfer {time.strftime('%H:%M:%S')}] {msg}", flush=True)
+
+    def _config(self, joints: int, duration: float | None = None) -> SimulationConfig:
+        return SimulationConfig(duration_s=duration or self.plan.duration_s, joints=joints)
+
+    def _sim(self, name: str, faults, runs: int, config, arms, seed: int, **kw) -> Path:
+        path = self.data / name
+        if not path.exists():
+            simulate_folder(path, list(faults), runs, config, fault_joint="random", seed=seed, arms=arms,
+                            progress=self.progress, **kw)
+        return path
+
+    def train(self, joints: int) -> Diagnoser:
+        p = self.plan
+        folder = self._sim(f"train-j{joints}", FAULTS, p.runs_per_fault, self._config(joints),
+                           draw_arms(p.train_arms, joints, p.seed), p.seed, normal_runs=p.normal_runs)
+        data = load_windows(folder, "multi", p.window, p.stride, progress=self.progress)
+        res = fit_on_windows(data, "resnet", "multi", "run", TrainConfig(epochs=p.epochs, patience=p.patience,
+                                                                         seed=p.seed), progress=self.progress)
+        self.log(f"{joints} joint(s): trained on {len(data)} runs of {p.train_arms} arms in {res.seconds:.0f} s, "
+                 f"validation {100 * res.diagnoser.metrics['val']['accuracy']:.2f} %")
+        return res.diagnoser
+
+    def target(self, diag: Diagnoser, joints: int, k: int, arm) -> dict:
+        p = self.plan
+        tag = f"j{joints}-{arm.arm_id}"
+        seed = p.target_seed + 1000 * k + joints
+        calib = self._sim(f"calib-{tag}", [NORMAL], p.calibration_runs, self._config(joints), [arm], seed)
+        test = self._sim(f"test-{tag}", FAULTS, p.test_runs_per_fault, self._config(joints), [arm], seed + 1)
+        cal, report = calibrate(diag, load_windows(calib, "multi", diag.window, diag.stride, rate_hz=diag.rate_hz,
+                                                   labelled=False, progress=False))
+        data = load_windows(test, "multi", diag.window, diag.replay_stride, rate_hz=diag.rate_hz, progress=False)
+        row = {"joints": joints, "arm": arm.arm_id, "calibrated": _window_metrics(cal, data),
+               "calibration_s": report["seconds"]}
+        try:
+            row["uncalibrated"] = _window_metrics(diag, data)
+        except Exception as err:  # noqa: BLE001 - e.g. no pooled torque model for this arm
+            row["uncalibrated"] = {"error": str(err)}
+        normal = self._sim(f"normal-{tag}", [NORMAL], p.normal_test_runs, self._config(joints, p.normal_test_s),
+                           [arm], seed + 2)
+        runs = _run_verdicts(cal, sorted(normal.glob("*.mcap")))
+        nd = load_windows(normal, "multi", diag.window, diag.replay_stride, rate_hz=diag.rate_hz, progress=False)
+        row["normal_runs"] = {"runs": len(runs), "with_fault_verdict": sum(any(j["verdict"] != NORMAL.id for j in r[
+            "per_joint"]) for r in runs), "window_fpr": _window_metrics(cal, nd)["normal_window_fpr"]}
+        novel = {}
+        for n, (name, fault) in enumerate(NOVEL_FAULTS.items()):
+            folder = self._sim(f"novel{n}-{tag}", [fault], p.novel_runs, self._config(joints), [arm], seed + 3 + n)
+            rs = _run_verdicts(cal, sorted(folder.glob("*.mcap")))
+            verdicts = [max(r["per_joint"], key=lambda j: j["fault_windows"])["verdict"] for r in rs]
+            novel[name] = {"runs": len(rs), "fault": sum(v != NORMAL.id for v in verdicts),
+                           "unknown": sum(v == "unknown" for v in verdicts),
+                           "top_known": max([verdicts.count(v) for v in set(verdicts) - {"unknown", NORMAL.id}],
+                                            default=0)}
+        row["novel"] = novel
+        onset = self._sim(f"onset-{tag}", FAULTS[:-1], p.onset_runs, self._config(joints), [arm], seed + 9,
+                          onset_s=p.onset_s)
+        delays, missed = [], 0
+        for r in _run_verdicts(cal, sorted(onset.glob("*.mcap"))):
+            d = [j["detection_delay_s"] for j in r["per_joint"] if j["truth"] not in (None, NORMAL.id)]
+            if d and d[0] is not None:
+                delays.append(d[0])
+            else:
+                missed += 1
+        row["onset"] = {"delays_s": delays, "missed": missed}
+        self.log(f"{tag}: calibrated {100 * row['calibrated']['accuracy']:.2f} %, uncalibrated "
+                 f"{100 * row['uncalibrated'].get('accuracy', float('nan')):.2f} %, localised "
+                 f"{row['calibrated']['localised']}, normal runs with a fault verdict "
+                 f"{row['normal_runs']['with_fault_verdict']}/{row['normal_runs']['runs']}")
+        return row
+
+    def run(self) -> dict:
+        p = self.plan
+        t0 = time.perf_counter()
+        rows = []
+        for joints in p.joints:
+            diag = self.train(joints)
+            targets = [("inside", a) for a in draw_arms(p.targets_inside, joints, p.target_seed)]
+            targets += [("outside", a) for a in draw_arms(p.targets_outside, joints, p.target_seed, outside=True)]
+            for k, (where, arm) in enumerate(targets):
+                rows.append({"where": where, **self.target(diag, joints, k, arm)})
+        return {"plan": asdict(p), "rows": rows, "seconds": time.perf_counter() - t0, "smooth": SMOOTH}
+
+
+def _pct(v) -> str:
+    return "-" if v is None else f"{100 * v:.2f}"
+
+
+def write_transfer_report(out: Path, results: dict) -> Path:
+    """transfer.md (one table per condition) and transfer.json."""
+    rows = results["rows"]
+    md = ["# jointdiag bench --transfer", "",
+          f"Plan: {json.dumps(results['plan'])}", "", f"Total {results['seconds'] / 60:.1f} min.", ""]
+    for joints in sorted({r["joints"] for r in rows}):
+        for where in ("inside", "outside"):
+            sel = [r for r in rows if r["joints"] == joints and r["where"] == where]
+            if not sel:
+                continue
+            md += [f"## {joints} joint(s), target arms {where} the training ranges", "",
+                   "| arm | uncalibrated acc. (%) | calibrated acc. (%) | faulty joint named (%) | "
+                   "lowest class recall (%) | normal runs with a fault verdict | normal window FPR (%) | "
+                   "novel faults: fault / unknown / top known (runs) | onset delay median / max (s) |",
+                   "|---|---|---|---|---|---|---|---|---|"]
+            for r in sel:
+                c, u = r["calibrated"], r["uncalibrated"]
+                low = min(c["recall"].items(), key=lambda kv: kv[1])
+                novel = "; ".join(f"{k}: {v['fault']}/{v['unknown']}/{v['top_known']} of {v['runs']}"
+                                  for k, v in r["novel"].items())
+                d = r["onset"]["delays_s"]
+                delay = f"{np.median(d):.2f} / {max(d):.2f}" if d else "-"
+                delay += f" ({r['onset']['missed']} missed)" if r["onset"]["missed"] else ""
+                md.append(f"| {r['arm']} | {_pct(u.get('accuracy'))} | {_pct(c['accuracy'])} | "
+                          f"{_pct(c['localised'])} | {low[0]} {_pct(low[1])} | "
+                          f"{r['normal_runs']['with_fault_verdict']}/{r['normal_runs']['runs']} | "
+                          f"{_pct(r['normal_runs']['window_fpr'])} | {novel} | {delay} |")
+            md.append("")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "transfer.md").write_text("\n".join(md))
+    (out / "transfer.json").write_text(json.dumps(results, indent=1, default=float))
+    return out / "transfer.md"
+
+
+def run_transfer(out: str | Path, quick: bool = False, progress: bool = True) -> Path:
+    plan = QUICK_TRANSFER if quick else TransferPlan()
+    t = Transfer(Path(out) / ("transfer-quick" if quick else "transfer"), plan, progress)
+    return write_transfer_report(t.out, t.run())

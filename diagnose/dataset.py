@@ -1,0 +1,127 @@
+"""Training and test data: logs read once, grouped by robot (arm), windowed with that robot's torque residuals.
+
+The torque residual channels depend on a fitted model of the robot (``preprocess.TorqueModel``),
+and that model needs the whole arm's motion, so windows are cut from the logs held in memory
+(a 40 s run at 100 Hz is ~200 kB a joint) rather than from a cache of raw windows: the data
+set is re-windowed for each robot's model. A run's robot is its ``arm_id`` metadata (written by
+``jointdiag simulate --randomize``); logs without one are all one robot.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from replay import (DEFAULT_STRIDE, DEFAULT_WINDOW, INPUTS, NORMAL_CLASS, ConfigError, LogError, Resampled, WindowSet,
+                    file_hash, find_logs, read_joint_log, resample, run_class_of, window_log)
+
+from .preprocess import RESIDUAL_CHANNELS, Preprocessor, TorqueModel
+
+ARM_KEY = "arm_id"  # the run metadata key naming a run's robot
+
+
+@dataclass
+class LogSet:
+    """Logs on one grid (resampled), with what a training set needs of each run."""
+
+    files: list[str]
+    hashes: list[str]
+    logs: list[Resampled]
+    arm: list[str]  # the robot of each run ("" when the logs do not say)
+    run_class: np.ndarray  # int64 [runs]: the class each run is about
+    channels: tuple[str, ...]
+    input_name: str
+    rate_hz: float
+    length: int
+    stride: int
+    onset_s: list[dict] = field(default_factory=list)  # per run: joint -> onset of its fault
+    source_rate_hz: list[float] = field(default_factory=list)  # each log's own median rate, before resampling
+
+    def __len__(self) -> int:
+        return len(self.files)
+
+    @property
+    def arms(self) -> list[str]:
+        return sorted(set(self.arm))
+
+    def runs_of(self, arm: str) -> np.ndarray:
+        return np.flatnonzero(np.asarray(self.arm) == arm)
+
+    def normal_runs(self, runs: np.ndarray) -> np.ndarray:
+        return runs[self.run_class[runs] == NORMAL_CLASS]
+
+    def fit_torque(self, runs: np.ndarray) -> TorqueModel:
+        """A torque model from the normal ones among ``runs`` (all of one robot)."""
+        normal = self.normal_runs(np.asarray(runs))
+        if not len(normal):
+            arm = self.arm[runs[0]] if len(runs) else ""
+            raise ConfigError(f"no normal runs{f' of arm {arm}' if arm else ''} to fit its normal behaviour on; "
+                              "simulate normal (F10) runs too")
+        return TorqueModel.fit([self.logs[i] for i in normal])
+
+    def windows(self, torque_of_run: Callable[[int], TorqueModel | None], runs=None, labelled_only: bool = True,
+                keep_straddling: bool = False) -> WindowSet:
+        """Windows of ``runs`` (all by default) with each run's torque residuals appended.
+
+        Windows with unknown labels (``labelled_only``), touching a gap, or straddling a fault
+        onset are left out.
+        """
+        runs = range(len(self)) if runs is None else runs
+        parts = []
+        for r in runs:
+            res = self.logs[r]
+            torque = torque_of_run(r)
+            w = window_log(res, self.channels, self.length, self.stride, self.files[r],
+                           extra=None if torque is None else torque.residuals(res))
+            keep = w.usable & (keep_straddling | ~w.straddle)
+            if labelled_only:
+                keep &= w.labels >= 0
+            jj, ww = np.nonzero(keep)
+            parts.append((w.x[jj, ww], w.labels[jj, ww], np.full(len(jj), r), jj, w.straddle[jj, ww], w.end_s[ww]))
+        if not parts or not sum(len(p[0]) for p in parts):
+            raise LogError("no usable windows (every window is unlabelled, in a gap or shorter than the window)",
+                           Path(self.files[0]) if self.files else None)
+        cat = [np.concatenate([p[i] for p in parts]) for i in range(6)]
+        arms = self.arms
+        channels = self.channels + (RESIDUAL_CHANNELS if Preprocessor.uses_torque(self.channels) else ())
+        return WindowSet(cat[0].astype(np.float32), cat[1].astype(np.int64), cat[2].astype(np.int64),
+                         cat[3].astype(np.int64), cat[4].astype(bool), cat[5].astype(np.float64), self.files,
+                         self.hashes, self.run_class, channels, self.rate_hz, self.length, self.stride,
+                         [list(res.names) for res in self.logs], np.array([arms.index(a) for a in self.arm]), arms)
+
+
+def load_windows(data, input_name: str = "multi", window: int = DEFAULT_WINDOW, stride: int = DEFAULT_STRIDE,
+                 rate_hz: float | None = None, progress: bool = True, labelled: bool = True,
+                 **read_options) -> LogSet:
+    """Read the logs of ``data`` (files, folders, globs) onto one grid for one of the model inputs.
+
+    ``labelled=False`` accepts logs without ground truth (a robot's normal operation for
+    calibration: they are taken as normal).
+    """
+    if input_name not in INPUTS:
+        raise ConfigError(f"unknown input {input_name!r}; use one of {', '.join(INPUTS)}")
+    if window < 8 or stride < 1:
+        raise ConfigError(f"window must be >= 8 samples and stride >= 1, got {window} and {stride}")
+    files = find_logs(data)
+    if not files:
+        raise LogError("holds no .mcap logs", Path(data if isinstance(data, (str, Path)) else data[0]))
+    logs, arms, classes, onsets, rates, rate = [], [], [], [], [], rate_hz
+    for f in tqdm(files, desc="read logs", unit="log", disable=not progress or None, leave=False):
+        log = read_joint_log(f, **read_options)
+        res = resample(log, rate)
+        rate = rate or res.rate_hz
+        if labelled:
+            classes.append(run_class_of(log.run.get("fault_id"), res.labels))
+        else:  # a robot's own logs: normal operation by the user's word
+            res.labels = np.where(res.labels >= 0, res.labels, NORMAL_CLASS)
+            classes.append(NORMAL_CLASS)
+        logs.append(res)
+        arms.append(log.run.get(ARM_KEY, ""))
+        onsets.append(log.fault_onsets())
+        rates.append(log.rate_hz)
+    return LogSet([str(f) for f in files], [file_hash(f) for f in files], logs, arms, np.asarray(classes, np.int64),
+                  INPUTS[input_name], input_name, float(rate), window, stride, onsets, rates)

@@ -1,0 +1,168 @@
+"""Health first, then the fault's name, or "unknown fault".
+
+Both live in the network's last feature space (``HEALTH_VIEW``: the last residual block, each
+channel's mean and maximum over the window), where the network has learnt what tells the
+classes apart:
+
+- ``HealthModel``: how far a window is from the robot's *normal* windows: the Mahalanobis
+  distance to their Gaussian (mean and a shrunk covariance), squared and divided by the
+  dimension. The threshold is set on held-out normal windows for a false-alarm rate the
+  user chooses: the tail above their 90th percentile is fitted by an exponential (peaks over
+  a threshold) and extrapolated to the rate. It is fitted at training (on the training arms'
+  normal windows) and again by calibration on the robot's own.
+- ``KnownFaults``: one Gaussian per class with a shared covariance, fitted at training; a
+  window that the health check calls a fault but that is farther from the fault class the
+  network names than that class's own validation windows get (their 99.5th percentile) is an
+  **unknown fault**.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from replay import N_CLASSES, NORMAL_CLASS
+
+HEALTH_VIEW_ORDER = ("block8", "lstm", "hidden", "input")  # the last feature view each model kind has
+TAIL_QUANTILE = 0.90  # the exponential tail is fitted above this quantile of held-out normal scores
+KNOWN_QUANTILE = 0.995  # a class's own windows are within this quantile of their distance to it
+MAX_FIT_WINDOWS = 4000  # windows a Gaussian is fitted on
+DEFAULT_FALSE_ALARMS_PER_HOUR = 0.1  # per joint: one false fault window in ten hours of normal operation
+SHRINKAGE = 0.1  # covariance shrinkage towards its mean variance: ~300 dimensions from a few thousand windows
+
+
+def health_view(features: dict[str, np.ndarray]) -> np.ndarray:
+    for view in HEALTH_VIEW_ORDER:
+        if view in features:
+            return features[view]
+    raise ValueError(f"no health view among the model's features {sorted(features)}")
+
+
+@dataclass
+class Gaussian:
+    mean: np.ndarray  # [D] (or [K, D] for one mean per class)
+    precision: np.ndarray  # [D, D]
+
+    @classmethod
+    def fit(cls, f: np.ndarray, groups: np.ndarray | None = None) -> "Gaussian":
+        """One Gaussian of ``f`` [N, D], or one per group with a shared covariance."""
+        f = f.astype(np.float64)
+        if groups is None:
+            mean = f.mean(0)
+            centred = f - mean
+        else:
+            mean = np.stack([f[groups == g].mean(0) if np.any(groups == g) else np.full(f.shape[1], np.nan)
+                             for g in range(N_CLASSES)])
+            centred = f - mean[groups]
+        cov = centred.T @ centred / max(1, len(f) - 1)
+        cov = (1 - SHRINKAGE) * cov + SHRINKAGE * np.trace(cov) / len(cov) * np.eye(len(cov))
+        return cls(mean.astype(np.float32), np.linalg.inv(cov + 1e-9 * np.eye(len(cov))).astype(np.float32))
+
+    def score(self, f: np.ndarray, mean: np.ndarray | None = None) -> np.ndarray:
+        """Squared Mahalanobis distance over the dimension, to ``mean`` (default: the one mean)."""
+        d = f.astype(np.float32) - (self.mean if mean is None else mean)
+        return np.einsum("nd,de,ne->n", d, self.precision, d) / d.shape[-1]
+
+
+def _sample(n: int, k: int = MAX_FIT_WINDOWS, seed: int = 0) -> np.ndarray:
+    return np.sort(np.random.default_rng(seed).choice(n, k, replace=False)) if n > k else np.arange(n)
+
+
+def tail_threshold(scores: np.ndarray, p_window: float) -> tuple[float, dict]:
+    """The score exceeded by a normal window with probability ``p_window`` (exponential tail fit)."""
+    scores = np.sort(np.asarray(scores, np.float64))
+    u = float(np.quantile(scores, TAIL_QUANTILE))
+    excess = scores[scores > u] - u
+    beta = float(excess.mean()) if len(excess) else 1e-6
+    p_u = 1 - TAIL_QUANTILE
+    t = u + beta * math.log(p_u / p_window) if p_window < p_u else float(np.quantile(scores, 1 - p_window))
+    return t, {"tail_from": u, "tail_scale": beta, "held_out_windows": int(len(scores)),
+               "held_out_above": int((scores > t).sum())}
+
+
+def windows_per_hour(rate_hz: float, stride: int) -> float:
+    return 3600.0 * rate_hz / stride
+
+
+@dataclass
+class HealthModel:
+    """The robot's normal windows in the health view, and the threshold of a fault."""
+
+    normal: Gaussian
+    threshold: float
+    false_alarms_per_hour: float
+    report: dict
+
+    @classmethod
+    def fit(cls, f_fit: np.ndarray, f_held_out: np.ndarray, rate_hz: float, stride: int,
+            false_alarms_per_hour: float = DEFAULT_FALSE_ALARMS_PER_HOUR) -> "HealthModel":
+        """Gaussian on ``f_fit``, threshold on ``f_held_out`` (both normal windows' features)."""
+        normal = Gaussian.fit(f_fit[_sample(len(f_fit))])
+        p = false_alarms_per_hour / windows_per_hour(rate_hz, stride)
+        threshold, report = tail_threshold(normal.score(f_held_out), p)
+        return cls(normal, threshold, false_alarms_per_hour, {**report, "p_window": p})
+
+    def score(self, f: np.ndarray) -> np.ndarray:
+        return self.normal.score(f)
+
+    def state(self, prefix: str) -> tuple[dict, dict[str, np.ndarray]]:
+        return ({"threshold": self.threshold, "false_alarms_per_hour": self.false_alarms_per_hour,
+                 "report": self.report},
+                {f"{prefix}.mean": self.normal.mean, f"{prefix}.precision": self.normal.precision})
+
+    @classmethod
+    def from_state(cls, meta: dict, arrays: dict[str, np.ndarray], prefix: str) -> "HealthModel":
+        return cls(Gaussian(arrays[f"{prefix}.mean"], arrays[f"{prefix}.precision"]), float(meta["threshold"]),
+                   float(meta["false_alarms_per_hour"]), meta.get("report", {}))
+
+
+@dataclass
+class KnownFaults:
+    """Per-class Gaussians (shared covariance) and how far each class's own windows reach."""
+
+    classes: Gaussian
+    reach: np.ndarray  # [K] score within which a class's validation windows lie (inf: class unseen)
+
+    @classmethod
+    def fit(cls, f: np.ndarray, y: np.ndarray, f_val: np.ndarray, y_val: np.ndarray) -> "KnownFaults":
+        idx = _sample(len(y))
+        classes = Gaussian.fit(f[idx], y[idx])
+        reach = np.full(N_CLASSES, np.inf, np.float32)
+        for c in range(N_CLASSES):
+            own = f_val[y_val == c] if np.any(y_val == c) else f[y == c]
+            if len(own) and np.isfinite(classes.mean[c]).all():
+                reach[c] = np.quantile(classes.score(own, classes.mean[c]), KNOWN_QUANTILE)
+        return cls(classes, reach)
+
+    def is_known(self, f: np.ndarray, cls_idx: np.ndarray) -> np.ndarray:
+        """Whether each window lies within the reach of the class named for it."""
+        d = f.astype(np.float32) - self.classes.mean[cls_idx]
+        score = np.einsum("nd,de,ne->n", d, self.classes.precision, d) / d.shape[-1]
+        return np.nan_to_num(score, nan=np.inf) <= self.reach[cls_idx]
+
+    def state(self, prefix: str) -> tuple[dict, dict[str, np.ndarray]]:
+        return ({}, {f"{prefix}.means": self.classes.mean, f"{prefix}.precision": self.classes.precision,
+                     f"{prefix}.reach": self.reach})
+
+    @classmethod
+    def from_state(cls, arrays: dict[str, np.ndarray], prefix: str) -> "KnownFaults":
+        return cls(Gaussian(arrays[f"{prefix}.means"], arrays[f"{prefix}.precision"]), arrays[f"{prefix}.reach"])
+
+
+def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: KnownFaults | None):
+    """Per window: (health score, verdict). Verdicts are class indices, ``N_CLASSES`` for unknown fault.
+
+    Normal where the score is at or below the threshold; else the fault class the network
+    ranks first (normal left out), or unknown where the window is beyond that class's reach.
+    """
+    score = health.score(f)
+    fault = score > health.threshold
+    ranked = proba.copy()
+    ranked[:, NORMAL_CLASS] = -1.0
+    named = ranked.argmax(1)
+    out = np.where(fault, named, NORMAL_CLASS)
+    if known is not None and fault.any():
+        out[fault & ~known.is_known(f, named)] = N_CLASSES
+    return score, out

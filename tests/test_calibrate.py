@@ -1,0 +1,75 @@
+"""`jointdiag calibrate`: a model fitted to another arm from its normal logs, through the CLI."""
+
+import json
+
+import pytest
+import torch
+
+from diagnose import Diagnoser, TrainConfig, fit_on_windows, load_windows
+from replay import ArmParams, SimulationConfig, file_hash, get_fault, simulate_folder
+
+FAULT_IDS = ("F1", "F3", "F6", "F8", "F9", "F10")
+HEAVY = ArmParams.uniform(1, mass=2.6)  # a link 30 % heavier than the training arm's
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory):
+    root = tmp_path_factory.mktemp("calib")
+    simulate_folder(root / "train", [get_fault(f) for f in FAULT_IDS], 4, SimulationConfig(duration_s=16.0),
+                    seed=3, progress=False)
+    res = fit_on_windows(load_windows(root / "train", "multi", 216, 40, progress=False), "resnet", "multi",
+                         train_cfg=TrainConfig(epochs=8, seed=0), progress=False)
+    res.attach_maps()
+    model = root / "model.pt"
+    res.diagnoser.save(model)
+    heavy = SimulationConfig(duration_s=60.0, arm=HEAVY)
+    normal = simulate_folder(root / "heavy-normal", [get_fault("F10")], 3, heavy, seed=71, progress=False).files
+    test = simulate_folder(root / "heavy-test", [get_fault(f) for f in FAULT_IDS], 2,
+                           SimulationConfig(duration_s=16.0, arm=HEAVY), seed=72, progress=False).files
+    return root, model, normal, test
+
+
+def test_calibrated_model_reads_the_heavier_arm_at_least_as_well(cli, setup, tmp_path):
+    root, model, normal, test = setup
+    out = tmp_path / "heavy.pt"
+    proc = cli("calibrate", model, *normal, "--out", out, check_rc=0)
+    assert "calibrated" in proc.stdout and f"saved {out}" in proc.stdout
+    blob = torch.load(out, weights_only=True)  # loads without unpickling anything
+    base = torch.load(model, weights_only=True)
+    for k, v in base["tensors"].items():  # the network is kept, weight for weight
+        if k.startswith("net."):
+            assert torch.equal(v, blob["tensors"][k]), k
+    cal = Diagnoser.load(out)
+    assert cal.calibration["hashes"] == [file_hash(f) for f in sorted(normal)]
+    assert cal.calibration["joints"] == ["joint_1"] and cal.identity != Diagnoser.load(model).identity
+    before = json.loads(cli("evaluate", model, *test, "--json", check_rc=0).stdout)
+    after = json.loads(cli("evaluate", out, *test, "--json", check_rc=0).stdout)
+    # uncalibrated, every normal window of the heavier arm reads as a fault; calibrated, it is read
+    assert after["health"]["normal_windows_false_alarms"] < 0.05 < before["health"]["normal_windows_false_alarms"]
+    assert after["accuracy"] > before["accuracy"] + 0.1 and after["accuracy"] > 0.7
+    assert after["network_accuracy"] >= before["network_accuracy"]
+    # the calibrated checkpoint is a model like any other: replay takes it
+    rep = json.loads(cli("replay", test[0], "--model", out, "--save", tmp_path / "r.rrd", "--json", check_rc=0)
+                     .stdout.split("\nsaved")[0])
+    assert rep["summary"]["per_joint"][0]["joint"] == "joint_1"
+
+
+@pytest.mark.parametrize("case", ["too-little", "faulty", "too-coarse", "bad-rate"])
+def test_bad_calibration_input_one_line_exit_2_nothing_written(cli, setup, tmp_path, case):
+    root, model, normal, test = setup
+    if case == "too-little":
+        logs = simulate_folder(tmp_path / "short", [get_fault("F10")], 1, SimulationConfig(duration_s=20.0, arm=HEAVY),
+                               progress=False).files
+        args, msg = [*logs], "too little normal operation"
+    elif case == "faulty":
+        args, msg = [normal[0], test[1]], "calibrate on logs of normal operation only"
+    elif case == "too-coarse":
+        logs = simulate_folder(tmp_path / "slow", [get_fault("F10")], 1,
+                               SimulationConfig(duration_s=200.0, rate_hz=40.0, arm=HEAVY), progress=False).files
+        args, msg = [*logs], "too coarse to resample"
+    else:
+        args, msg = [*normal, "--false-alarms-per-hour", "-1"], "must be > 0"
+    out = tmp_path / "robot.pt"
+    proc = cli("calibrate", model, *args, "--out", out)
+    assert proc.returncode == 2 and msg in proc.stderr and proc.stderr.count("\n") == 1, proc.stderr
+    assert not out.exists() and not list(tmp_path.glob("*.part"))
