@@ -24,15 +24,18 @@ def _formatter(prog):
     return argparse.RawDescriptionHelpFormatter(prog, max_help_position=32)
 
 
-def _fault_joint(value: str) -> int:
-    """``--fault-joint``: a 1-based joint number or a name like joint_2; returns the 0-based index."""
+def _fault_joint(value: str) -> int | str:
+    """``--fault-joint``: a 1-based joint number, a name like joint_2 (returns the 0-based index) or random."""
     text = value.strip()
+    if text == replay.RANDOM_JOINT:
+        return text
     if text.startswith("joint_"):
         text = text[len("joint_"):]
     try:
         k = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a joint number (1, 2, ...) or name (joint_1), got {value!r}")
+        raise argparse.ArgumentTypeError(f"expected a joint number (1, 2, ...), a name (joint_1) or random, "
+                                         f"got {value!r}")
     if k < 1:
         raise argparse.ArgumentTypeError(f"joints are numbered from 1, got {value!r}")
     return k - 1
@@ -49,6 +52,10 @@ def _snr(value: str) -> float:
     return snr
 
 
+DEFAULT_ARMS = 8  # with --runs-per-fault 8, every arm gets one run of each fault
+DEFAULT_NORMAL_RUNS = 3  # extra normal runs per drawn arm: 4 in all with its F10 run, ~500 windows to fit its normal on
+
+
 def _add_simulation_args(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("simulation")
     g.add_argument("--faults", default="all", metavar="all|F1,F3,...",
@@ -61,9 +68,26 @@ def _add_simulation_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--onset", type=float, default=0.0, metavar="S",
                    help="time the fault starts; 0 = the whole run is faulty, as in the paper (default: 0)")
     g.add_argument("--joints", type=int, default=1, metavar="N", help="links of the planar arm (default: 1)")
-    g.add_argument("--fault-joint", type=_fault_joint, default=0, metavar="K",
-                   help="joint that gets the fault, 1-based or a name like joint_2 (default: 1)")
+    g.add_argument("--fault-joint", type=_fault_joint, default=0, metavar="K|random",
+                   help="joint that gets the fault, 1-based or a name like joint_2, or random: drawn per run "
+                        "from its seed (default: 1)")
     g.add_argument("--seed", type=int, default=0, metavar="S", help="seed; same arguments and seed give the same data")
+    a = p.add_argument_group("many arms (see 'The simulator' in README.md for the ranges)")
+    a.add_argument("--randomize", action="store_true",
+                   help="draw --arms arms (links, friction, payload, controller, reference band) from --seed; "
+                        "run i of each fault goes to arm i mod K")
+    a.add_argument("--arms", type=int, default=None, metavar="K",
+                   help=f"arms to draw with --randomize (default: {DEFAULT_ARMS}: with --runs-per-fault "
+                        f"{DEFAULT_ARMS} each arm gets one run of every fault)")
+    a.add_argument("--normal-runs", type=int, default=None, metavar="N",
+                   help=f"extra normal (F10) runs per arm, to fit its normal behaviour on "
+                        f"(default: {DEFAULT_NORMAL_RUNS} with --randomize, else 0)")
+    a.add_argument("--arm-range", action="append", default=[], metavar="NAME=LO:HI",
+                   help="change one range of the drawn arms, e.g. payload_kg=0:5 (repeatable; names: "
+                        + ", ".join(name for name, _ in replay.ArmRanges().items()) + ")")
+    a.add_argument("--outside", type=float, default=None, metavar="X",
+                   help="draw every arm parameter outside its range, up to X times beyond it, e.g. 1.5 "
+                        "(arms to test transfer on)")
 
 
 def _simulation_config(args) -> replay.SimulationConfig:
@@ -71,16 +95,49 @@ def _simulation_config(args) -> replay.SimulationConfig:
                                    joints=args.joints)
 
 
+def _arm_ranges(texts: list[str]) -> replay.ArmRanges:
+    """``--arm-range NAME=LO:HI``, any number of times, over the default ranges."""
+    names = dict(replay.ArmRanges().items())
+    changes = {}
+    for text in texts:
+        name, _, span = text.partition("=")
+        if name.strip() not in names:
+            raise ConfigError(f"--arm-range {text!r}: unknown range {name.strip()!r} (one of {', '.join(names)})")
+        try:
+            lo, hi = (float(x) for x in span.split(":"))
+        except ValueError:
+            raise ConfigError(f"--arm-range {text!r}: expected NAME=LO:HI, e.g. payload_kg=0:5") from None
+        changes[name.strip()] = (lo, hi)
+    return replay.ArmRanges(**{**names, **changes})
+
+
+def _drawn_arms(args) -> list[replay.DrawnArm] | None:
+    """The arms of --randomize (None without it)."""
+    if not args.randomize:
+        for flag, value in (("--arms", args.arms), ("--arm-range", args.arm_range), ("--outside", args.outside)):
+            if value:
+                raise ConfigError(f"{flag} needs --randomize")
+        return None
+    arms = DEFAULT_ARMS if args.arms is None else args.arms
+    outside = {} if args.outside is None else {"outside": True, "beyond": args.outside}
+    return replay.draw_arms(arms, args.joints, args.seed, _arm_ranges(args.arm_range), **outside)
+
+
 def cmd_simulate(args) -> int:
     faults = replay.parse_faults(args.faults)
     config = _simulation_config(args)
-    if args.fault_joint >= config.joints:
+    if isinstance(args.fault_joint, int) and args.fault_joint >= config.joints:
         raise ConfigError(f"--fault-joint {args.fault_joint + 1}: the arm has {config.joints} joint(s)")
+    arms = _drawn_arms(args)
+    normal_runs = args.normal_runs if args.normal_runs is not None else DEFAULT_NORMAL_RUNS if arms else 0
     summary = replay.simulate_folder(args.out, faults, args.runs_per_fault, config, onset_s=args.onset,
-                              fault_joint=args.fault_joint, seed=args.seed)
+                                     fault_joint=args.fault_joint, seed=args.seed, arms=arms,
+                                     normal_runs=normal_runs)
     added = f" (the folder already held {summary.existing}; new runs are numbered after them)" if summary.existing else ""
+    over = f" over {len(arms)} {'outside ' if args.outside else ''}drawn arms ({config.joints} joint(s))" if arms else ""
+    extra = f" + {normal_runs} normal run(s){' per arm' if arms else ''}" if normal_runs else ""
     print(f"wrote {len(summary.files)} logs to {summary.out_dir}{added}: {len(faults)} fault(s) x "
-          f"{args.runs_per_fault} run(s), {config.duration_s:g} s at {config.rate_hz:g} Hz, "
+          f"{args.runs_per_fault} run(s){over}{extra}, {config.duration_s:g} s at {config.rate_hz:g} Hz, "
           f"SNR {config.snr_db:g} dB, {summary.samples:,} samples in {summary.seconds:.1f} s")
     return 0
 
@@ -271,14 +328,18 @@ def _simulate_verb(verbs) -> None:
                          description=textwrap.dedent("""\
         Simulate a planar arm under PD + gravity-compensation control with one of the paper's
         ten health states on one joint, and write one ros2 MCAP log per run into --out,
-        named after its fault, e.g. F3-actuator-stuck-0007.mcap.
+        named after its fault, e.g. F3-actuator-stuck-0007.mcap. With --randomize, the runs
+        are spread over K randomly drawn arms (each log's metadata names its arm_id), and
+        every arm gets --normal-runs extra normal runs to learn its normal behaviour from.
 
         Faults: """) + ", ".join(f"{f.id} {f.name}" for f in replay.FAULTS),
                          epilog=textwrap.dedent("""\
         examples:
           jointdiag simulate --out recordings/train --runs-per-fault 20
           jointdiag simulate --out recordings/test --faults F3,F8 --seed 7 --snr-db 0
-          jointdiag simulate --out recordings/arm --joints 3 --fault-joint 2 --onset 20"""))
+          jointdiag simulate --out recordings/arm --joints 3 --fault-joint 2 --onset 20
+          jointdiag simulate --out recordings/arms --randomize --runs-per-fault 8 --joints 3 --fault-joint random
+          jointdiag simulate --out recordings/outside --randomize --outside 1.5 --seed 1000 --runs-per-fault 4"""))
     p.add_argument("--out", default="recordings/sim", metavar="DIR",
                    help="folder for the logs; an existing one is added to (default: recordings/sim)")
     _add_simulation_args(p)

@@ -16,8 +16,9 @@ from .faults import (CLASS_LABELS, FAULT_IDS, FAULTS, N_CLASSES, NORMAL, NORMAL_
 from .files import atomic_output, atomic_path, file_hash, find_logs, prepare_out_dir
 from .inspect_log import describe_log, format_description
 from .joint_log import GroundTruthEvent, JointLog, TruncatedLogWarning, read_joint_log
+from .sim.arms import TORQUE_FLOOR_NM, TORQUE_MARGIN, ArmRanges, DrawnArm, draw_arms, torque_limits_for
 from .sim.dynamics import ArmParams, PlanarArm
-from .sim.folder import SimulationSummary, next_indices, simulate_folder
+from .sim.folder import RANDOM_JOINT, SimulationSummary, next_indices, random_fault_joint, simulate_folder
 from .sim.runlog import config_from_metadata, run_metadata, write_run_log
 from .sim.simulate import RunSpec, SimulatedRuns, SimulationConfig, run_seed, simulate_runs
 from .stream import WindowStep, stream_windows
@@ -36,6 +37,8 @@ __all__ = [
     # simulation
     "ArmParams", "PlanarArm", "RunSpec", "SimulatedRuns", "SimulationConfig", "run_seed", "simulate_runs",
     "SimulationSummary", "next_indices", "simulate_folder", "config_from_metadata", "run_metadata", "write_run_log",
+    "ArmRanges", "DrawnArm", "draw_arms", "torque_limits_for", "TORQUE_FLOOR_NM", "TORQUE_MARGIN", "RANDOM_JOINT",
+    "random_fault_joint",
     # log names
     "COMMAND_TOPIC", "GROUND_TRUTH_TOPIC", "JOINT_STATES_TOPIC", "RUN_METADATA", "__version__",
     # reading

@@ -71,3 +71,87 @@ def test_output_path_that_is_a_file_or_cannot_be_written(cli, tmp_path):
     for out, message in ((blocker, "is a file, not a folder"), (blocker / "sub", "cannot write here")):
         proc = cli("simulate", "--out", out, "--duration", 1)
         assert proc.returncode == 2 and message in proc.stderr and proc.stderr.count("\n") == 1, proc.stderr
+
+
+def _runs(folder):
+    """Each log's run metadata, by file name (read back with the reader users call)."""
+    from replay import read_joint_log
+    return {p.name: read_joint_log(p).run for p in sorted(folder.glob("*.mcap"))}
+
+
+def test_randomize_spreads_the_runs_over_drawn_arms(cli, tmp_path):
+    out = tmp_path / "arms"
+    args = ["--randomize", "--arms", 3, "--runs-per-fault", 3, "--faults", "F4,F10", "--normal-runs", 2,
+            "--duration", 1, "--joints", 2, "--seed", 5]
+    proc = cli("simulate", "--out", out, *args, check_rc=0)
+    assert "wrote 12 logs" in proc.stdout and "over 3 drawn arms" in proc.stdout and proc.stdout.count("\n") == 1
+    runs = _runs(out)
+    assert sorted(runs) == [f"F10-normal-{i:04d}.mcap" for i in range(9)] + \
+        [f"F4-actuator-broken-{i:04d}.mcap" for i in range(3)]
+    arm_of = {name: meta["arm_id"] for name, meta in runs.items()}
+    ids = [arm_of[f"F4-actuator-broken-{i:04d}.mcap"] for i in range(3)]
+    assert len(set(ids)) == 3  # run i of a fault on arm i mod K
+    assert [arm_of[f"F10-normal-{i:04d}.mcap"] for i in range(9)] == ids * 3  # 1 + 2 normal runs per arm
+    for meta in runs.values():  # every file carries its arm's drawn values, the same for the same arm
+        same = [m for m in runs.values() if m["arm_id"] == meta["arm_id"]]
+        assert all((m["arm"], m["torque_limit"], m["bandwidth_rad_s"], m["payload_kg"], m["reference_band_hz"])
+                   == (meta["arm"], meta["torque_limit"], meta["bandwidth_rad_s"], meta["payload_kg"],
+                       meta["reference_band_hz"]) for m in same)
+    assert len({m["arm"] for m in runs.values()}) == 3
+    # adding to the folder: new numbers, the same arms (same seed), nothing overwritten
+    before = {p.name: p.read_bytes() for p in out.glob("*.mcap")}
+    cli("simulate", "--out", out, *args, check_rc=0)
+    after = _runs(out)
+    assert len(after) == 24 and all((out / k).read_bytes() == v for k, v in before.items())
+    assert {m["arm_id"] for m in after.values()} == set(ids)
+
+
+def test_a_randomized_run_regenerates_byte_identically_from_its_metadata(cli, tmp_path):
+    from replay import config_from_metadata, simulate_runs, write_run_log
+    cli("simulate", "--out", tmp_path / "a", "--randomize", "--arms", 2, "--runs-per-fault", 2, "--faults", "F7",
+        "--normal-runs", 0, "--duration", 1.5, "--joints", 3, "--fault-joint", "random", "--onset", 0.5, check_rc=0)
+    for name, meta in _runs(tmp_path / "a").items():
+        config, spec = config_from_metadata(meta)
+        again = tmp_path / name
+        write_run_log(again, simulate_runs(config, [spec]), 0)
+        assert again.read_bytes() == (tmp_path / "a" / name).read_bytes()
+
+
+def test_fault_joint_random_spreads_over_the_joints(cli, tmp_path):
+    from replay import read_joint_log
+    cli("simulate", "--out", tmp_path, "--faults", "F4", "--runs-per-fault", 12, "--duration", 1, "--joints", 3,
+        "--fault-joint", "random", "--snr-db", "inf", check_rc=0)
+    joints = []
+    for path in sorted(tmp_path.glob("*.mcap")):
+        log = read_joint_log(path)
+        joint = log.names.index(log.run["fault_joint"])
+        assert (log.effort[:, joint] == 0).all() and (log.effort != 0).any(axis=0).sum() == 2  # F4 is there
+        joints.append(joint)
+    assert sorted(set(joints)) == [0, 1, 2]
+
+
+def test_outside_arms(cli, tmp_path):
+    proc = cli("simulate", "--out", tmp_path, "--randomize", "--outside", 1.5, "--arms", 2, "--faults", "F1",
+               "--runs-per-fault", 2, "--normal-runs", 0, "--duration", 1, check_rc=0)
+    assert "over 2 outside drawn arms" in proc.stdout
+    assert all(m["arm_id"].startswith("arm-out-") for m in _runs(tmp_path).values())
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--randomize", "--arms", "0"], "number of arms must be a positive integer, got 0"),
+    (["--arms", "3"], "--arms needs --randomize"),
+    (["--randomize", "--normal-runs", "-1"], "normal runs per arm must be an integer >= 0"),
+    (["--randomize", "--arm-range", "mass_kg=3:1"], "arm range mass_kg = (3, 1): low is above high"),
+    (["--randomize", "--arm-range", "com_fraction=0.5:1.5"], "the centre of mass must lie on the link"),
+    (["--randomize", "--arm-range", "band_low_hz=0.1:0.5"], "a band could have low >= high"),
+    (["--randomize", "--arm-range", "mass=1:2"], "unknown range 'mass'"),
+    (["--randomize", "--arm-range", "mass_kg=heavy"], "expected NAME=LO:HI"),
+    (["--randomize", "--outside", "1"], "beyond must be a number > 1"),
+    (["--fault-joint", "sometimes"], "or random, got 'sometimes'"),
+])
+def test_bad_arm_arguments_one_line_exit_2_nothing_written(cli, tmp_path, args, message):
+    out = tmp_path / "out"
+    proc = cli("simulate", "--out", out, "--duration", 1, *args)
+    assert proc.returncode == 2
+    assert message in proc.stderr and proc.stderr.count("\n") == 1, proc.stderr
+    assert "Traceback" not in proc.stderr and not out.exists()

@@ -85,3 +85,38 @@ def test_friction_dissipates_energy():
         qd = qd + dt * arm.forward_dynamics(q, qd, np.zeros((1, 2)))
         q = q + dt * qd
     assert arm.energy(q, qd)[0] < e0[0]
+
+
+@given(links, angles, speeds, st.floats(0.1, 3.0))
+def test_a_payload_is_a_point_mass_at_the_tip(n, q, qd, payload):
+    """The same arm with the point mass folded into its last link (mass, centre of mass, inertia)."""
+    p = ArmParams.uniform(n)
+    m, l, c, inertia = p.mass[-1], p.length[-1], p.com[-1], p.inertia[-1]
+    c2 = (m * c + payload * l) / (m + payload)
+    folded = ArmParams(mass=p.mass[:-1] + (m + payload,), length=p.length, com=p.com[:-1] + (c2,),
+                       inertia=p.inertia[:-1] + (inertia + m * (c - c2) ** 2 + payload * (l - c2) ** 2,),
+                       viscous=p.viscous, coulomb=p.coulomb)
+    q, qd = np.array([q[:n]]), np.array([qd[:n]])
+    a, b = PlanarArm(ArmParams(**{**p.as_dict(), "payload": payload})), PlanarArm(folded)
+    np.testing.assert_allclose(a.inertia(q), b.inertia(q), atol=1e-12)
+    np.testing.assert_allclose(a.gravity(q), b.gravity(q), atol=1e-12)
+    np.testing.assert_allclose(a.coriolis(q, qd), b.coriolis(q, qd), atol=1e-12)
+
+
+@settings(max_examples=10, deadline=None)
+@given(links, angles, speeds)
+def test_armature_adds_to_the_diagonal_and_conserves_energy(n, q0, qd0):
+    armature = tuple(0.05 * (k + 1) for k in range(n))
+    arm = PlanarArm(ArmParams(**{**ArmParams.uniform(n).without_friction().as_dict(), "armature": armature,
+                                 "payload": 0.5}))
+    without = PlanarArm(ArmParams(**{**ArmParams.uniform(n).as_dict(), "payload": 0.5}))
+    q = np.array([q0[:n]])
+    np.testing.assert_allclose(arm.inertia(q) - without.inertia(q), np.diag(armature)[None], atol=1e-12)
+
+    def f(_t, x):
+        return np.concatenate([x[n:], arm.forward_dynamics(x[None, :n], x[None, n:], np.zeros((1, n)))[0]])
+
+    sol = solve_ivp(f, (0, 2.0), np.array(q0[:n] + qd0[:n]), method="DOP853", rtol=1e-10, atol=1e-12)
+    energy = arm.energy(sol.y[:n].T, sol.y[n:].T)
+    scale = 1.0 + np.abs(energy).max() + arm.g * np.abs(arm.w).sum()
+    assert np.abs(energy - energy[0]).max() < ENERGY_TOLERANCE * scale

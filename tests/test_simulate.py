@@ -103,3 +103,25 @@ def test_same_seed_same_data_other_seed_other_data():
 def test_bad_config(kwargs, message):
     with pytest.raises(ConfigError, match=message):
         SimulationConfig(**kwargs)
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"torque_limit": (60.0, 0.0)}, "torque limit must be one positive number or one per joint"),
+    ({"torque_limit": (60.0, 60.0, 60.0)}, "torque limit must be one positive number or one per joint"),
+    ({"reference_band_hz": (0.5, 0.05)}, "reference band must be (low, high) with 0 < low < high Hz"),
+    ({"reference_band_hz": (0.0, 0.5)}, "reference band must be (low, high) with 0 < low < high Hz"),
+    ({"bandwidth_rad_s": -30.0}, "bandwidth rad s must be a positive number"),
+])
+def test_bad_arm_settings_are_rejected(change, message):
+    with pytest.raises(ConfigError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        SimulationConfig(joints=2, **change)
+
+
+def test_per_joint_torque_limits_and_reference_band():
+    config = SimulationConfig(duration_s=20.0, joints=2, snr_db=math.inf, torque_limit=(60.0, 3.0),
+                              reference_band_hz=(0.01, 0.02))
+    r = simulate_runs(config, [RunSpec(seed=4)])
+    assert np.abs(r.command[0, :, 0]).max() < 60.0 and np.abs(r.command[0, :, 1]).max() == 3.0
+    fast = simulate_runs(SimulationConfig(duration_s=20.0, joints=2, snr_db=math.inf), [RunSpec(seed=4)])
+    # the same seed in a far lower band: a far slower reference
+    assert np.abs(r.reference_velocity).max() < 0.1 * np.abs(fast.reference_velocity).max()

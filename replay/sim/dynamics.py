@@ -13,6 +13,9 @@ The closed forms below come from the link centre-of-mass positions
 where ``U[k, j] = [j >= k]``, ``M = sum_i m_i a_i a_i^T``, ``w = sum_i m_i a_i``,
 ``dtheta[j, j'] = theta_j - theta_j'`` and ``S_m[j, j'] = [m <= j] - [m <= j']``.
 C comes from the Christoffel symbols of D, so D' - 2C is skew-symmetric by construction.
+A payload at the tip of the last link is one more body in M and w, a point mass (no inertia of
+its own) with lever ``a[tip, j] = l_j`` on every link. A geared joint's armature (its rotor
+inertia seen through the gearbox) adds to D's diagonal: it turns with the joint, not the link.
 """
 
 from __future__ import annotations
@@ -35,6 +38,8 @@ class ArmParams:
     viscous: tuple[float, ...] = (0.05,)  # N m s / rad
     coulomb: tuple[float, ...] = (0.1,)  # N m
     gravity: float = GRAVITY
+    payload: float = 0.0  # kg: a point mass at the tip of the last link
+    armature: tuple[float, ...] = ()  # kg m^2 per joint: reflected rotor inertia of a geared joint; () = none
 
     @classmethod
     def uniform(cls, joints: int, mass: float = 2.0, length: float = 0.4,
@@ -47,10 +52,15 @@ class ArmParams:
 
     def without_friction(self) -> "ArmParams":
         n = len(self.mass)
-        return ArmParams(self.mass, self.length, self.com, self.inertia, (0.0,) * n, (0.0,) * n, self.gravity)
+        return ArmParams(self.mass, self.length, self.com, self.inertia, (0.0,) * n, (0.0,) * n, self.gravity,
+                         self.payload, self.armature)
 
     def as_dict(self) -> dict:
-        return asdict(self)
+        d = asdict(self)
+        for key in ("payload", "armature"):  # older logs lack them: a default arm's JSON stays as it was
+            if not any(np.atleast_1d(d[key])):
+                del d[key]
+        return d
 
 
 @dataclass
@@ -63,7 +73,8 @@ class PlanarArm:
     def __post_init__(self) -> None:
         p = self.params
         n = len(p.mass)
-        if not all(len(v) == n for v in (p.length, p.com, p.inertia, p.viscous, p.coulomb)):
+        if not all(len(v) == n for v in (p.length, p.com, p.inertia, p.viscous, p.coulomb)) or \
+                len(p.armature) not in (0, n):
             raise ValueError("every per-link parameter needs one value per link")
         self.n = n
         m = np.asarray(p.mass, float)
@@ -73,20 +84,27 @@ class PlanarArm:
             a[i, i] = p.com[i]
         self.M = np.einsum("i,ij,ik->jk", m, a, a)
         self.w = m @ a
+        if p.payload:  # a point mass at the tip: its lever along every link direction is the link's length
+            tip = np.asarray(p.length, float)
+            self.M = self.M + p.payload * np.outer(tip, tip)
+            self.w = self.w + p.payload * tip
         self.I = np.diag(np.asarray(p.inertia, float))
+        self.A = np.diag(np.asarray(p.armature, float)) if any(p.armature) else None  # None: no armature
         self.U = np.triu(np.ones((n, n)))
         step = np.triu(np.ones((n, n)))  # step[m, j] = [m <= j]
         self.S = step[:, :, None] - step[:, None, :]  # S[m, j, j']
         self.viscous = np.asarray(p.viscous, float)
         self.coulomb = np.asarray(p.coulomb, float)
         self.g = float(p.gravity)
+        self.home = self.inertia(np.zeros((1, n)))[0]  # D at q = 0 (the arm stretched out); constant for one link
 
     # --- the model -------------------------------------------------------------------------
     def inertia(self, q: np.ndarray) -> np.ndarray:
         """D(q), shape [B, n, n]."""
         theta = np.cumsum(q, axis=-1)
         cos_dt = np.cos(theta[..., :, None] - theta[..., None, :])
-        return self.U @ (self.M * cos_dt + self.I) @ self.U.T
+        d = self.U @ (self.M * cos_dt + self.I) @ self.U.T
+        return d if self.A is None else d + self.A
 
     def inertia_derivative(self, q: np.ndarray) -> np.ndarray:
         """dD/dq_m, shape [B, m, n, n]."""
@@ -120,7 +138,7 @@ class PlanarArm:
         """q'' for applied joint torques ``tau``, shape [B, n]."""
         rhs = tau - self.friction(qd) - self.gravity(q)
         if self.n == 1:  # one link: D is constant and C vanishes
-            return rhs / (self.M[0, 0] + self.I[0, 0])
+            return rhs / self.home[0, 0]
         rhs = rhs - np.einsum("...kl,...l->...k", self.coriolis(q, qd), qd)
         return np.linalg.solve(self.inertia(q), rhs[..., None])[..., 0]
 
@@ -132,4 +150,4 @@ class PlanarArm:
 
     def home_inertia(self) -> np.ndarray:
         """Diagonal of D at q = 0 (arm stretched out): the inertia each joint's gains are tuned on."""
-        return np.diag(self.inertia(np.zeros((1, self.n)))[0]).copy()
+        return np.diag(self.home).copy()

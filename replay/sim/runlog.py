@@ -8,7 +8,8 @@ Topics:
   /jointdiag/ground_truth    diagnostic_msgs/msg/DiagnosticArray
                                                           the true health of every joint, sent at the
                                                           start and whenever it changes (at the onset)
-Metadata record ``jointdiag.run``: every simulation parameter and the seed, as strings.
+Metadata record ``jointdiag.run``: every simulation parameter and the seed, as strings; for a
+drawn arm (``draw_arms``) also its ``arm_id``, ``payload_kg`` and ``reference_band_hz``.
 """
 
 from __future__ import annotations
@@ -36,9 +37,15 @@ _encode_diagnostics = serialize_dynamic(msgdefs.DIAGNOSTIC_ARRAY_TYPE,
 
 
 def run_metadata(config: SimulationConfig, spec: RunSpec) -> dict[str, str]:
-    """Everything needed to regenerate the run, as the string map MCAP metadata holds."""
+    """Everything needed to regenerate the run, as the string map MCAP metadata holds.
+
+    The keys of drawn arms (arm_id, payload_kg, reference_band_hz) are written for every run
+    on a drawn arm (a non-empty ``arm_id``) and wherever a value differs from its default; a
+    run of the default arm leaves them out, so its file stays byte-identical to older versions.
+    A reader takes a missing key as its default (``arm_id`` "": the default arm).
+    """
     f = spec.fault
-    return {
+    meta = {
         "run_id": spec.run_id, "run_index": str(spec.index),
         "fault_id": f.id, "fault_name": f.name, "fault_joint": config.joint_names[spec.fault_joint],
         "onset_s": repr(float(spec.onset_s)),
@@ -46,23 +53,43 @@ def run_metadata(config: SimulationConfig, spec: RunSpec) -> dict[str, str]:
         "snr_db": repr(float(config.snr_db)), "rate_hz": repr(float(config.rate_hz)),
         "duration_s": repr(float(config.duration_s)), "integration_hz": repr(float(config.integration_hz)),
         "joints": str(config.joints), "joint_names": ",".join(config.joint_names),
-        "joint_limit_rad": repr(config.joint_limit_rad), "torque_limit": repr(config.torque_limit),
+        "joint_limit_rad": repr(config.joint_limit_rad), "torque_limit": _torque_limit_text(config.torque_limit),
         "bandwidth_rad_s": repr(config.bandwidth_rad_s), "start_time_ns": str(config.start_time_ns),
         "arm": json.dumps(config.arm_params.as_dict(), sort_keys=True),
         "controller": "PD + gravity compensation", "reference": "random multi-sine",
         "seed": str(spec.seed), "generator": "jointdiag simulate", "version": __version__,
     }
+    drawn = _drawn_arm_keys(config)
+    meta.update({k: v for k, v in drawn.items() if config.arm_id or v != _DEFAULT_DRAWN_ARM_KEYS[k]})
+    return meta
+
+
+def _torque_limit_text(limit: float | tuple[float, ...]) -> str:
+    """One limit as a number (as older logs have it), one per joint as a JSON list."""
+    return repr(limit) if isinstance(limit, (int, float)) else json.dumps([float(x) for x in limit])
+
+
+def _drawn_arm_keys(config: SimulationConfig) -> dict[str, str]:
+    return {"arm_id": config.arm_id, "payload_kg": repr(float(config.arm_params.payload)),
+            "reference_band_hz": json.dumps([float(x) for x in config.reference_band_hz])}
+
+
+_DEFAULT_DRAWN_ARM_KEYS = _drawn_arm_keys(SimulationConfig())
 
 
 def config_from_metadata(meta: dict[str, str]) -> tuple[SimulationConfig, RunSpec]:
     """Inverse of :func:`run_metadata`: the config and spec that regenerate a logged run."""
     arm = json.loads(meta["arm"])
     arm = ArmParams(**{k: tuple(v) if isinstance(v, list) else v for k, v in arm.items()})
+    limit = json.loads(meta["torque_limit"])
+    band = meta.get("reference_band_hz", _DEFAULT_DRAWN_ARM_KEYS["reference_band_hz"])
     config = SimulationConfig(
         duration_s=float(meta["duration_s"]), rate_hz=float(meta["rate_hz"]), snr_db=float(meta["snr_db"]),
         joints=int(meta["joints"]), integration_hz=float(meta["integration_hz"]),
-        joint_limit_rad=float(meta["joint_limit_rad"]), torque_limit=float(meta["torque_limit"]),
-        bandwidth_rad_s=float(meta["bandwidth_rad_s"]), start_time_ns=int(meta["start_time_ns"]), arm=arm)
+        joint_limit_rad=float(meta["joint_limit_rad"]),
+        torque_limit=tuple(limit) if isinstance(limit, list) else float(limit),
+        bandwidth_rad_s=float(meta["bandwidth_rad_s"]), start_time_ns=int(meta["start_time_ns"]), arm=arm,
+        reference_band_hz=tuple(json.loads(band)), arm_id=meta.get("arm_id", ""))
     if meta["fault_id"] == "custom":
         fault = Fault("custom", "custom", "custom parameters", rho=float(meta["rho"]), f_a=float(meta["f_a"]),
                       lam=float(meta["lambda"]), f_b=float(meta["f_b"]))

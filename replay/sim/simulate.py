@@ -26,12 +26,13 @@ from ..errors import ConfigError
 from ..faults import NORMAL, Fault
 
 MULTISINE_COMPONENTS = 4
-MULTISINE_FREQ_HZ = (0.05, 0.5)
+MULTISINE_FREQ_HZ = (0.05, 0.5)  # the default reference band
+REFERENCE_SPAN = 0.8  # the reference never comes closer than 20 % of the range to a joint limit
 
 
 @dataclass(frozen=True)
 class SimulationConfig:
-    """Settings shared by every run of one batch."""
+    """Settings shared by every run of one batch (one arm: ``draw_arms`` gives many)."""
 
     duration_s: float = 40.0
     rate_hz: float = 100.0
@@ -39,13 +40,15 @@ class SimulationConfig:
     joints: int = 1
     integration_hz: float = 1000.0
     joint_limit_rad: float = math.pi / 2
-    torque_limit: float = 60.0
+    torque_limit: float | tuple[float, ...] = 60.0  # N m, one for all joints or one per joint
     bandwidth_rad_s: float = 30.0
     start_time_ns: int = 1_700_000_000 * 10**9  # a fixed epoch keeps files byte-identical
     arm: ArmParams | None = None  # None: ArmParams.uniform(joints)
+    reference_band_hz: tuple[float, float] = MULTISINE_FREQ_HZ  # the multi-sine's frequencies are drawn in it
+    arm_id: str = ""  # which drawn arm (``draw_arms``); empty for the default arm
 
     def __post_init__(self) -> None:
-        for name in ("duration_s", "rate_hz", "integration_hz"):
+        for name in ("duration_s", "rate_hz", "integration_hz", "bandwidth_rad_s"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"{name.replace('_', ' ')} must be a positive number, got {value}")
@@ -61,6 +64,12 @@ class SimulationConfig:
             raise ConfigError(f"duration {self.duration_s:g} s at {self.rate_hz:g} Hz gives fewer than 2 samples")
         if self.arm is not None and len(self.arm.mass) != self.joints:
             raise ConfigError(f"arm has {len(self.arm.mass)} links but joints = {self.joints}")
+        limits = np.atleast_1d(np.asarray(self.torque_limit, float))
+        if limits.ndim != 1 or len(limits) not in (1, self.joints) or not np.all(np.isfinite(limits) & (limits > 0)):
+            raise ConfigError(f"torque limit must be one positive number or one per joint, got {self.torque_limit}")
+        band = tuple(self.reference_band_hz)
+        if len(band) != 2 or not all(math.isfinite(x) for x in band) or not 0 < band[0] < band[1]:
+            raise ConfigError(f"reference band must be (low, high) with 0 < low < high Hz, got {band}")
 
     @property
     def samples(self) -> int:
@@ -74,6 +83,11 @@ class SimulationConfig:
     @property
     def dt(self) -> float:
         return 1.0 / (self.rate_hz * self.substeps)
+
+    @property
+    def torque_limits(self) -> np.ndarray:
+        """The torque limit of each joint, [J]."""
+        return np.broadcast_to(np.asarray(self.torque_limit, float), (self.joints,)).copy()
 
     @property
     def arm_params(self) -> ArmParams:
@@ -124,14 +138,14 @@ class SimulatedRuns:
         return len(self.specs)
 
 
-def _reference_params(rng: np.random.Generator, joints: int, limit: float):
-    """Random multi-sine: centre, amplitudes, frequencies (Hz) and phases, [J] and [J, K]."""
+def _reference_params(rng: np.random.Generator, joints: int, limit: float, band_hz: tuple[float, float]):
+    """Random multi-sine: centre, amplitudes, frequencies (Hz, in ``band_hz``) and phases, [J] and [J, K]."""
     k = MULTISINE_COMPONENTS
-    span = 0.8 * limit  # the reference never comes closer than 20 % of the range to a limit
+    span = REFERENCE_SPAN * limit
     centre = rng.uniform(-0.25, 0.25, joints) * span
     weights = rng.dirichlet(np.ones(k), joints)
     amplitude = weights * (span - np.abs(centre))[:, None]
-    freq = rng.uniform(*MULTISINE_FREQ_HZ, (joints, k))
+    freq = rng.uniform(*band_hz, (joints, k))
     phase = rng.uniform(0, 2 * np.pi, (joints, k))
     return centre, amplitude, freq, phase
 
@@ -184,11 +198,11 @@ def simulate_runs(config: SimulationConfig, specs: list[RunSpec]) -> SimulatedRu
     _check_specs(config, specs)
     arm = PlanarArm(config.arm_params)
     B, J, N, sub, dt = len(specs), config.joints, config.samples, config.substeps, config.dt
-    limit, tau_max = config.joint_limit_rad, config.torque_limit
+    limit, tau_max = config.joint_limit_rad, config.torque_limits
     kp, kd = _pd_gains(arm, config.bandwidth_rad_s)
 
     rngs = [np.random.default_rng(spec.seed) for spec in specs]
-    ref = [_reference_params(rng, J, limit) for rng in rngs]
+    ref = [_reference_params(rng, J, limit, config.reference_band_hz) for rng in rngs]
     centre, amplitude, freq, phase = (np.stack([p[i] for p in ref]) for i in range(4))
 
     # Fault parameters change at most once per run (at its onset step): swap arrays then.
