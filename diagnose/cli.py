@@ -114,8 +114,9 @@ def _arm_ranges(texts: list[str]) -> replay.ArmRanges:
 def _drawn_arms(args) -> list[replay.DrawnArm] | None:
     """The arms of --randomize (None without it)."""
     if not args.randomize:
-        for flag, value in (("--arms", args.arms), ("--arm-range", args.arm_range), ("--outside", args.outside)):
-            if value:
+        for flag, given in (("--arms", args.arms is not None), ("--arm-range", bool(args.arm_range)),
+                            ("--outside", args.outside is not None)):
+            if given:
                 raise ConfigError(f"{flag} needs --randomize")
         return None
     arms = DEFAULT_ARMS if args.arms is None else args.arms

@@ -139,7 +139,8 @@ def test_outside_arms(cli, tmp_path):
 
 @pytest.mark.parametrize("args, message", [
     (["--randomize", "--arms", "0"], "number of arms must be a positive integer, got 0"),
-    (["--arms", "3"], "--arms needs --randomize"),
+    (["--arms", "0"], "--arms needs --randomize"),
+    (["--outside", "1.5"], "--outside needs --randomize"),
     (["--randomize", "--normal-runs", "-1"], "normal runs per arm must be an integer >= 0"),
     (["--randomize", "--arm-range", "mass_kg=3:1"], "arm range mass_kg = (3, 1): low is above high"),
     (["--randomize", "--arm-range", "com_fraction=0.5:1.5"], "the centre of mass must lie on the link"),

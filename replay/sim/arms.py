@@ -17,7 +17,7 @@ Every drawn arm can hold itself up and track its reference (a test checks 1, 3 a
   gearbox), drawn as a ratio of the link-side inertia the joint moves. Without it the PD loop,
   tuned per joint on the diagonal of the home-pose inertia, meets the full, ill-conditioned
   inertia matrix of a long chain (its smallest eigenvalues are tiny) and the 1 kHz step goes
-  unstable; with a ratio r the loop is at most sqrt((1 + r) / r) times faster than tuned;
+  unstable; a ratio r bounds the largest eigenvalue of D(q)^-1 diag(D(0)) by (1 + r) / r;
 - each joint's torque limit is sized for the arm's own load (:func:`torque_limits_for`);
 - the per-link ranges keep every link large enough that its friction stays small against
   its controller's stiffness.
@@ -151,7 +151,7 @@ def torque_limits_for(params: ArmParams, reference_band_hz: tuple[float, float],
     D is largest too, and a multi-sine within REFERENCE_SPAN x the joint limit accelerates at
     most by that span x (2 pi f_high)^2; the margin covers friction and the Coriolis terms.
     In simulations of drawn arms, inside and outside the ranges, the peak torque reached at
-    most 0.96 of the sum (0.2-0.5 of it on 3- and 6-joint arms).
+    most 0.96 of the sum (one joint; 0.2-0.8 of it on 3- and 6-joint arms).
     """
     arm = PlanarArm(params)
     gravity = np.abs(arm.gravity(np.zeros((1, arm.n)))[0])
