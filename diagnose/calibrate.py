@@ -25,7 +25,7 @@ import numpy as np
 
 from replay import CLASS_LABELS, NORMAL_CLASS, ConfigError, Resampled
 
-from .dataset import LogSet
+from .dataset import LogSet, load_windows
 from .diagnoser import Diagnoser
 from .embeddings import network_features
 from .health import DEFAULT_FALSE_ALARMS_PER_HOUR, HealthModel, health_view
@@ -65,7 +65,7 @@ def _check_logs(diag: Diagnoser, data: LogSet) -> None:
 
 def calibrate(diag: Diagnoser, data: LogSet, false_alarms_per_hour: float = DEFAULT_FALSE_ALARMS_PER_HOUR,
               ) -> tuple[Diagnoser, dict]:
-    """The model fitted to the robot of ``data`` (its normal logs, read at the model's rate), and a report."""
+    """The model fitted to the robot of ``data`` (its normal logs, read by :func:`load_calibration`), and a report."""
     if not false_alarms_per_hour > 0:
         raise ConfigError(f"--false-alarms-per-hour must be > 0, got {false_alarms_per_hour}")
     _check_logs(diag, data)
@@ -78,7 +78,7 @@ def calibrate(diag: Diagnoser, data: LogSet, false_alarms_per_hour: float = DEFA
     joints = len(data.logs[0].names)
     need = MIN_HELD_OUT_WINDOWS * joints
     if len(x_held) < need:
-        seconds = MIN_HELD_OUT_WINDOWS / (1 - FIT_SHARE) * diag.stride / diag.rate_hz
+        seconds = (MIN_HELD_OUT_WINDOWS / (1 - FIT_SHARE) * data.stride + diag.window) / diag.rate_hz
         raise ConfigError(f"{data.files[0] if len(data) == 1 else f'{len(data)} logs'}: too little normal operation "
                           f"to calibrate on: {len(x_held) // joints} held-out windows a joint, at least "
                           f"{MIN_HELD_OUT_WINDOWS} are needed (about {seconds / 60:.1f} min of usable normal "
@@ -100,6 +100,12 @@ def calibrate(diag: Diagnoser, data: LogSet, false_alarms_per_hour: float = DEFA
     calibrated = dataclasses.replace(diag, preprocess=pre, health=health, calibration=report,
                                      created=report["created"])
     return calibrated, report
+
+
+def load_calibration(diag: Diagnoser, logs, progress: bool = True, **read_options) -> LogSet:
+    """The robot's normal logs at the model's rate, windowed as logs are diagnosed (the replay stride)."""
+    return load_windows(logs, diag.input_name, diag.window, diag.replay_stride, rate_hz=diag.rate_hz,
+                        progress=progress, labelled=False, **read_options)
 
 
 def _refuse_faulty_logs(diag: Diagnoser, data: LogSet, pre: Preprocessor) -> None:

@@ -193,13 +193,11 @@ def cmd_evaluate(args) -> int:
 
 
 def cmd_calibrate(args) -> int:
-    from .calibrate import calibrate
-    from .dataset import load_windows
+    from .calibrate import calibrate, load_calibration
     from .diagnoser import Diagnoser
 
     diag = Diagnoser.load(args.model)
-    data = load_windows(args.logs, diag.input_name, diag.window, diag.stride, rate_hz=diag.rate_hz,
-                        labelled=False, **_read_options(args))
+    data = load_calibration(diag, args.logs, **_read_options(args))
     calibrated, rep = calibrate(diag, data, args.false_alarms_per_hour)
     calibrated.save(args.out)
     print(f"calibrated {args.model} ({diag.identity}) to {len(data)} log(s) of {', '.join(rep['joints'])}: "

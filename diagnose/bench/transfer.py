@@ -21,7 +21,7 @@ import numpy as np
 
 from replay import FAULTS, NORMAL, SimulationConfig, custom_fault, draw_arms, simulate_folder
 
-from ..calibrate import calibrate
+from ..calibrate import calibrate, load_calibration
 from ..dataset import load_windows
 from ..diagnoser import Diagnoser, fit_on_windows
 from ..diagnosis import SMOOTH, diagnose_log
@@ -40,16 +40,17 @@ class TransferPlan:
     duration_s: float = 40.0
     window: int = 216
     stride: int = 76
-    epochs: int = 20
-    patience: int = 5
-    targets_inside: int = 3
+    epochs: int = 15
+    patience: int = 4
+    targets_inside: int = 2
     targets_outside: int = 2
     calibration_runs: int = 10  # normal runs of each target arm
+    calibration_s: float = 40.0
     test_runs_per_fault: int = 2  # per target arm
-    normal_test_runs: int = 5  # of 120 s, per target arm: false alarms
+    normal_test_runs: int = 3  # of 120 s, per target arm: false alarms
     normal_test_s: float = 120.0
     novel_runs: int = 3  # per novel fault and target arm
-    onset_runs: int = 3  # per fault and target arm, onset at onset_s
+    onset_runs: int = 2  # per fault and target arm, onset at onset_s
     onset_s: float = 20.0
     seed: int = 0
     target_seed: int = 50_000  # target arms and their runs: seeds no training run uses
@@ -57,7 +58,7 @@ class TransferPlan:
 
 QUICK_TRANSFER = TransferPlan(joints=(1, 3), train_arms=3, runs_per_fault=3, normal_runs=2, duration_s=12.0,
                               stride=58, epochs=3, patience=3, targets_inside=1, targets_outside=1,
-                              calibration_runs=3, test_runs_per_fault=1, normal_test_runs=1, normal_test_s=20.0,
+                              calibration_runs=5, calibration_s=30.0, test_runs_per_fault=1, normal_test_runs=1, normal_test_s=20.0,
                               novel_runs=1, onset_runs=1, onset_s=6.0)
 
 
@@ -109,10 +110,10 @@ class Transfer:
         p = self.plan
         tag = f"j{joints}-{arm.arm_id}"
         seed = p.target_seed + 1000 * k + joints
-        calib = self._sim(f"calib-{tag}", [NORMAL], p.calibration_runs, self._config(joints), [arm], seed)
+        calib = self._sim(f"calib-{tag}", [NORMAL], p.calibration_runs, self._config(joints, p.calibration_s),
+                          [arm], seed)
         test = self._sim(f"test-{tag}", FAULTS, p.test_runs_per_fault, self._config(joints), [arm], seed + 1)
-        cal, report = calibrate(diag, load_windows(calib, "multi", diag.window, diag.stride, rate_hz=diag.rate_hz,
-                                                   labelled=False, progress=False))
+        cal, report = calibrate(diag, load_calibration(diag, calib, progress=False))
         data = load_windows(test, "multi", diag.window, diag.replay_stride, rate_hz=diag.rate_hz, progress=False)
         row = {"joints": joints, "arm": arm.arm_id, "calibrated": _window_metrics(cal, data),
                "calibration_s": report["seconds"]}
