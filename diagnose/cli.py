@@ -20,6 +20,17 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
+class _Version(argparse.Action):
+    """``--version``, looked up only when asked for (reading the package metadata costs ~20 ms of every start)."""
+
+    def __init__(self, option_strings, dest, **kw):
+        super().__init__(option_strings, dest, nargs=0, help="print the version and exit", **kw)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(f"jointdiag {replay.__version__}")
+        parser.exit()
+
+
 def _formatter(prog):
     return argparse.RawDescriptionHelpFormatter(prog, max_help_position=32)
 
@@ -440,7 +451,7 @@ def build_parser() -> argparse.ArgumentParser:
         Simulate joint runs with the paper's ten health states into ros2 MCAP logs, replay
         logs through a 1-D ResNet, and inspect the verdicts in Rerun recordings."""),
         epilog="Run 'jointdiag VERB --help' for the options of each verb.")
-    parser.add_argument("--version", action="version", version=f"jointdiag {replay.__version__}")
+    parser.add_argument("--version", action=_Version)
     verbs = parser.add_subparsers(dest="verb", metavar="VERB", parser_class=_Parser)
     _simulate_verb(verbs)
     _inspect_verb(verbs)

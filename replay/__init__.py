@@ -5,48 +5,47 @@ into a :class:`JointLog`; ``resample`` puts it on a uniform grid; ``window_log``
 ``build_windows`` does that for a folder of logs (cached) and ``split`` divides it; ``stream_windows``
 yields windows as a live system would see them. Everything a user or ``diagnose`` calls is here;
 ``replay`` never imports ``diagnose``.
+
+The names below are imported from their modules when first used (PEP 562), so that a command
+loads only what it uses: ``jointdiag --help`` needs the fault catalogue, not numpy, the MCAP
+writer or the simulator.
 """
 
-from .dataset import (DEFAULT_SPLIT, DEFAULT_STRIDE, DEFAULT_WINDOW, WindowSet, build_windows, default_cache_dir,
-                      split, split_by_run, split_by_window)
-from .errors import (ConfigError, CorruptLogError, JointDiagError, LogError, MissingJointError, MissingTopicError,
-                     NotMcapError, TooShortError)
-from .faults import (CLASS_LABELS, FAULT_IDS, FAULTS, N_CLASSES, NORMAL, NORMAL_CLASS, Fault, class_index, class_of,
-                     custom_fault, fault_catalog, get_fault, parse_faults)
-from .files import atomic_output, atomic_path, file_hash, find_logs, prepare_out_dir
-from .inspect_log import describe_log, format_description
-from .joint_log import GroundTruthEvent, JointLog, TruncatedLogWarning, read_joint_log
-from .sim.dynamics import ArmParams, PlanarArm
-from .sim.folder import SimulationSummary, next_indices, simulate_folder
-from .sim.runlog import config_from_metadata, run_metadata, write_run_log
-from .sim.simulate import RunSpec, SimulatedRuns, SimulationConfig, run_seed, simulate_runs
-from .stream import WindowStep, stream_windows
-from .topics import COMMAND_TOPIC, GROUND_TRUTH_TOPIC, JOINT_STATES_TOPIC, RUN_METADATA
-from .version import __version__
-from .windows import (FUSED_A, FUSED_B, FUSED_CHANNELS, GAP_PERIODS, INPUTS, MULTI_CHANNELS, LogWindows, Resampled,
-                      fused_signal, input_channels, resample, sliding_windows, window_log)
+from __future__ import annotations
 
-__all__ = [
-    # faults and classes
-    "FAULTS", "FAULT_IDS", "CLASS_LABELS", "N_CLASSES", "NORMAL", "NORMAL_CLASS", "Fault", "class_index",
-    "class_of", "custom_fault", "fault_catalog", "get_fault", "parse_faults",
-    # errors
-    "ConfigError", "CorruptLogError", "JointDiagError", "LogError", "MissingJointError", "MissingTopicError",
-    "NotMcapError", "TooShortError",
-    # simulation
-    "ArmParams", "PlanarArm", "RunSpec", "SimulatedRuns", "SimulationConfig", "run_seed", "simulate_runs",
-    "SimulationSummary", "next_indices", "simulate_folder", "config_from_metadata", "run_metadata", "write_run_log",
-    # log names
-    "COMMAND_TOPIC", "GROUND_TRUTH_TOPIC", "JOINT_STATES_TOPIC", "RUN_METADATA", "__version__",
-    # reading
-    "GroundTruthEvent", "JointLog", "TruncatedLogWarning", "read_joint_log", "describe_log", "format_description",
-    # windows
-    "FUSED_A", "FUSED_B", "FUSED_CHANNELS", "GAP_PERIODS", "INPUTS", "MULTI_CHANNELS", "LogWindows", "Resampled",
-    "fused_signal", "input_channels", "resample", "sliding_windows", "window_log",
-    "WindowStep", "stream_windows",
-    # data sets
-    "DEFAULT_SPLIT", "DEFAULT_STRIDE", "DEFAULT_WINDOW", "WindowSet", "build_windows", "default_cache_dir", "split",
-    "split_by_run", "split_by_window",
-    # files
-    "atomic_output", "atomic_path", "file_hash", "find_logs", "prepare_out_dir",
-]
+import importlib
+
+_MODULES = {
+    ".faults": ("CLASS_LABELS", "FAULT_IDS", "FAULTS", "N_CLASSES", "NORMAL", "NORMAL_CLASS", "Fault", "class_index",
+                "class_of", "custom_fault", "fault_catalog", "get_fault", "parse_faults"),
+    ".errors": ("ConfigError", "CorruptLogError", "JointDiagError", "LogError", "MissingJointError",
+                "MissingTopicError", "NotMcapError", "TooShortError"),
+    ".sim.dynamics": ("ArmParams", "PlanarArm"),
+    ".sim.simulate": ("RunSpec", "SimulatedRuns", "SimulationConfig", "run_seed", "simulate_runs"),
+    ".sim.folder": ("SimulationSummary", "next_indices", "simulate_folder"),
+    ".sim.runlog": ("config_from_metadata", "run_metadata", "write_run_log"),
+    ".topics": ("COMMAND_TOPIC", "GROUND_TRUTH_TOPIC", "JOINT_STATES_TOPIC", "RUN_METADATA"),
+    ".version": ("__version__",),
+    ".joint_log": ("GroundTruthEvent", "JointLog", "TruncatedLogWarning", "read_joint_log"),
+    ".inspect_log": ("describe_log", "format_description"),
+    ".windows": ("FUSED_A", "FUSED_B", "FUSED_CHANNELS", "GAP_PERIODS", "INPUTS", "MULTI_CHANNELS", "LogWindows",
+                 "Resampled", "fused_signal", "input_channels", "resample", "sliding_windows", "window_log"),
+    ".stream": ("WindowStep", "stream_windows"),
+    ".dataset": ("DEFAULT_SPLIT", "DEFAULT_STRIDE", "DEFAULT_WINDOW", "WindowSet", "build_windows",
+                 "default_cache_dir", "split", "split_by_run", "split_by_window"),
+    ".files": ("atomic_output", "atomic_path", "file_hash", "find_logs", "prepare_out_dir"),
+}
+_EXPORTS = {name: module for module, names in _MODULES.items() for name in names}
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name not in _EXPORTS:
+        raise AttributeError(f"module 'replay' has no attribute {name!r}")
+    value = getattr(importlib.import_module(_EXPORTS[name], __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return __all__

@@ -20,7 +20,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 from mcap_ros2._dynamic import generate_dynamic
 
 from .errors import CorruptLogError, LogError, MissingJointError, MissingTopicError
@@ -285,6 +284,8 @@ def _bag_files(path: Path) -> list[Path]:
         return [path]
     meta = path / "metadata.yaml"
     if meta.exists():
+        import yaml  # only rosbag2 folders need it (~10 ms to import)
+
         try:
             info = yaml.safe_load(meta.read_text())["rosbag2_bagfile_information"]
             files = [path / p for p in info.get("relative_file_paths", [])]
