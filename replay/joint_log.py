@@ -162,28 +162,32 @@ class _Columns:
         return [self._col[n] for n in msg_names]
 
 
-# A decoded group of messages: (row numbers, their columns, field -> [rows, cols] values, header stamps).
-_Part = tuple[np.ndarray, list[int], dict[str, np.ndarray], np.ndarray]
+# A decoded group of messages: (rows, their columns, field -> [rows, cols] values, header stamps). Rows are a
+# slice for a whole block, else row numbers; bulk values are views into the decompressed chunk (no copies).
+_Part = tuple[slice | np.ndarray, list[int], dict[str, np.ndarray], np.ndarray]
 
 
-def _decode_block(blk: MessageBlock, decode, base: int, columns: _Columns, fast: bool) -> tuple[list[_Part], int, int]:
+def _decode_block(blk: MessageBlock, decode, base: int, columns: _Columns, known: list[JointStateLayout],
+                  fast: bool) -> tuple[list[_Part], int, int]:
     """One block's messages: fixed layouts in bulk (up to MAX_LAYOUTS), the rest one by one."""
     parts: list[_Part] = []
     left = np.arange(len(blk.start))
     bulk = general = layouts = 0
     while fast and len(left) and layouts < MAX_LAYOUTS:
-        first = decode(blk.payload(int(left[0])))
-        layout = JointStateLayout.build(first.name, first.header.frame_id, len(first.position),
-                                        len(first.velocity), len(first.effort))
+        layout = _layout_of(blk.payload(int(left[0])), decode, known)
         layouts += 1
         match = _match_layout(blk, left, layout)
         if not match.any():
             break  # not our CDR flavour (e.g. big-endian): the general decoder takes it
+        for f, count in zip(FIELDS, (layout.n_position, layout.n_velocity, layout.n_effort)):
+            if count and count != len(layout.names):
+                raise LogError(f"a JointState message has {len(layout.names)} names but {count} {f} values")
         rows = left[match]
-        rec = _rows(blk, rows, layout)
-        values = {f: np.array(rec[f], np.float64) for f in FIELDS if f in rec.dtype.names}
+        rec = _records(blk, rows, layout.dtype)
+        values = {f: rec[f] for f in FIELDS if f in rec.dtype.names}
         stamp = rec["sec"].astype(np.int64) * 1_000_000_000 + rec["nanosec"]
-        parts.append((base + rows, columns(layout.names), values, stamp))
+        whole = len(rows) == len(blk.start)
+        parts.append((slice(base, base + len(rows)) if whole else base + rows, columns(layout.names), values, stamp))
         bulk += len(rows)
         left = left[~match]
     for i in left:
@@ -198,43 +202,66 @@ def _decode_block(blk: MessageBlock, decode, base: int, columns: _Columns, fast:
     return parts, bulk, general
 
 
+def _layout_of(payload: bytes, decode, known: list[JointStateLayout]) -> JointStateLayout:
+    """The fixed layout of ``payload``: one seen before when its bytes match (the usual case, no decoding),
+    else built from the decoded message. ``known`` holds the latest MAX_LAYOUTS, most recent first."""
+    for k, layout in enumerate(known):
+        if layout.matches_payload(payload):  # then decoding it would give this very layout
+            known.insert(0, known.pop(k))
+            return layout
+    first = decode(payload)
+    layout = JointStateLayout.build(first.name, first.header.frame_id, len(first.position),
+                                    len(first.velocity), len(first.effort))
+    known.insert(0, layout)
+    del known[MAX_LAYOUTS:]
+    return layout
+
+
 def _assemble(parts: list[_Part], total: int, J: int) -> tuple[dict[str, np.ndarray], np.ndarray, int]:
-    """The parts as [total, J] arrays per field (NaN where a message lacks a value), stamps, non-finite count."""
-    nonfinite = 0
+    """The parts as [total, J] arrays per field (NaN where a message lacks a value), stamps, non-finite count.
+
+    Each part is written straight into the output: one copy from the decompressed chunks.
+    """
     full = list(range(J))
-    if parts and all(p[1] == full and set(p[2]) == set(parts[0][2]) for p in parts) and np.array_equal(
-            np.concatenate([p[0] for p in parts]), np.arange(total)):
-        # One layout for the whole topic, blocks in row order: concatenate, no re-assembly.
-        values = {f: np.concatenate([p[2][f] for p in parts]) if f in parts[0][2] else np.full((total, J), np.nan)
-                  for f in FIELDS}
-        for f in parts[0][2]:
-            bad = ~np.isfinite(values[f])
-            if bad.any():
-                nonfinite += int(bad.sum())
-                values[f][bad] = np.nan
-        return values, np.concatenate([p[3] for p in parts]), nonfinite
-    values = {f: np.full((total, J), np.nan) for f in FIELDS}
-    stamp_ns = np.zeros(total, np.int64)
+    present = {f for p in parts for f in p[2]}
+    # Every message is in exactly one part: when all of them carry a field for every joint, nothing is missing.
+    dense = {f for f in present if all(p[1] == full and f in p[2] for p in parts)}
+    values = {f: np.empty((total, J)) if f in dense else np.full((total, J), np.nan) for f in FIELDS}
+    stamp_ns = np.empty(total, np.int64)
+    nonfinite = 0
     for rows, cols, vals, stamp in parts:
         stamp_ns[rows] = stamp
+        whole = isinstance(rows, slice) and cols == full  # a whole block, every column: a slice of the output
+        if not whole:
+            rows = np.arange(rows.start, rows.stop) if isinstance(rows, slice) else rows
+            cells = (rows[:, None], np.asarray(cols)[None, :])
         for f, v in vals.items():
-            bad = ~np.isfinite(v)
-            nonfinite += int(bad.sum())
-            values[f][rows[:, None], np.asarray(cols)[None, :]] = np.where(bad, np.nan, v)
+            if whole:
+                out = values[f][rows]
+                out[...] = v
+            else:
+                out = np.array(v, np.float64)
+            bad = ~np.isfinite(out)
+            if bad.any():
+                nonfinite += int(bad.sum())
+                out[bad] = np.nan
+            if not whole:
+                values[f][cells] = out
     return values, stamp_ns, nonfinite
 
 
 def _decode_joint_states(channels: list[ChannelInfo], scan: ScanResult, fast: bool) -> _Decoded:
     """All JointState messages of ``channels`` into row-aligned arrays (rows in scan order)."""
-    blocks = [(b, _general_decoder(c)) for c in channels for b in scan.blocks.get(c.id, [])]
+    blocks = [(b, decode) for c in channels for decode in [_general_decoder(c)] for b in scan.blocks.get(c.id, [])]
     total = sum(len(b.start) for b, _ in blocks)
     time_ns = np.concatenate([b.log_time for b, _ in blocks]) if blocks else np.zeros(0, np.int64)
     base = np.cumsum([0] + [len(b.start) for b, _ in blocks])
     columns = _Columns()
+    known: list[JointStateLayout] = []
     parts: list[_Part] = []
     bulk = general = 0
     for bi, (blk, decode) in enumerate(blocks):
-        p, nb, ng = _decode_block(blk, decode, int(base[bi]), columns, fast)
+        p, nb, ng = _decode_block(blk, decode, int(base[bi]), columns, known, fast)
         parts += p
         bulk, general = bulk + nb, general + ng
     values, stamp_ns, nonfinite = _assemble(parts, total, len(columns.names))
@@ -245,37 +272,25 @@ def _match_layout(blk: MessageBlock, rows: np.ndarray, layout: JointStateLayout)
     """Which ``rows`` of the block have exactly this layout's constant bytes."""
     ok = blk.size[rows] == layout.size
     idx = rows[ok]
-    if not len(idx):
-        return ok
-    template = np.frombuffer(layout.template, np.uint8)
-    view = _byte_rows(blk, idx, layout.size)
-    same = np.ones(len(idx), bool)
-    for a, b in layout.constant_spans():
-        same &= (view[:, a:b] == template[a:b]).all(axis=1)
-    ok[np.flatnonzero(ok)[~same]] = False
+    if len(idx):
+        ok[np.flatnonzero(ok)[~layout.matches(_records(blk, idx, layout.constant_words))]] = False
     return ok
 
 
-def _byte_rows(blk: MessageBlock, rows: np.ndarray, size: int) -> np.ndarray:
-    """[n, size] bytes of the given payloads: a strided view when evenly spaced, else a gather."""
+def _records(blk: MessageBlock, rows: np.ndarray, dtype: np.dtype) -> np.ndarray:
+    """The payloads ``rows`` (each at least ``dtype.itemsize`` long) as records of a structured dtype.
+
+    Evenly spaced payloads (one channel, one layout: the usual chunk) are a strided view, no copy;
+    others are gathered from a view with a record at every byte.
+    """
     starts = blk.start[rows]
     if len(starts) > 1:
         step = np.diff(starts)
-        if step[0] > 0 and np.all(step == step[0]):
-            return np.lib.stride_tricks.as_strided(blk.buf[starts[0]:], shape=(len(starts), size),
-                                                   strides=(int(step[0]), 1), writeable=False)
-    return blk.buf[starts[:, None] + np.arange(size)]
-
-
-def _rows(blk: MessageBlock, rows: np.ndarray, layout: JointStateLayout) -> np.ndarray:
-    """The payloads as records of the layout's structured dtype."""
-    starts = blk.start[rows]
-    if len(starts) > 1:
-        step = np.diff(starts)
-        if step[0] >= layout.size and np.all(step == step[0]):
-            return np.ndarray(shape=(len(starts),), dtype=layout.dtype, buffer=blk.buf,
-                              offset=int(starts[0]), strides=(int(step[0]),))
-    return np.ascontiguousarray(_byte_rows(blk, rows, layout.size)).view(layout.dtype).reshape(-1)
+        if step[0] >= dtype.itemsize and np.all(step == step[0]):
+            return np.ndarray(shape=(len(starts),), dtype=dtype, buffer=blk.buf, offset=int(starts[0]),
+                              strides=(int(step[0]),))
+    every = np.ndarray(shape=(len(blk.buf) - dtype.itemsize + 1,), dtype=dtype, buffer=blk.buf, strides=(1,))
+    return every[starts]
 
 
 def _bag_files(path: Path) -> list[Path]:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import struct
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -72,7 +73,7 @@ class JointStateLayout:
     def size(self) -> int:
         return len(self.template)
 
-    @property
+    @cached_property
     def dtype(self) -> np.dtype:
         """Structured dtype of one payload: stamp and the three arrays at their offsets."""
         names, formats, offsets = ["sec", "nanosec"], ["<i4", "<u4"], [_BODY, _BODY + 4]
@@ -84,6 +85,7 @@ class JointStateLayout:
                 offsets.append(offset)
         return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": self.size})
 
+    @cached_property
     def constant_spans(self) -> list[tuple[int, int]]:
         """The [start, end) byte ranges every payload of this layout shares."""
         m = np.concatenate([[False], self.constant_mask(), [False]])
@@ -97,6 +99,44 @@ class JointStateLayout:
         for count, offset in zip((self.n_position, self.n_velocity, self.n_effort), self.offsets):
             mask[offset:offset + 8 * count] = False
         return mask
+
+    @cached_property
+    def constant_words(self) -> np.dtype:
+        """The shared bytes as unaligned integer fields of a payload, 8 bytes wide where they can be.
+
+        Comparing ~15 words a payload instead of ~120 bytes makes checking a million payloads
+        against the layout a few times faster.
+        """
+        offsets, formats = [], []
+        for a, b in self.constant_spans:
+            at = a
+            while b - at >= 8:
+                offsets.append(at)
+                formats.append("<u8")
+                at += 8
+            if at < b and b - a >= 8:  # the tail as one more word, overlapping the one before
+                offsets.append(b - 8)
+                formats.append("<u8")
+            else:
+                for width, fmt in ((4, "<u4"), (2, "<u2"), (1, "u1")):
+                    while b - at >= width:
+                        offsets.append(at)
+                        formats.append(fmt)
+                        at += width
+        return np.dtype({"names": [f"w{i}" for i in range(len(offsets))], "formats": formats, "offsets": offsets,
+                         "itemsize": self.size})
+
+    def matches(self, payloads: np.ndarray) -> np.ndarray:
+        """Which of ``payloads`` (records of :attr:`constant_words`, any strides) have exactly this layout's bytes."""
+        template = np.frombuffer(self.template, self.constant_words)[0]
+        same = np.ones(len(payloads), bool)
+        for name in self.constant_words.names:
+            same &= payloads[name] == template[name]
+        return same
+
+    def matches_payload(self, payload: bytes) -> bool:
+        """One payload (bytes) against the layout, without numpy."""
+        return len(payload) == self.size and all(payload[a:b] == self.template[a:b] for a, b in self.constant_spans)
 
 
 def encode_joint_states(layout: JointStateLayout, stamp_ns: np.ndarray, position=None,

@@ -10,6 +10,7 @@ complete chunk; :attr:`ScanResult.truncated` says so.
 
 from __future__ import annotations
 
+import os
 import struct
 import zlib
 from dataclasses import dataclass, field
@@ -24,6 +25,8 @@ from ..errors import CorruptLogError, LogError, NotMcapError
 MAGIC = b"\x89MCAP0\r\n"
 _MSG_HEAD = 1 + 8 + 2 + 4 + 8 + 8  # opcode, length, channel, sequence, log time, publish time
 _u16, _u32, _u64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
+MAX_WORKERS = 4  # threads decompressing chunks
+PARALLEL_MIN_CHUNKS = 16  # below this (~16 MB) starting threads costs more than it saves
 
 
 @dataclass
@@ -148,7 +151,10 @@ class _Scanner:
                 a = np.array(rows, dtype=np.int64).reshape(-1, 3)
                 self.add(cid, buf, a[:, 0], a[:, 1], a[:, 2])
 
-    def chunk(self, body, at: int, indexes: list) -> None:
+    def inflate(self, job: tuple) -> bytes:
+        """A chunk's records, decompressed and checked against its length and CRC (touches no state: runs
+        in worker threads)."""
+        body, at = job
         start_t, end_t, usize, crc = struct.unpack_from("<QQQI", body, 0)
         compression, pos = _string(body, 28)
         n = _u64.unpack_from(body, pos)[0]
@@ -172,6 +178,9 @@ class _Scanner:
             raise CorruptLogError(f"chunk at byte {at} decompresses to {len(raw)} bytes, not {usize}", self.r.path)
         if crc and zlib.crc32(raw) != crc:
             raise CorruptLogError(f"chunk at byte {at} fails its CRC check", self.r.path)
+        return raw
+
+    def chunk(self, raw: bytes, indexes: list) -> None:
         self.r.chunks += 1
         buf = np.frombuffer(raw, np.uint8)
         if not self.indexed(raw, buf, indexes):
@@ -188,18 +197,21 @@ class _Scanner:
                 return False
             pairs = np.frombuffer(body, "<u8", count=nbytes // 8, offset=6).reshape(-1, 2).astype(np.int64)
             off = pairs[:, 1]
-            if len(off) and (off.min() < 0 or off.max() + _MSG_HEAD > len(raw)):
+            if not len(off):
+                per_channel.append((cid, off, off, off))
+                continue
+            if off.min() < 0 or off.max() + _MSG_HEAD > len(raw):
                 return False
-            head = buf[off[:, None] + np.arange(_MSG_HEAD)]
-            length = head[:, 1:9].copy().view("<u8")[:, 0].astype(np.int64)
-            if (np.any(head[:, 0] != Opcode.MESSAGE) or np.any(head[:, 9:11].copy().view("<u2")[:, 0] != cid)
+            head = _heads(buf, off)
+            length = head["length"].astype(np.int64)
+            if (np.any(head["opcode"] != Opcode.MESSAGE) or np.any(head["channel"] != cid)
                     or np.any(length < 22) or np.any(off + 9 + length > len(raw))):
                 return False
-            log_time = head[:, 15:23].copy().view("<u8")[:, 0].astype(np.int64)
-            per_channel.append((cid, off, length, log_time))
+            per_channel.append((cid, off, length, head["log_time"].astype(np.int64)))
             starts.append(off)
             ends.append(off + 9 + length)
-        s, e = np.concatenate(starts), np.concatenate(ends)
+        s = np.concatenate(starts) if starts else np.zeros(0, np.int64)
+        e = np.concatenate(ends) if ends else np.zeros(0, np.int64)
         order = np.argsort(s, kind="stable")
         s, e = s[order], e[order]
         if np.any(s[1:] < e[:-1]):  # overlapping records: the index is wrong
@@ -215,17 +227,18 @@ class _Scanner:
         return True
 
     # -- the file -----------------------------------------------------------------------------
-    def scan(self, data: bytes) -> ScanResult:
+    def records(self, data: bytes) -> list[tuple]:
+        """The top-level records that matter, in file order: (opcode, byte offset, body, message indexes).
+
+        Stops at the data end or footer (``truncated`` stays False), at a record running past the end
+        of the file (a cut-off recording), or at an invalid opcode (kept, to be reported in its place).
+        """
         r = self.r
-        r.file_bytes = len(data)
-        if not data:
-            raise LogError("empty file", r.path)
-        if not data.startswith(MAGIC):
-            raise NotMcapError("not an MCAP file (no MCAP magic bytes at the start)", r.path)
         view = memoryview(data)
         pos, n = len(MAGIC), len(data)
-        pending_chunk: tuple | None = None
-        finished = False
+        out: list[tuple] = []
+        indexes: list | None = None  # the message indexes of the chunk just before, while they follow it
+        r.truncated = True
         while pos < n:
             if n - pos < 9:
                 break
@@ -233,41 +246,106 @@ class _Scanner:
             if pos + 9 + length > n:
                 break
             body = view[pos + 9:pos + 9 + length]
-            if op == Opcode.MESSAGE_INDEX and pending_chunk is not None:
-                pending_chunk[2].append(body)
-                pos += 9 + length
+            pos += 9 + length
+            if op == Opcode.MESSAGE_INDEX and indexes is not None:
+                indexes.append(body)
                 continue
-            if pending_chunk is not None:
-                self.chunk(*pending_chunk)
-                pending_chunk = None
+            indexes = None
             if op == Opcode.CHUNK:
-                pending_chunk = (body, pos, [])
-            elif op == Opcode.SCHEMA:
-                self.schema(body)
-            elif op == Opcode.CHANNEL:
-                self.channel(body)
-            elif op == Opcode.MESSAGE:
-                self.walk(data, np.frombuffer(data, np.uint8), pos, pos + 9 + length)
-            elif op == Opcode.METADATA:
-                name, p = _string(body, 0)
-                r.metadata[name], _ = _string_map(body, p)
-            elif op == Opcode.HEADER:
-                r.profile, p = _string(body, 0)
-                r.library, _ = _string(body, p)
+                indexes = []
+                out.append((op, pos - 9 - length, body, indexes))
+            elif op in _KEPT:
+                out.append((op, pos - 9 - length, body, None))
             elif op in (Opcode.DATA_END, Opcode.FOOTER):
-                finished = True
-                pos += 9 + length
+                r.truncated = False
                 break
             elif op == 0:  # the spec reserves 0x00 as invalid: a damaged file
-                raise CorruptLogError(f"invalid record opcode 0x00 at byte {pos}", r.path)
+                out.append((op, pos - 9 - length, body, None))
+                break
             # Anything else (attachments, indexes, statistics, the spec's user records 0x80-0xFF
             # and opcodes of later versions) is skipped, as the mcap library's reader does.
-            pos += 9 + length
-        if pending_chunk is not None:
-            self.chunk(*pending_chunk)
-        r.truncated = not finished
         r.recovered_bytes = pos
+        return out
+
+    def scan(self, data: bytes) -> ScanResult:
+        r = self.r
+        r.file_bytes = len(data)
+        if not data:
+            raise LogError("empty file", r.path)
+        if not data.startswith(MAGIC):
+            raise NotMcapError("not an MCAP file (no MCAP magic bytes at the start)", r.path)
+        records = self.records(data)
+        # Chunks are decompressed and CRC-checked ahead, in threads; everything else runs here, in file order.
+        chunks = _in_order(self.inflate, [(body, at) for op, at, body, _ in records if op == Opcode.CHUNK])
+        try:
+            for op, at, body, indexes in records:
+                if op == Opcode.CHUNK:
+                    self.chunk(next(chunks), indexes)
+                elif op == Opcode.SCHEMA:
+                    self.schema(body)
+                elif op == Opcode.CHANNEL:
+                    self.channel(body)
+                elif op == Opcode.MESSAGE:
+                    self.walk(data, np.frombuffer(data, np.uint8), at, at + 9 + len(body))
+                elif op == Opcode.METADATA:
+                    name, p = _string(body, 0)
+                    r.metadata[name], _ = _string_map(body, p)
+                elif op == Opcode.HEADER:
+                    r.profile, p = _string(body, 0)
+                    r.library, _ = _string(body, p)
+                else:
+                    raise CorruptLogError(f"invalid record opcode 0x00 at byte {at}", r.path)
+        finally:
+            chunks.close()
         return r
+
+
+_KEPT = (Opcode.SCHEMA, Opcode.CHANNEL, Opcode.MESSAGE, Opcode.METADATA, Opcode.HEADER)
+_HEAD = np.dtype({"names": ["opcode", "length", "channel", "log_time"], "formats": ["u1", "<u8", "<u2", "<u8"],
+                  "offsets": [0, 1, 9, 15], "itemsize": _MSG_HEAD})
+
+
+def _heads(buf: np.ndarray, off: np.ndarray) -> dict[str, np.ndarray]:
+    """The fields of the message record headers at byte offsets ``off`` (each in ``buf``).
+
+    A view of a header at every byte offset, gathered field by field: about 3x faster than
+    gathering the bytes and reinterpreting them.
+    """
+    every = np.ndarray((len(buf) - _MSG_HEAD + 1,), _HEAD, buffer=buf, strides=(1,))
+    return {f: every[f][off] for f in _HEAD.names}
+
+
+def _in_order(fn, jobs: list):
+    """``fn`` over ``jobs``, results in order; in worker threads when there is enough work for them.
+
+    zstd and zlib release the GIL, so decompressing and checking chunks runs on every core while
+    this thread walks the ones already done. At most two jobs a worker run ahead (bounded memory).
+    """
+    workers = min(MAX_WORKERS, _cores())
+    if workers < 2 or len(jobs) < PARALLEL_MIN_CHUNKS:
+        yield from map(fn, jobs)
+        return
+    from collections import deque
+    from concurrent.futures import ThreadPoolExecutor
+
+    pool = ThreadPoolExecutor(workers, thread_name_prefix="mcap-inflate")
+    try:
+        ahead = deque(pool.submit(fn, j) for j in jobs[:2 * workers])
+        for j in jobs[2 * workers:]:
+            done = ahead.popleft()
+            ahead.append(pool.submit(fn, j))
+            yield done.result()
+        while ahead:
+            yield ahead.popleft().result()
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
 
 
 def scan_mcap(path: str | Path, topics: set[str] | None = None) -> ScanResult:

@@ -1,13 +1,15 @@
 """Benchmark: read a one-million-message JointState log (6 joints) into numpy.
 
-Compares ``replay.read_joint_log`` (bulk path and the general ``mcap_ros2`` fallback) with
-Rerun's Rust MCAP reader (``rerun.chunk.McapReader``, ros2msg decoder) collecting the same
-arrays. Run: ``python tests/bench/bench_read.py [--messages N]``.
+Compares ``replay.read_joint_log`` (bulk path) with Rerun's Rust MCAP reader
+(``rerun.chunk.McapReader``, ros2msg decoder) collecting the same arrays, in pairs run back to
+back (alternating which goes first), and times the general ``mcap_ros2`` fallback once.
+Run: ``python tests/bench/bench_read.py [--messages N] [--repeats K]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -57,27 +59,54 @@ def timed(fn, *a, **kw):
     return out, time.perf_counter() - t0
 
 
+def paired(ours, theirs, repeats: int) -> list[tuple[float, float]]:
+    """(our time, their time) per repetition, the two run back to back in alternating order.
+
+    On a shared, noisy machine the speed drifts between runs; a pair run close together sees
+    nearly the same machine, so the ratio within a pair is the figure to trust (and its median).
+    """
+    pairs = []
+    for k in range(repeats):
+        if k % 2 == 0:
+            t_ours, t_theirs = timed(ours)[1], timed(theirs)[1]
+        else:
+            t_theirs, t_ours = timed(theirs)[1], timed(ours)[1]
+        pairs.append((t_ours, t_theirs))
+    return pairs
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--messages", type=int, default=1_000_000)
     ap.add_argument("--general", type=int, default=100_000, help="messages for the (slow) general path")
+    ap.add_argument("--repeats", type=int, default=7, help="timed pairs of (ours, Rerun's) after a warm-up")
     args = ap.parse_args()
+    n = args.messages
     with tempfile.TemporaryDirectory() as tmp:
         big, small = Path(tmp) / "big.mcap", Path(tmp) / "small.mcap"
-        write_log(big, args.messages)
+        write_log(big, n)
         write_log(small, args.general)
-        log, t_ours = timed(read_joint_log, big)
-        assert log.decoded_bulk == args.messages
-        rr, t_rr = timed(read_rerun, big)
-        np.testing.assert_array_equal(rr["/joint_states/effort"], log.effort)  # same numbers
+        log = read_joint_log(big)  # warm-up (page cache, imports), and the check that both read the same
+        assert log.decoded_bulk == n
+        rr = read_rerun(big)
+        for field in ("position", "velocity", "effort"):
+            np.testing.assert_array_equal(rr[f"/joint_states/{field}"], getattr(log, field))  # same numbers
+        del log, rr
+        pairs = paired(lambda: read_joint_log(big), lambda: read_rerun(big), args.repeats)
         gen, t_gen = timed(read_joint_log, small, fast=False)
         assert gen.decoded_general == args.general
-    n = args.messages
-    print(f"file: {n:,} JointState messages, 6 joints, 500 Hz, zstd chunks")
-    print(f"jointdiag read_joint_log (bulk)   {t_ours:6.2f} s  {n / t_ours:12,.0f} msg/s")
-    print(f"rerun McapReader (Rust, ros2msg)  {t_rr:6.2f} s  {n / t_rr:12,.0f} msg/s  ({', '.join(sorted(rr))})")
-    print(f"jointdiag general fallback        {t_gen:6.2f} s  {args.general / t_gen:12,.0f} msg/s  ({args.general:,} msgs)")
-    print(f"ratio ours / rerun = {t_rr / t_ours:.2f} of rerun's throughput (goal >= 0.5)")
+    print(f"file: {n:,} JointState messages, 6 joints, 500 Hz, zstd chunks; {args.repeats} pairs in alternating "
+          f"order after a warm-up")
+    print("pair  read_joint_log (bulk)  Rerun McapReader  ratio (Rerun time / ours)")
+    for k, (t_ours, t_rr) in enumerate(pairs):
+        print(f"{k + 1:4d}  {t_ours:10.3f} s           {t_rr:10.3f} s     {t_rr / t_ours:6.2f}")
+    ratios = [t_rr / t_ours for t_ours, t_rr in pairs]
+    med_ours, med_rr = statistics.median(p[0] for p in pairs), statistics.median(p[1] for p in pairs)
+    print(f"median: read_joint_log (bulk) {med_ours:.3f} s = {n / med_ours:,.0f} msg/s; Rerun McapReader (Rust, "
+          f"ros2msg) {med_rr:.3f} s = {n / med_rr:,.0f} msg/s")
+    print(f"ratio of throughputs, ours / Rerun's: median {statistics.median(ratios):.2f} "
+          f"(min {min(ratios):.2f}, max {max(ratios):.2f}; goal >= 1.0)")
+    print(f"general fallback (fast=False): {t_gen:.2f} s = {args.general / t_gen:,.0f} msg/s ({args.general:,} msgs)")
 
 
 if __name__ == "__main__":
