@@ -147,6 +147,10 @@ def _general_decoder(channel: ChannelInfo):
     return generate_dynamic(channel.schema_name, channel.schema_text)[channel.schema_name]
 
 
+def _is_joint_state(channel: ChannelInfo) -> bool:
+    return channel.schema_name.replace("/msg/", "/").endswith("sensor_msgs/JointState")
+
+
 class _Columns:
     """Joint name -> column, in order of first appearance across every message."""
 
@@ -162,12 +166,12 @@ class _Columns:
         return [self._col[n] for n in msg_names]
 
 
-# A decoded group of messages: (rows, their columns, field -> [rows, cols] values, header stamps). Rows are a
-# slice for a whole block, else row numbers; bulk values are views into the decompressed chunk (no copies).
-_Part = tuple[slice | np.ndarray, list[int], dict[str, np.ndarray], np.ndarray]
+# A decoded group of one block's messages: (their rows in the block: a slice for all of them, else row
+# numbers; joint names; field -> [rows, joints] values; header stamps). Bulk values are views of the chunk.
+_Part = tuple[slice | np.ndarray, list[str], dict[str, np.ndarray], np.ndarray]
 
 
-def _decode_block(blk: MessageBlock, decode, base: int, columns: _Columns, known: list[JointStateLayout],
+def _decode_block(blk: MessageBlock, decode, known: list[JointStateLayout],
                   fast: bool) -> tuple[list[_Part], int, int]:
     """One block's messages: fixed layouts in bulk (up to MAX_LAYOUTS), the rest one by one."""
     parts: list[_Part] = []
@@ -186,8 +190,8 @@ def _decode_block(blk: MessageBlock, decode, base: int, columns: _Columns, known
         rec = _records(blk, rows, layout.dtype)
         values = {f: rec[f] for f in FIELDS if f in rec.dtype.names}
         stamp = rec["sec"].astype(np.int64) * 1_000_000_000 + rec["nanosec"]
-        whole = len(rows) == len(blk.start)
-        parts.append((slice(base, base + len(rows)) if whole else base + rows, columns(layout.names), values, stamp))
+        parts.append((slice(0, len(rows)) if len(rows) == len(blk.start) else rows, list(layout.names), values,
+                      stamp))
         bulk += len(rows)
         left = left[~match]
     for i in left:
@@ -197,7 +201,7 @@ def _decode_block(blk: MessageBlock, decode, base: int, columns: _Columns, known
             if v.shape[1] != len(msg.name):
                 raise LogError(f"a JointState message has {len(msg.name)} names but {v.shape[1]} {f} values")
         stamp = np.array([msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec], np.int64)
-        parts.append((np.array([base + i]), columns(msg.name), values, stamp))
+        parts.append((np.array([i]), list(msg.name), values, stamp))
         general += 1
     return parts, bulk, general
 
@@ -217,55 +221,142 @@ def _layout_of(payload: bytes, decode, known: list[JointStateLayout]) -> JointSt
     return layout
 
 
-def _assemble(parts: list[_Part], total: int, J: int) -> tuple[dict[str, np.ndarray], np.ndarray, int]:
-    """The parts as [total, J] arrays per field (NaN where a message lacks a value), stamps, non-finite count.
+class _ChannelRows:
+    """One channel's JointState messages as rows, decoded block by block while the chunk is fresh in memory.
 
-    Each part is written straight into the output: one copy from the decompressed chunks.
+    The arrays are sized from the message indexes and grow when they are short (rows) or when a joint
+    turns up later (columns); every cell a message does not carry is NaN. A decoding error is kept,
+    and raised when the topic is asked for, after the whole file has been scanned (its CRC errors first).
     """
-    full = list(range(J))
-    present = {f for p in parts for f in p[2]}
-    # Every message is in exactly one part: when all of them carry a field for every joint, nothing is missing.
-    dense = {f for f in present if all(p[1] == full and f in p[2] for p in parts)}
-    values = {f: np.empty((total, J)) if f in dense else np.full((total, J), np.nan) for f in FIELDS}
-    stamp_ns = np.empty(total, np.int64)
-    nonfinite = 0
-    for rows, cols, vals, stamp in parts:
-        stamp_ns[rows] = stamp
-        whole = isinstance(rows, slice) and cols == full  # a whole block, every column: a slice of the output
-        if not whole:
-            rows = np.arange(rows.start, rows.stop) if isinstance(rows, slice) else rows
-            cells = (rows[:, None], np.asarray(cols)[None, :])
-        for f, v in vals.items():
-            if whole:
-                out = values[f][rows]
-                out[...] = v
+
+    def __init__(self, channel: ChannelInfo, fast: bool, expected: int):
+        self.fast = fast
+        self.decode = self.setup_error = self.error = None
+        try:
+            self.decode = _general_decoder(channel)
+        except Exception as err:  # noqa: BLE001 - raised later, in its place
+            self.setup_error = err
+        self.columns = _Columns()
+        self.n = self.nonfinite = self.bulk = self.general = 0
+        self.time_ns = np.empty(expected, np.int64)
+        self.stamp_ns = np.empty(expected, np.int64)
+        self.values = {f: np.empty((expected, 0)) for f in FIELDS}
+
+    def add(self, blk: MessageBlock, known: list[JointStateLayout]) -> None:
+        if self.decode is None or self.error is not None:
+            return
+        try:
+            self._add(blk, known)
+        except Exception as err:  # noqa: BLE001 - raised later, in its place
+            self.error = err
+
+    def _add(self, blk: MessageBlock, known: list[JointStateLayout]) -> None:
+        m = len(blk.start)
+        self._reserve(self.n + m)
+        self.time_ns[self.n:self.n + m] = blk.log_time
+        parts, bulk, general = _decode_block(blk, self.decode, known, self.fast)
+        for at, names, vals, stamp in parts:
+            cols = self.columns(names)
+            self._widen(len(self.columns.names), self.n + m)
+            rows = slice(self.n + at.start, self.n + at.stop) if isinstance(at, slice) else self.n + at
+            self.stamp_ns[rows] = stamp
+            self._put(rows, cols, vals)
+        self.n += m
+        self.bulk += bulk
+        self.general += general
+
+    def _put(self, rows: slice | np.ndarray, cols: list[int], vals: dict[str, np.ndarray]) -> None:
+        """Write a part's values (NaN for the fields and joints it lacks), counting non-finite ones as NaN."""
+        every = cols == list(range(len(self.columns.names)))
+        for f in FIELDS:
+            out = self.values[f]
+            if f not in vals:
+                out[rows] = np.nan
+            elif every and isinstance(rows, slice):  # the usual block: one copy, checked where it landed
+                dst = out[rows]
+                dst[...] = vals[f]
+                self._count_nonfinite(dst)
             else:
-                out = np.array(v, np.float64)
-            bad = ~np.isfinite(out)
-            if bad.any():
-                nonfinite += int(bad.sum())
-                out[bad] = np.nan
-            if not whole:
-                values[f][cells] = out
-    return values, stamp_ns, nonfinite
+                v = np.array(vals[f], np.float64)
+                self._count_nonfinite(v)
+                at = np.arange(rows.start, rows.stop) if isinstance(rows, slice) else rows
+                if not every:
+                    out[at] = np.nan
+                out[at[:, None], np.asarray(cols)[None, :]] = v
+
+    def _count_nonfinite(self, v: np.ndarray) -> None:
+        bad = ~np.isfinite(v)
+        if bad.any():
+            self.nonfinite += int(bad.sum())
+            v[bad] = np.nan
+
+    def _reserve(self, rows: int) -> None:
+        if rows > len(self.time_ns):
+            cap = max(rows, 2 * len(self.time_ns))
+            self.time_ns, self.stamp_ns = (self._grown(a, cap) for a in (self.time_ns, self.stamp_ns))
+            self.values = {f: self._grown(v, cap) for f, v in self.values.items()}
+
+    def _grown(self, a: np.ndarray, cap: int) -> np.ndarray:
+        out = np.empty((cap, *a.shape[1:]), a.dtype)
+        out[:self.n] = a[:self.n]
+        return out
+
+    def _widen(self, width: int, rows: int) -> None:
+        """Room for ``width`` joints; the new ones read NaN in the first ``rows`` rows (the later ones get
+        every column written)."""
+        for f, v in self.values.items():
+            if v.shape[1] < width:
+                self.values[f] = np.empty((len(v), width))
+                self.values[f][:rows, :v.shape[1]] = v[:rows]
+                self.values[f][:rows, v.shape[1]:] = np.nan
+
+    def result(self) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
+        """values, log times and stamps of the rows read (trimmed: a copy only when the indexes were short)."""
+        trim = (lambda a: a[:self.n]) if self.n == len(self.time_ns) else (lambda a: a[:self.n].copy())
+        return {f: trim(v) for f, v in self.values.items()}, trim(self.time_ns), trim(self.stamp_ns)
 
 
-def _decode_joint_states(channels: list[ChannelInfo], scan: ScanResult, fast: bool) -> _Decoded:
-    """All JointState messages of ``channels`` into row-aligned arrays (rows in scan order)."""
-    blocks = [(b, decode) for c in channels for decode in [_general_decoder(c)] for b in scan.blocks.get(c.id, [])]
-    total = sum(len(b.start) for b, _ in blocks)
-    time_ns = np.concatenate([b.log_time for b, _ in blocks]) if blocks else np.zeros(0, np.int64)
-    base = np.cumsum([0] + [len(b.start) for b, _ in blocks])
-    columns = _Columns()
-    known: list[JointStateLayout] = []
-    parts: list[_Part] = []
-    bulk = general = 0
-    for bi, (blk, decode) in enumerate(blocks):
-        p, nb, ng = _decode_block(blk, decode, int(base[bi]), columns, known, fast)
-        parts += p
-        bulk, general = bulk + nb, general + ng
-    values, stamp_ns, nonfinite = _assemble(parts, total, len(columns.names))
-    return _Decoded(time_ns, stamp_ns, columns.names, values, nonfinite, bulk, general)
+class _TopicRows:
+    """The JointState messages of one topic, in every file of the log, decoded as the scanner reads them."""
+
+    def __init__(self, fast: bool):
+        self.fast = fast
+        self.known: list[JointStateLayout] = []  # layouts seen, shared by the topic's channels
+        self.channels: dict[tuple[int, int], _ChannelRows] = {}  # (file, channel id) -> rows
+
+    def sink(self, file: int):
+        """The scanner's sink for this topic in file number ``file``."""
+        def add(channel: ChannelInfo, blk: MessageBlock, expected: int) -> None:
+            key = (file, channel.id)
+            if key not in self.channels:
+                if not _is_joint_state(channel):
+                    return  # _decode_topic reports the topic's type
+                self.channels[key] = _ChannelRows(channel, self.fast, expected)
+            self.channels[key].add(blk, self.known)
+        return add
+
+    def decoded(self, keys: list[tuple[int, int]]) -> _Decoded:
+        """The rows of these channels, in this order (the errors met while decoding them raised here)."""
+        chans = [self.channels[k] for k in keys if k in self.channels]
+        for err in [c.setup_error for c in chans] + [c.error for c in chans]:
+            if err is not None:
+                raise err
+        bulk, general, nonfinite = (sum(getattr(c, a) for c in chans) for a in ("bulk", "general", "nonfinite"))
+        if len(chans) == 1:  # the usual case: the channel's arrays are the topic's
+            values, time_ns, stamp_ns = chans[0].result()
+            return _Decoded(time_ns, stamp_ns, chans[0].columns.names, values, nonfinite, bulk, general)
+        columns = _Columns()
+        placed = [(c, columns(c.columns.names), c.result()) for c in chans]
+        total = sum(c.n for c in chans)
+        values = {f: np.full((total, len(columns.names)), np.nan) for f in FIELDS}
+        row = 0
+        for c, cols, (vals, _, _) in placed:
+            for f in FIELDS:
+                values[f][row:row + c.n, cols] = vals[f]
+            row += c.n
+        time_ns = np.concatenate([r[1] for _, _, r in placed]) if placed else np.zeros(0, np.int64)
+        stamp_ns = np.concatenate([r[2] for _, _, r in placed]) if placed else np.zeros(0, np.int64)
+        return _Decoded(time_ns, stamp_ns, columns.names, values, nonfinite, bulk, general)
 
 
 def _match_layout(blk: MessageBlock, rows: np.ndarray, layout: JointStateLayout) -> np.ndarray:
@@ -334,9 +425,11 @@ def read_joint_log(path: str | Path, **options) -> JointLog:
         raise CorruptLogError(f"cannot decode the log ({type(err).__name__}: {err})", path) from None
 
 
-def _scan_files(path: Path, wanted: set[str]) -> tuple[list[ScanResult], list[str]]:
-    """Scan every file of the log; a cut-off one is read to its last complete chunk, with a warning."""
-    scans = [scan_mcap(p, wanted) for p in _bag_files(path)]
+def _scan_files(path: Path, wanted: set[str], decoders: dict[str, _TopicRows]) -> tuple[list[ScanResult], list[str]]:
+    """Scan every file of the log, the JointState topics decoded on the way; a cut-off one is read to its
+    last complete chunk, with a warning."""
+    scans = [scan_mcap(p, wanted, {t: rows.sink(k) for t, rows in decoders.items()})
+             for k, p in enumerate(_bag_files(path))]
     notes = []
     for s in scans:
         if s.truncated:
@@ -355,23 +448,15 @@ def _topic_counts(scans: list[ScanResult]) -> dict[str, tuple[str, int]]:
     return topics
 
 
-def _decode_topic(scans: list[ScanResult], topic: str, path: Path, fast: bool) -> _Decoded | None:
+def _decode_topic(scans: list[ScanResult], topic: str, path: Path, rows: _TopicRows) -> _Decoded | None:
     """The JointState messages of ``topic`` across every file, or None when no file has the topic."""
-    merged = ScanResult(path)
-    chans = []
-    for s in scans:
-        for c in s.channels_on(topic):
-            key = len(merged.channels) + 1
-            merged.channels[key] = c
-            merged.blocks[key] = s.blocks.get(c.id, [])
-            chans.append(ChannelInfo(key, c.topic, c.message_encoding, c.schema_name, c.schema_encoding,
-                                     c.schema_text))
+    chans = [(k, c) for k, s in enumerate(scans) for c in s.channels_on(topic)]
     if not chans:
         return None
-    for c in chans:
-        if not c.schema_name.replace("/msg/", "/").endswith("sensor_msgs/JointState"):
+    for _, c in chans:
+        if not _is_joint_state(c):
             raise LogError(f"topic {topic} has type {c.schema_name}, not sensor_msgs/msg/JointState", path)
-    return _decode_joint_states(chans, merged, fast)
+    return rows.decoded([(k, c.id) for k, c in chans])
 
 
 def _in_time_order(js: _Decoded, time_source: str) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray]:
@@ -414,9 +499,10 @@ def _read_joint_log(path: Path, *, joint_topic: str = JOINT_STATES_TOPIC,
         raise LogError("no such file or folder", path)
     if time_source not in ("log", "header"):
         raise TypeError(f"time_source must be 'log' or 'header', not {time_source!r}")
-    scans, notes = _scan_files(path, {t for t in (joint_topic, command_topic, ground_truth_topic) if t})
+    decoders = {t: _TopicRows(fast) for t in (joint_topic, command_topic) if t}
+    scans, notes = _scan_files(path, {t for t in (joint_topic, command_topic, ground_truth_topic) if t}, decoders)
     topics = _topic_counts(scans)
-    js = _decode_topic(scans, joint_topic, path, fast)
+    js = _decode_topic(scans, joint_topic, path, decoders[joint_topic])
     if (js is None or not len(js.time_ns)) and any(s.truncated for s in scans):
         raise LogError("the recording is cut off before its first complete chunk: nothing to recover", path)
     if js is None or not len(js.time_ns):
@@ -437,7 +523,7 @@ def _read_joint_log(path: Path, *, joint_topic: str = JOINT_STATES_TOPIC,
                    effort=values["effort"][keep], header_stamp_ns=stamp[keep],
                    metadata={k: v for s in scans for k, v in s.metadata.items()}, topics=topics,
                    nonfinite=js.nonfinite, decoded_bulk=js.bulk, decoded_general=js.general, warnings=notes)
-    cmd = _decode_topic(scans, command_topic, path, fast) if command_topic else None
+    cmd = _decode_topic(scans, command_topic, path, decoders[command_topic]) if command_topic else None
     if cmd is not None:
         _attach_reference(log, cmd)
     if ground_truth_topic:

@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 import struct
 import zlib
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -52,11 +53,15 @@ class MessageBlock:
         return self.buf[self.start[i]:self.start[i] + self.size[i]].tobytes()
 
 
+Sink = Callable[[ChannelInfo, MessageBlock, int], None]
+
+
 @dataclass
 class ScanResult:
     path: Path
     channels: dict[int, ChannelInfo] = field(default_factory=dict)
-    blocks: dict[int, list[MessageBlock]] = field(default_factory=dict)
+    blocks: dict[int, list[MessageBlock]] = field(default_factory=dict)  # of channels without a sink
+    counts: dict[int, int] = field(default_factory=dict)  # messages collected per channel
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     profile: str = ""
     library: str = ""
@@ -66,7 +71,7 @@ class ScanResult:
     file_bytes: int = 0
 
     def count(self, channel_id: int) -> int:
-        return sum(len(b.start) for b in self.blocks.get(channel_id, []))
+        return self.counts.get(channel_id, 0)
 
     def channels_on(self, topic: str) -> list[ChannelInfo]:
         return [c for c in self.channels.values() if c.topic == topic]
@@ -97,10 +102,12 @@ def _string_map(body, pos: int) -> tuple[dict[str, str], int]:
 
 
 class _Scanner:
-    def __init__(self, path: Path, wanted_topics: set[str] | None):
+    def __init__(self, path: Path, wanted_topics: set[str] | None, sinks: dict[str, Sink] | None = None):
         self.r = ScanResult(path)
         self.wanted = wanted_topics  # None: all
+        self.sinks = sinks or {}
         self.schemas: dict[int, tuple[str, str, str]] = {}
+        self.expected: dict[int, int] = {}  # messages per channel, as the message indexes count them
 
     # -- records that matter wherever they are --------------------------------------------
     def schema(self, body) -> None:
@@ -122,7 +129,14 @@ class _Scanner:
         return c is not None and (self.wanted is None or c.topic in self.wanted)
 
     def add(self, cid: int, buf: np.ndarray, rec_start: np.ndarray, rec_len: np.ndarray, log_time: np.ndarray):
-        self.r.blocks.setdefault(cid, []).append(MessageBlock(buf, rec_start + _MSG_HEAD, rec_len - 22, log_time))
+        block = MessageBlock(buf, rec_start + _MSG_HEAD, rec_len - 22, log_time)
+        self.r.counts[cid] = self.r.counts.get(cid, 0) + len(rec_start)
+        channel = self.r.channels[cid]
+        sink = self.sinks.get(channel.topic)
+        if sink is None:
+            self.r.blocks.setdefault(cid, []).append(block)
+        else:
+            sink(channel, block, self.expected.get(cid, 0))
 
     # -- chunks -----------------------------------------------------------------------------
     def walk(self, raw, buf: np.ndarray, begin: int, end: int) -> None:
@@ -226,6 +240,15 @@ class _Scanner:
                 self.add(cid, buf, off, length, log_time)
         return True
 
+    def count_indexed(self, indexes: list) -> None:
+        """Add a chunk's message counts per channel, as its indexes claim them, to ``expected`` (a hint only:
+        never more entries than an index record holds)."""
+        for body in indexes:
+            if len(body) >= 6:
+                cid, nbytes = _u16.unpack_from(body, 0)[0], _u32.unpack_from(body, 2)[0]
+                if 6 + nbytes <= len(body):
+                    self.expected[cid] = self.expected.get(cid, 0) + nbytes // 16
+
     # -- the file -----------------------------------------------------------------------------
     def records(self, data: bytes) -> list[tuple]:
         """The top-level records that matter, in file order: (opcode, byte offset, body, message indexes).
@@ -275,6 +298,9 @@ class _Scanner:
         if not data.startswith(MAGIC):
             raise NotMcapError("not an MCAP file (no MCAP magic bytes at the start)", r.path)
         records = self.records(data)
+        for op, _, _, indexes in records:
+            if op == Opcode.CHUNK:
+                self.count_indexed(indexes)
         # Chunks are decompressed and CRC-checked ahead, in threads; everything else runs here, in file order.
         chunks = _in_order(self.inflate, [(body, at) for op, at, body, _ in records if op == Opcode.CHUNK])
         try:
@@ -348,8 +374,13 @@ def _cores() -> int:
         return os.cpu_count() or 1
 
 
-def scan_mcap(path: str | Path, topics: set[str] | None = None) -> ScanResult:
-    """Scan one MCAP file; ``topics`` limits which channels' messages are collected."""
+def scan_mcap(path: str | Path, topics: set[str] | None = None, sinks: dict[str, Sink] | None = None) -> ScanResult:
+    """Scan one MCAP file; ``topics`` limits which channels' messages are collected.
+
+    ``sinks`` maps a topic to a function that takes each block of its messages as soon as its chunk
+    is read, while the chunk is fresh in memory, with the channel's message count from the indexes
+    (0 without them): those blocks are not kept in :attr:`ScanResult.blocks`, only counted.
+    """
     path = Path(path)
     try:
         data = path.read_bytes()
@@ -358,7 +389,7 @@ def scan_mcap(path: str | Path, topics: set[str] | None = None) -> ScanResult:
     except OSError as err:
         raise LogError(f"cannot read ({err.strerror or err})", path) from None
     try:
-        return _Scanner(path, topics).scan(data)
+        return _Scanner(path, topics, sinks).scan(data)
     except LogError:
         raise
     except (struct.error, ValueError, IndexError, UnicodeDecodeError, OverflowError, MemoryError) as err:
