@@ -217,3 +217,76 @@ def test_user_and_unknown_records_are_skipped_as_the_mcap_reader_does(tmp_path):
     log = read_joint_log(path)  # ... and so do we, with every value
     np.testing.assert_array_equal(log.position, pos)
     np.testing.assert_array_equal(log.time_ns, t)
+
+
+def _write_with_mcap_writer(path, channels, n, **writer_options):
+    """``n`` JointState messages round-robin over ``channels`` [(topic, joints)], with the mcap library's Writer."""
+    from mcap.writer import Writer
+
+    from replay.mcap import msgdefs
+    from replay.mcap.cdr import JointStateLayout, encode_joint_states
+
+    rng = np.random.default_rng(4)
+    t = 10**18 + np.arange(n, dtype=np.int64) * 1_000_000
+    sent = []
+    with open(path, "wb") as f:
+        w = Writer(f, **writer_options)
+        w.start(profile="ros2")
+        sid = w.register_schema(msgdefs.JOINT_STATE_TYPE, "ros2msg", msgdefs.JOINT_STATE.encode())
+        chans = [(w.register_channel(topic, "cdr", sid), JointStateLayout.build(joints)) for topic, joints in channels]
+        for i, ti in enumerate(t):
+            cid, layout = chans[i % len(chans)]
+            values = rng.standard_normal((3, 1, len(layout.names)))
+            sent.append((layout.names, values[:, 0]))
+            w.add_message(cid, log_time=int(ti), data=encode_joint_states(layout, t[i:i + 1], *values)[0].tobytes(),
+                          publish_time=int(ti))
+        w.finish()
+    return t, sent
+
+
+def test_two_channels_on_one_topic_and_no_message_indexes(tmp_path):
+    from mcap.writer import IndexType
+
+    # Two channels on /joint_states with different joints; one file with message indexes, one without.
+    for name, options in (("indexed", {}), ("unindexed", {"index_types": IndexType.CHUNK})):
+        path = tmp_path / f"{name}.mcap"
+        t, sent = _write_with_mcap_writer(path, [("/joint_states", ["a", "b"]), ("/joint_states", ["c", "a"])],
+                                          3000, chunk_size=8192, **options)
+        log = read_joint_log(path)
+        assert log.names == ["a", "b", "c"] and log.decoded_bulk == 3000
+        np.testing.assert_array_equal(log.time_ns, t)
+        for i in (0, 1, 2, 2999):
+            names, values = sent[i]
+            for k, joint in enumerate(names):
+                assert log.position[i, log.names.index(joint)] == values[0, k]
+            assert np.isnan(log.position[i, [log.names.index(j) for j in "abc" if j not in names]]).all()
+        general = read_joint_log(path, fast=False)
+        np.testing.assert_array_equal(general.position, log.position)
+
+
+def test_many_chunks_are_read_in_threads_with_the_same_result_and_errors(tmp_path, monkeypatch):
+    from mcap.reader import make_reader
+    from mcap.writer import CompressionType
+
+    import replay.mcap.scan as scan
+
+    path = tmp_path / "many.mcap"
+    _write_with_mcap_writer(path, [("/joint_states", ["a", "b"])], 20_000, chunk_size=16384,
+                            compression=CompressionType.NONE)
+    with open(path, "rb") as f:
+        chunks = sorted(c.chunk_start_offset for c in make_reader(f).get_summary().chunk_indexes)
+    assert len(chunks) >= 2 * scan.PARALLEL_MIN_CHUNKS
+    threaded = read_joint_log(path)
+    monkeypatch.setattr(scan, "PARALLEL_MIN_CHUNKS", 10**9)
+    single = read_joint_log(path)
+    for name in ("time_ns", "header_stamp_ns", "position", "velocity", "effort"):
+        np.testing.assert_array_equal(getattr(threaded, name), getattr(single, name), err_msg=name)
+    monkeypatch.undo()
+    # Damage two chunks: the error names the first in the file, as a reader going chunk by chunk would.
+    data = bytearray(path.read_bytes())
+    for k in (10, 30):
+        data[chunks[k] + 200] ^= 0x01
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    with pytest.raises(CorruptLogError, match=f"chunk at byte {chunks[10]} fails its CRC check"):
+        read_joint_log(bad)
