@@ -3,7 +3,9 @@
 JointState payloads are decoded in bulk when they share a fixed layout (same joints, frame
 id and array lengths: the usual case), a few layouts at a time when joints come in several
 orders or subsets, and by the general ``mcap_ros2`` decoder otherwise; both paths give the
-same numbers (``fast=False`` forces the general one).
+same numbers (``fast=False`` forces the general one). Each chunk is decoded as soon as the
+scanner has checked it, into arrays sized from the message indexes, so its values are copied
+once while the chunk is still in the cache and the decompressed log is never held whole.
 
 Rules for what real robots write:
 - rows are messages in log-time order (``time_source="header"`` uses the header stamps);
@@ -234,7 +236,7 @@ class _ChannelRows:
         self.decode = self.setup_error = self.error = None
         try:
             self.decode = _general_decoder(channel)
-        except Exception as err:  # noqa: BLE001 - raised later, in its place
+        except Exception as err:  # raised later, in its place (a damaged schema can break the parser)
             self.setup_error = err
         self.columns = _Columns()
         self.n = self.nonfinite = self.bulk = self.general = 0
@@ -247,7 +249,7 @@ class _ChannelRows:
             return
         try:
             self._add(blk, known)
-        except Exception as err:  # noqa: BLE001 - raised later, in its place
+        except Exception as err:  # raised later, in its place, like any decoding error
             self.error = err
 
     def _add(self, blk: MessageBlock, known: list[JointStateLayout]) -> None:

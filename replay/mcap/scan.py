@@ -1,11 +1,13 @@
 """A fast, defensive MCAP scanner: every message of the wanted channels as numpy arrays.
 
-It walks the file's top-level records once (a few per chunk), decompresses each chunk and
-checks its CRC, then finds the messages through the chunk's message indexes, checked against
-the records themselves, so no per-message Python runs on the usual file. Records the indexes
-do not cover (schemas and channels inside chunks, unindexed messages) are walked one by one,
-and so is a chunk without indexes. A file cut off mid-recording is read up to its last
-complete chunk; :attr:`ScanResult.truncated` says so.
+It lists the file's top-level records once (a few per chunk), decompresses each chunk and
+checks its CRC (in worker threads when there are many: zstd and zlib release the GIL), then
+finds the messages through the chunk's message indexes, checked against the records
+themselves, so no per-message Python runs on the usual file. Records the indexes do not cover
+(schemas and channels inside chunks, unindexed messages) are walked one by one, and so is a
+chunk without indexes. Everything but the decompression runs in file order, so the results
+and the first error are those of a plain walk. A file cut off mid-recording is read up to its
+last complete chunk; :attr:`ScanResult.truncated` says so.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ MAGIC = b"\x89MCAP0\r\n"
 _MSG_HEAD = 1 + 8 + 2 + 4 + 8 + 8  # opcode, length, channel, sequence, log time, publish time
 _u16, _u32, _u64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
 MAX_WORKERS = 4  # threads decompressing chunks
-PARALLEL_MIN_CHUNKS = 16  # below this (~16 MB) starting threads costs more than it saves
+PARALLEL_MIN_CHUNKS = 16  # fewer chunks (16 MB at the usual 1 MB) are read faster than threads start
 
 
 @dataclass
@@ -348,7 +350,7 @@ def _in_order(fn, jobs: list):
     this thread walks the ones already done. At most two jobs a worker run ahead (bounded memory).
     """
     workers = min(MAX_WORKERS, _cores())
-    if workers < 2 or len(jobs) < PARALLEL_MIN_CHUNKS:
+    if workers < 1 or len(jobs) < PARALLEL_MIN_CHUNKS:
         yield from map(fn, jobs)
         return
     from collections import deque
