@@ -264,29 +264,19 @@ def test_two_channels_on_one_topic_and_no_message_indexes(tmp_path):
         np.testing.assert_array_equal(general.position, log.position)
 
 
-def test_many_chunks_are_read_in_threads_with_the_same_result_and_errors(tmp_path, monkeypatch):
+def test_of_two_damaged_chunks_the_first_is_named(tmp_path):
     from mcap.reader import make_reader
     from mcap.writer import CompressionType
 
-    import replay.mcap.scan as scan
-
     path = tmp_path / "many.mcap"
-    _write_with_mcap_writer(path, [("/joint_states", ["a", "b"])], 20_000, chunk_size=16384,
+    _write_with_mcap_writer(path, [("/joint_states", ["a", "b"])], 5000, chunk_size=16384,
                             compression=CompressionType.NONE)
     with open(path, "rb") as f:
         chunks = sorted(c.chunk_start_offset for c in make_reader(f).get_summary().chunk_indexes)
-    assert len(chunks) >= 2 * scan.PARALLEL_MIN_CHUNKS
-    threaded = read_joint_log(path)
-    monkeypatch.setattr(scan, "PARALLEL_MIN_CHUNKS", 10**9)
-    single = read_joint_log(path)
-    for name in ("time_ns", "header_stamp_ns", "position", "velocity", "effort"):
-        np.testing.assert_array_equal(getattr(threaded, name), getattr(single, name), err_msg=name)
-    monkeypatch.undo()
-    # Damage two chunks: the error names the first in the file, as a reader going chunk by chunk would.
     data = bytearray(path.read_bytes())
-    for k in (10, 30):
-        data[chunks[k] + 200] ^= 0x01
+    for k in (3, 7):
+        data[chunks[k] + 200] ^= 0x01  # inside the chunk's records: its CRC no longer matches
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(bytes(data))
-    with pytest.raises(CorruptLogError, match=f"chunk at byte {chunks[10]} fails its CRC check"):
+    with pytest.raises(CorruptLogError, match=f"chunk at byte {chunks[3]} fails its CRC check"):
         read_joint_log(bad)

@@ -1,18 +1,17 @@
 """A fast, defensive MCAP scanner: every message of the wanted channels as numpy arrays.
 
-It lists the file's top-level records once (a few per chunk), decompresses each chunk and
-checks its CRC (in worker threads when there are many: zstd and zlib release the GIL), then
-finds the messages through the chunk's message indexes, checked against the records
-themselves, so no per-message Python runs on the usual file. Records the indexes do not cover
-(schemas and channels inside chunks, unindexed messages) are walked one by one, and so is a
-chunk without indexes. Everything but the decompression runs in file order, so the results
-and the first error are those of a plain walk. A file cut off mid-recording is read up to its
-last complete chunk; :attr:`ScanResult.truncated` says so.
+It lists the file's top-level records once (a few per chunk), then, in file order,
+decompresses each chunk, checks its CRC and finds the messages through the chunk's message
+indexes, checked against the records themselves, so no per-message Python runs on the usual
+file. Records the indexes do not cover (schemas and channels inside chunks, unindexed
+messages) are walked one by one, and so is a chunk without indexes. A sink can take each
+chunk's messages of a topic while the chunk is fresh in memory (``read_joint_log`` decodes
+them there). A file cut off mid-recording is read up to its last complete chunk;
+:attr:`ScanResult.truncated` says so.
 """
 
 from __future__ import annotations
 
-import os
 import struct
 import zlib
 from collections.abc import Callable
@@ -28,8 +27,6 @@ from ..errors import CorruptLogError, LogError, NotMcapError
 MAGIC = b"\x89MCAP0\r\n"
 _MSG_HEAD = 1 + 8 + 2 + 4 + 8 + 8  # opcode, length, channel, sequence, log time, publish time
 _u16, _u32, _u64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
-MAX_WORKERS = 4  # threads decompressing chunks
-PARALLEL_MIN_CHUNKS = 16  # fewer chunks (16 MB at the usual 1 MB) are read faster than threads start
 
 
 @dataclass
@@ -167,10 +164,8 @@ class _Scanner:
                 a = np.array(rows, dtype=np.int64).reshape(-1, 3)
                 self.add(cid, buf, a[:, 0], a[:, 1], a[:, 2])
 
-    def inflate(self, job: tuple) -> bytes:
-        """A chunk's records, decompressed and checked against its length and CRC (touches no state: runs
-        in worker threads)."""
-        body, at = job
+    def inflate(self, body, at: int) -> bytes:
+        """A chunk's records, decompressed and checked against its length and CRC."""
         start_t, end_t, usize, crc = struct.unpack_from("<QQQI", body, 0)
         compression, pos = _string(body, 28)
         n = _u64.unpack_from(body, pos)[0]
@@ -303,28 +298,23 @@ class _Scanner:
         for op, _, _, indexes in records:
             if op == Opcode.CHUNK:
                 self.count_indexed(indexes)
-        # Chunks are decompressed and CRC-checked ahead, in threads; everything else runs here, in file order.
-        chunks = _in_order(self.inflate, [(body, at) for op, at, body, _ in records if op == Opcode.CHUNK])
-        try:
-            for op, at, body, indexes in records:
-                if op == Opcode.CHUNK:
-                    self.chunk(next(chunks), indexes)
-                elif op == Opcode.SCHEMA:
-                    self.schema(body)
-                elif op == Opcode.CHANNEL:
-                    self.channel(body)
-                elif op == Opcode.MESSAGE:
-                    self.walk(data, np.frombuffer(data, np.uint8), at, at + 9 + len(body))
-                elif op == Opcode.METADATA:
-                    name, p = _string(body, 0)
-                    r.metadata[name], _ = _string_map(body, p)
-                elif op == Opcode.HEADER:
-                    r.profile, p = _string(body, 0)
-                    r.library, _ = _string(body, p)
-                else:
-                    raise CorruptLogError(f"invalid record opcode 0x00 at byte {at}", r.path)
-        finally:
-            chunks.close()
+        for op, at, body, indexes in records:
+            if op == Opcode.CHUNK:
+                self.chunk(self.inflate(body, at), indexes)
+            elif op == Opcode.SCHEMA:
+                self.schema(body)
+            elif op == Opcode.CHANNEL:
+                self.channel(body)
+            elif op == Opcode.MESSAGE:
+                self.walk(data, np.frombuffer(data, np.uint8), at, at + 9 + len(body))
+            elif op == Opcode.METADATA:
+                name, p = _string(body, 0)
+                r.metadata[name], _ = _string_map(body, p)
+            elif op == Opcode.HEADER:
+                r.profile, p = _string(body, 0)
+                r.library, _ = _string(body, p)
+            else:
+                raise CorruptLogError(f"invalid record opcode 0x00 at byte {at}", r.path)
         return r
 
 
@@ -341,39 +331,6 @@ def _heads(buf: np.ndarray, off: np.ndarray) -> dict[str, np.ndarray]:
     """
     every = np.ndarray((len(buf) - _MSG_HEAD + 1,), _HEAD, buffer=buf, strides=(1,))
     return {f: every[f][off] for f in _HEAD.names}
-
-
-def _in_order(fn, jobs: list):
-    """``fn`` over ``jobs``, results in order; in worker threads when there is enough work for them.
-
-    zstd and zlib release the GIL, so decompressing and checking chunks runs on every core while
-    this thread walks the ones already done. At most two jobs a worker run ahead (bounded memory).
-    """
-    workers = min(MAX_WORKERS, _cores())
-    if workers < 1 or len(jobs) < PARALLEL_MIN_CHUNKS:
-        yield from map(fn, jobs)
-        return
-    from collections import deque
-    from concurrent.futures import ThreadPoolExecutor
-
-    pool = ThreadPoolExecutor(workers, thread_name_prefix="mcap-inflate")
-    try:
-        ahead = deque(pool.submit(fn, j) for j in jobs[:2 * workers])
-        for j in jobs[2 * workers:]:
-            done = ahead.popleft()
-            ahead.append(pool.submit(fn, j))
-            yield done.result()
-        while ahead:
-            yield ahead.popleft().result()
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
-
-
-def _cores() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
 
 
 def scan_mcap(path: str | Path, topics: set[str] | None = None, sinks: dict[str, Sink] | None = None) -> ScanResult:
