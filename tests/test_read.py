@@ -217,3 +217,66 @@ def test_user_and_unknown_records_are_skipped_as_the_mcap_reader_does(tmp_path):
     log = read_joint_log(path)  # ... and so do we, with every value
     np.testing.assert_array_equal(log.position, pos)
     np.testing.assert_array_equal(log.time_ns, t)
+
+
+def _write_with_mcap_writer(path, channels, n, **writer_options):
+    """``n`` JointState messages round-robin over ``channels`` [(topic, joints)], with the mcap library's Writer."""
+    from mcap.writer import Writer
+
+    from replay.mcap import msgdefs
+    from replay.mcap.cdr import JointStateLayout, encode_joint_states
+
+    rng = np.random.default_rng(4)
+    t = 10**18 + np.arange(n, dtype=np.int64) * 1_000_000
+    sent = []
+    with open(path, "wb") as f:
+        w = Writer(f, **writer_options)
+        w.start(profile="ros2")
+        sid = w.register_schema(msgdefs.JOINT_STATE_TYPE, "ros2msg", msgdefs.JOINT_STATE.encode())
+        chans = [(w.register_channel(topic, "cdr", sid), JointStateLayout.build(joints)) for topic, joints in channels]
+        for i, ti in enumerate(t):
+            cid, layout = chans[i % len(chans)]
+            values = rng.standard_normal((3, 1, len(layout.names)))
+            sent.append((layout.names, values[:, 0]))
+            w.add_message(cid, log_time=int(ti), data=encode_joint_states(layout, t[i:i + 1], *values)[0].tobytes(),
+                          publish_time=int(ti))
+        w.finish()
+    return t, sent
+
+
+def test_two_channels_on_one_topic_and_no_message_indexes(tmp_path):
+    from mcap.writer import IndexType
+
+    # Two channels on /joint_states with different joints; one file with message indexes, one without.
+    for name, options in (("indexed", {}), ("unindexed", {"index_types": IndexType.CHUNK})):
+        path = tmp_path / f"{name}.mcap"
+        t, sent = _write_with_mcap_writer(path, [("/joint_states", ["a", "b"]), ("/joint_states", ["c", "a"])],
+                                          3000, chunk_size=8192, **options)
+        log = read_joint_log(path)
+        assert log.names == ["a", "b", "c"] and log.decoded_bulk == 3000
+        np.testing.assert_array_equal(log.time_ns, t)
+        for i in (0, 1, 2, 2999):
+            names, values = sent[i]
+            for k, joint in enumerate(names):
+                assert log.position[i, log.names.index(joint)] == values[0, k]
+            assert np.isnan(log.position[i, [log.names.index(j) for j in "abc" if j not in names]]).all()
+        general = read_joint_log(path, fast=False)
+        np.testing.assert_array_equal(general.position, log.position)
+
+
+def test_of_two_damaged_chunks_the_first_is_named(tmp_path):
+    from mcap.reader import make_reader
+    from mcap.writer import CompressionType
+
+    path = tmp_path / "many.mcap"
+    _write_with_mcap_writer(path, [("/joint_states", ["a", "b"])], 5000, chunk_size=16384,
+                            compression=CompressionType.NONE)
+    with open(path, "rb") as f:
+        chunks = sorted(c.chunk_start_offset for c in make_reader(f).get_summary().chunk_indexes)
+    data = bytearray(path.read_bytes())
+    for k in (3, 7):
+        data[chunks[k] + 200] ^= 0x01  # inside the chunk's records: its CRC no longer matches
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    with pytest.raises(CorruptLogError, match=f"chunk at byte {chunks[3]} fails its CRC check"):
+        read_joint_log(bad)

@@ -1,17 +1,20 @@
 """A fast, defensive MCAP scanner: every message of the wanted channels as numpy arrays.
 
-It walks the file's top-level records once (a few per chunk), decompresses each chunk and
-checks its CRC, then finds the messages through the chunk's message indexes, checked against
-the records themselves, so no per-message Python runs on the usual file. Records the indexes
-do not cover (schemas and channels inside chunks, unindexed messages) are walked one by one,
-and so is a chunk without indexes. A file cut off mid-recording is read up to its last
-complete chunk; :attr:`ScanResult.truncated` says so.
+It lists the file's top-level records once (a few per chunk), then, in file order,
+decompresses each chunk, checks its CRC and finds the messages through the chunk's message
+indexes, checked against the records themselves, so no per-message Python runs on the usual
+file. Records the indexes do not cover (schemas and channels inside chunks, unindexed
+messages) are walked one by one, and so is a chunk without indexes. A sink can take each
+chunk's messages of a topic while the chunk is fresh in memory (``read_joint_log`` decodes
+them there). A file cut off mid-recording is read up to its last complete chunk;
+:attr:`ScanResult.truncated` says so.
 """
 
 from __future__ import annotations
 
 import struct
 import zlib
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -49,11 +52,15 @@ class MessageBlock:
         return self.buf[self.start[i]:self.start[i] + self.size[i]].tobytes()
 
 
+Sink = Callable[[ChannelInfo, MessageBlock, int], None]
+
+
 @dataclass
 class ScanResult:
     path: Path
     channels: dict[int, ChannelInfo] = field(default_factory=dict)
-    blocks: dict[int, list[MessageBlock]] = field(default_factory=dict)
+    blocks: dict[int, list[MessageBlock]] = field(default_factory=dict)  # of channels without a sink
+    counts: dict[int, int] = field(default_factory=dict)  # messages collected per channel
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     profile: str = ""
     library: str = ""
@@ -63,7 +70,7 @@ class ScanResult:
     file_bytes: int = 0
 
     def count(self, channel_id: int) -> int:
-        return sum(len(b.start) for b in self.blocks.get(channel_id, []))
+        return self.counts.get(channel_id, 0)
 
     def channels_on(self, topic: str) -> list[ChannelInfo]:
         return [c for c in self.channels.values() if c.topic == topic]
@@ -94,10 +101,12 @@ def _string_map(body, pos: int) -> tuple[dict[str, str], int]:
 
 
 class _Scanner:
-    def __init__(self, path: Path, wanted_topics: set[str] | None):
+    def __init__(self, path: Path, wanted_topics: set[str] | None, sinks: dict[str, Sink] | None = None):
         self.r = ScanResult(path)
         self.wanted = wanted_topics  # None: all
+        self.sinks = sinks or {}
         self.schemas: dict[int, tuple[str, str, str]] = {}
+        self.expected: dict[int, int] = {}  # messages per channel, as the message indexes count them
 
     # -- records that matter wherever they are --------------------------------------------
     def schema(self, body) -> None:
@@ -119,7 +128,14 @@ class _Scanner:
         return c is not None and (self.wanted is None or c.topic in self.wanted)
 
     def add(self, cid: int, buf: np.ndarray, rec_start: np.ndarray, rec_len: np.ndarray, log_time: np.ndarray):
-        self.r.blocks.setdefault(cid, []).append(MessageBlock(buf, rec_start + _MSG_HEAD, rec_len - 22, log_time))
+        block = MessageBlock(buf, rec_start + _MSG_HEAD, rec_len - 22, log_time)
+        self.r.counts[cid] = self.r.counts.get(cid, 0) + len(rec_start)
+        channel = self.r.channels[cid]
+        sink = self.sinks.get(channel.topic)
+        if sink is None:
+            self.r.blocks.setdefault(cid, []).append(block)
+        else:
+            sink(channel, block, self.expected.get(cid, 0))
 
     # -- chunks -----------------------------------------------------------------------------
     def walk(self, raw, buf: np.ndarray, begin: int, end: int) -> None:
@@ -148,7 +164,8 @@ class _Scanner:
                 a = np.array(rows, dtype=np.int64).reshape(-1, 3)
                 self.add(cid, buf, a[:, 0], a[:, 1], a[:, 2])
 
-    def chunk(self, body, at: int, indexes: list) -> None:
+    def inflate(self, body, at: int) -> bytes:
+        """A chunk's records, decompressed and checked against its length and CRC."""
         start_t, end_t, usize, crc = struct.unpack_from("<QQQI", body, 0)
         compression, pos = _string(body, 28)
         n = _u64.unpack_from(body, pos)[0]
@@ -172,6 +189,9 @@ class _Scanner:
             raise CorruptLogError(f"chunk at byte {at} decompresses to {len(raw)} bytes, not {usize}", self.r.path)
         if crc and zlib.crc32(raw) != crc:
             raise CorruptLogError(f"chunk at byte {at} fails its CRC check", self.r.path)
+        return raw
+
+    def chunk(self, raw: bytes, indexes: list) -> None:
         self.r.chunks += 1
         buf = np.frombuffer(raw, np.uint8)
         if not self.indexed(raw, buf, indexes):
@@ -188,18 +208,21 @@ class _Scanner:
                 return False
             pairs = np.frombuffer(body, "<u8", count=nbytes // 8, offset=6).reshape(-1, 2).astype(np.int64)
             off = pairs[:, 1]
-            if len(off) and (off.min() < 0 or off.max() + _MSG_HEAD > len(raw)):
+            if not len(off):
+                per_channel.append((cid, off, off, off))
+                continue
+            if off.min() < 0 or off.max() + _MSG_HEAD > len(raw):
                 return False
-            head = buf[off[:, None] + np.arange(_MSG_HEAD)]
-            length = head[:, 1:9].copy().view("<u8")[:, 0].astype(np.int64)
-            if (np.any(head[:, 0] != Opcode.MESSAGE) or np.any(head[:, 9:11].copy().view("<u2")[:, 0] != cid)
+            head = _heads(buf, off)
+            length = head["length"].astype(np.int64)
+            if (np.any(head["opcode"] != Opcode.MESSAGE) or np.any(head["channel"] != cid)
                     or np.any(length < 22) or np.any(off + 9 + length > len(raw))):
                 return False
-            log_time = head[:, 15:23].copy().view("<u8")[:, 0].astype(np.int64)
-            per_channel.append((cid, off, length, log_time))
+            per_channel.append((cid, off, length, head["log_time"].astype(np.int64)))
             starts.append(off)
             ends.append(off + 9 + length)
-        s, e = np.concatenate(starts), np.concatenate(ends)
+        s = np.concatenate(starts) if starts else np.zeros(0, np.int64)
+        e = np.concatenate(ends) if ends else np.zeros(0, np.int64)
         order = np.argsort(s, kind="stable")
         s, e = s[order], e[order]
         if np.any(s[1:] < e[:-1]):  # overlapping records: the index is wrong
@@ -214,18 +237,28 @@ class _Scanner:
                 self.add(cid, buf, off, length, log_time)
         return True
 
+    def count_indexed(self, indexes: list) -> None:
+        """Add a chunk's message counts per channel, as its indexes claim them, to ``expected`` (a hint only:
+        never more entries than an index record holds)."""
+        for body in indexes:
+            if len(body) >= 6:
+                cid, nbytes = _u16.unpack_from(body, 0)[0], _u32.unpack_from(body, 2)[0]
+                if 6 + nbytes <= len(body):
+                    self.expected[cid] = self.expected.get(cid, 0) + nbytes // 16
+
     # -- the file -----------------------------------------------------------------------------
-    def scan(self, data: bytes) -> ScanResult:
+    def records(self, data: bytes) -> list[tuple]:
+        """The top-level records that matter, in file order: (opcode, byte offset, body, message indexes).
+
+        Stops at the data end or footer (``truncated`` stays False), at a record running past the end
+        of the file (a cut-off recording), or at an invalid opcode (kept, to be reported in its place).
+        """
         r = self.r
-        r.file_bytes = len(data)
-        if not data:
-            raise LogError("empty file", r.path)
-        if not data.startswith(MAGIC):
-            raise NotMcapError("not an MCAP file (no MCAP magic bytes at the start)", r.path)
         view = memoryview(data)
         pos, n = len(MAGIC), len(data)
-        pending_chunk: tuple | None = None
-        finished = False
+        out: list[tuple] = []
+        indexes: list | None = None  # the message indexes of the chunk just before, while they follow it
+        r.truncated = True
         while pos < n:
             if n - pos < 9:
                 break
@@ -233,45 +266,80 @@ class _Scanner:
             if pos + 9 + length > n:
                 break
             body = view[pos + 9:pos + 9 + length]
-            if op == Opcode.MESSAGE_INDEX and pending_chunk is not None:
-                pending_chunk[2].append(body)
-                pos += 9 + length
+            pos += 9 + length
+            if op == Opcode.MESSAGE_INDEX and indexes is not None:
+                indexes.append(body)
                 continue
-            if pending_chunk is not None:
-                self.chunk(*pending_chunk)
-                pending_chunk = None
+            indexes = None
             if op == Opcode.CHUNK:
-                pending_chunk = (body, pos, [])
+                indexes = []
+                out.append((op, pos - 9 - length, body, indexes))
+            elif op in _KEPT:
+                out.append((op, pos - 9 - length, body, None))
+            elif op in (Opcode.DATA_END, Opcode.FOOTER):
+                r.truncated = False
+                break
+            elif op == 0:  # the spec reserves 0x00 as invalid: a damaged file
+                out.append((op, pos - 9 - length, body, None))
+                break
+            # Anything else (attachments, indexes, statistics, the spec's user records 0x80-0xFF
+            # and opcodes of later versions) is skipped, as the mcap library's reader does.
+        r.recovered_bytes = pos
+        return out
+
+    def scan(self, data: bytes) -> ScanResult:
+        r = self.r
+        r.file_bytes = len(data)
+        if not data:
+            raise LogError("empty file", r.path)
+        if not data.startswith(MAGIC):
+            raise NotMcapError("not an MCAP file (no MCAP magic bytes at the start)", r.path)
+        records = self.records(data)
+        for op, _, _, indexes in records:
+            if op == Opcode.CHUNK:
+                self.count_indexed(indexes)
+        for op, at, body, indexes in records:
+            if op == Opcode.CHUNK:
+                self.chunk(self.inflate(body, at), indexes)
             elif op == Opcode.SCHEMA:
                 self.schema(body)
             elif op == Opcode.CHANNEL:
                 self.channel(body)
             elif op == Opcode.MESSAGE:
-                self.walk(data, np.frombuffer(data, np.uint8), pos, pos + 9 + length)
+                self.walk(data, np.frombuffer(data, np.uint8), at, at + 9 + len(body))
             elif op == Opcode.METADATA:
                 name, p = _string(body, 0)
                 r.metadata[name], _ = _string_map(body, p)
             elif op == Opcode.HEADER:
                 r.profile, p = _string(body, 0)
                 r.library, _ = _string(body, p)
-            elif op in (Opcode.DATA_END, Opcode.FOOTER):
-                finished = True
-                pos += 9 + length
-                break
-            elif op == 0:  # the spec reserves 0x00 as invalid: a damaged file
-                raise CorruptLogError(f"invalid record opcode 0x00 at byte {pos}", r.path)
-            # Anything else (attachments, indexes, statistics, the spec's user records 0x80-0xFF
-            # and opcodes of later versions) is skipped, as the mcap library's reader does.
-            pos += 9 + length
-        if pending_chunk is not None:
-            self.chunk(*pending_chunk)
-        r.truncated = not finished
-        r.recovered_bytes = pos
+            else:
+                raise CorruptLogError(f"invalid record opcode 0x00 at byte {at}", r.path)
         return r
 
 
-def scan_mcap(path: str | Path, topics: set[str] | None = None) -> ScanResult:
-    """Scan one MCAP file; ``topics`` limits which channels' messages are collected."""
+_KEPT = (Opcode.SCHEMA, Opcode.CHANNEL, Opcode.MESSAGE, Opcode.METADATA, Opcode.HEADER)
+_HEAD = np.dtype({"names": ["opcode", "length", "channel", "log_time"], "formats": ["u1", "<u8", "<u2", "<u8"],
+                  "offsets": [0, 1, 9, 15], "itemsize": _MSG_HEAD})
+
+
+def _heads(buf: np.ndarray, off: np.ndarray) -> dict[str, np.ndarray]:
+    """The fields of the message record headers at byte offsets ``off`` (each in ``buf``).
+
+    A view of a header at every byte offset, gathered field by field: about 3x faster than
+    gathering the bytes and reinterpreting them.
+    """
+    every = np.ndarray((len(buf) - _MSG_HEAD + 1,), _HEAD, buffer=buf, strides=(1,))
+    return {f: every[f][off] for f in _HEAD.names}
+
+
+def scan_mcap(path: str | Path, topics: set[str] | None = None, sinks: dict[str, Sink] | None = None) -> ScanResult:
+    """Scan one MCAP file; ``topics`` limits which channels' messages are collected.
+
+    ``sinks`` maps a topic to a function that takes each block of its messages as soon as its chunk
+    is read, while the chunk is fresh in memory, with the channel's message count from the indexes
+    (0 without them): those blocks are not kept in :attr:`ScanResult.blocks`, only counted.
+    """
     path = Path(path)
     try:
         data = path.read_bytes()
@@ -280,7 +348,7 @@ def scan_mcap(path: str | Path, topics: set[str] | None = None) -> ScanResult:
     except OSError as err:
         raise LogError(f"cannot read ({err.strerror or err})", path) from None
     try:
-        return _Scanner(path, topics).scan(data)
+        return _Scanner(path, topics, sinks).scan(data)
     except LogError:
         raise
     except (struct.error, ValueError, IndexError, UnicodeDecodeError, OverflowError, MemoryError) as err:
