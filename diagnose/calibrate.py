@@ -28,7 +28,8 @@ from replay import CLASS_LABELS, NORMAL_CLASS, ConfigError, Resampled
 from .dataset import LogSet, load_windows
 from .diagnoser import Diagnoser
 from .embeddings import network_features
-from .health import DEFAULT_FALSE_ALARMS_PER_HOUR, HealthModel, health_view
+from .health import HealthModel, health_view
+from .kinds import DEFAULT_FALSE_ALARMS_PER_HOUR
 from .preprocess import Normalizer, Preprocessor, TorqueModel
 
 FIT_SHARE = 0.7  # of each log, in time; the rest is held out

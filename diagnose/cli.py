@@ -10,7 +10,7 @@ import textwrap
 import replay
 from replay import ConfigError, JointDiagError
 
-from .kinds import MODEL_KINDS
+from .kinds import DEFAULT_FALSE_ALARMS_PER_HOUR, MODEL_KINDS
 
 
 class _Parser(argparse.ArgumentParser):
@@ -94,8 +94,8 @@ def _add_simulation_args(p: argparse.ArgumentParser) -> None:
                    help=f"extra normal (F10) runs per arm, to fit its normal behaviour on "
                         f"(default: {DEFAULT_NORMAL_RUNS} with --randomize, else 0)")
     a.add_argument("--arm-range", action="append", default=[], metavar="NAME=LO:HI",
-                   help="change one range of the drawn arms, e.g. payload_kg=0:5 (repeatable; names: "
-                        + ", ".join(name for name, _ in replay.ArmRanges().items()) + ")")
+                   help="change one range of the drawn arms, e.g. payload_kg=0:5 (repeatable; the names are "
+                        "the README's table of ranges, and an unknown name lists them)")
     a.add_argument("--outside", type=float, default=None, metavar="X",
                    help="draw every arm parameter outside its range, up to X times beyond it, e.g. 1.5 "
                         "(arms to test transfer on)")
@@ -445,8 +445,6 @@ def _evaluate_verb(verbs) -> None:
 
 
 def _calibrate_verb(verbs) -> None:
-    from .health import DEFAULT_FALSE_ALARMS_PER_HOUR
-
     p = verbs.add_parser("calibrate", help="fit a model's normal part to your robot from its normal logs",
                          formatter_class=_formatter, description=textwrap.dedent("""\
         Fit MODEL to the robot that recorded LOGS (normal operation; no labels needed): its

@@ -25,11 +25,12 @@ import numpy as np
 
 from replay import N_CLASSES, NORMAL_CLASS
 
+from .kinds import DEFAULT_FALSE_ALARMS_PER_HOUR
+
 HEALTH_VIEW_ORDER = ("block8", "lstm", "hidden", "input")  # the last feature view each model kind has
 TAIL_QUANTILE = 0.90  # the exponential tail is fitted above this quantile of held-out normal scores
 KNOWN_QUANTILE = 0.995  # a class's own windows are within this quantile of their distance to it
 MAX_FIT_WINDOWS = 4000  # windows a Gaussian is fitted on
-DEFAULT_FALSE_ALARMS_PER_HOUR = 0.1  # per joint: one false fault window in ten hours of normal operation
 SHRINKAGE = 0.1  # covariance shrinkage towards its mean variance: ~300 dimensions from a few thousand windows
 
 

@@ -1,4 +1,7 @@
-"""The model kinds the diagnoser can train, and their names in the paper (light: the CLI's --help reads it)."""
+"""The model kinds the diagnoser can train, their names in the paper, and the defaults the CLI shows.
+
+Light on purpose (no numpy, no torch): ``jointdiag --help`` reads it."""
 
 MODEL_KINDS = ("resnet", "cnn", "lstm", "mlp", "svm")
 PAPER_NAMES = {"svm": "SVM", "mlp": "ANN", "cnn": "CNN", "lstm": "LSTM", "resnet": "ResNet"}
+DEFAULT_FALSE_ALARMS_PER_HOUR = 0.1  # per joint: one false fault window in ten hours of normal operation
