@@ -34,7 +34,7 @@ from .preprocess import Normalizer, Preprocessor, TorqueModel
 
 FIT_SHARE = 0.7  # of each log, in time; the rest is held out
 MIN_HELD_OUT_WINDOWS = 100  # the threshold's tail is fitted on the top 10 % of these: >= 10 points
-FAULTY_SHARE = 0.2  # a log whose windows the calibrated network calls one fault more often than this is refused
+FAULTY_SHARE = 0.5  # a log the calibrated network reads as one fault for more than half its windows is refused
 
 
 def _time_slice(res: Resampled, a: float, b: float) -> Resampled:

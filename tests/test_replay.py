@@ -48,7 +48,7 @@ def test_replay_writes_a_recording_that_reads_back(cli, model, onset_log, tmp_pa
     stores, ents = read_rrd(out)
     assert [s.recording_id for s in stores] == ["F3-actuator-stuck-0000"]
     log = read_joint_log(onset_log)
-    pos = ents["/joints/joint_1/signals/position"]
+    pos = ents["/joints/joint_1/angle/position"]
     t = seconds([v for v in pos["time"] if v is not None])
     np.testing.assert_allclose(t, (log.time_ns - log.time_ns[0]) / 1e9)
     values = np.array([v for v in pos["Scalars:scalars"] if v is not None]).reshape(-1)
@@ -66,6 +66,15 @@ def test_replay_writes_a_recording_that_reads_back(cli, model, onset_log, tmp_pa
         assert len(ref["Points2D:positions"][0]) == len(diag.tsne[view]["labels"])
         pts = [v for v in ents[f"/tsne/{view}/joint_1"]["Points2D:positions"] if v is not None]
         assert len(pts) == windows and all(len(v) == 1 for v in pts)  # one point per window
+    # signals of one unit per plot: torques apart from angles
+    assert "/joints/joint_1/torque/effort" in ents and "/joints/joint_1/velocity/velocity" in ents
+    score = np.array([v for v in ents["/joints/joint_1/health/score"]["Scalars:scalars"] if v is not None])
+    threshold = np.array([v for v in ents["/joints/joint_1/health/threshold"]["Scalars:scalars"] if v is not None])
+    assert score.shape == threshold.shape == (windows, 1) and np.all(threshold == diag.health.threshold)
+    health = [s[0] for s in ents["/joints/joint_1/health_state"]["StateChange:state"] if s]
+    verdict = [s[0] for s in ents["/joints/joint_1/verdict"]["StateChange:state"] if s]
+    assert set(health) <= {"normal", "fault"} and health[0] == ("fault" if score[0, 0] > threshold[0, 0] else "normal")
+    assert ("fault" in health) == any(v != "F10 normal" for v in verdict)
     gt = [s for s in ents["/joints/joint_1/ground_truth"]["StateChange:state"] if s]
     assert gt[:2] == [["F10 normal"], ["F3 actuator stuck"]]
     events = [e for e in ents["/events"].get("TextLog:text", []) if e]
@@ -79,8 +88,9 @@ def test_replay_writes_a_recording_that_reads_back(cli, model, onset_log, tmp_pa
     views = {n for ch in reader.stream(store=bp) for col in [ch.to_record_batch()]
              if "ViewBlueprint:display_name" in col.schema.names
              for v in col.column("ViewBlueprint:display_name").to_pylist() if v for n in v}
-    assert {"joint_1: signals", "joint_1: class probabilities", "verdict and ground truth",
-            "t-SNE: block8", "fault events"} <= views
+    assert {"joint_1: angle", "joint_1: velocity", "joint_1: torque", "joint_1: class probabilities",
+            "joint_1: health score and threshold", "verdict, health and ground truth", "t-SNE: block8",
+            "fault events"} <= views
 
 
 def test_replay_json_and_default_sink(cli, model, onset_log, tmp_path):
@@ -105,7 +115,14 @@ def test_multi_joint_and_resampled_logs(cli, model, tmp_path):
     s = simulate_folder(tmp_path / "arm", [get_fault("F9")], 1, SimulationConfig(duration_s=6.0, joints=2,
                         rate_hz=200.0), fault_joint=1, seed=4, progress=False)
     out = tmp_path / "arm.rrd"
-    d = json.loads(cli("replay", s.files[0], "--model", model, "--save", out, "--json", check_rc=0).stdout
+    # a model of a 1-joint arm knows nothing of a 2-joint arm's coupling: calibrate first, it says
+    proc = cli("replay", s.files[0], "--model", model, "--save", out)
+    assert proc.returncode == 2 and "calibrate" in proc.stderr and not out.exists()
+    normal = simulate_folder(tmp_path / "normal", [get_fault("F10")], 2, SimulationConfig(duration_s=90.0, joints=2,
+                             rate_hz=200.0), seed=5, progress=False)
+    two = tmp_path / "two-joints.pt"
+    cli("calibrate", model, *normal.files, "--out", two, check_rc=0)
+    d = json.loads(cli("replay", s.files[0], "--model", two, "--save", out, "--json", check_rc=0).stdout
                    .split("\nsaved")[0])
     assert d["summary"]["joints"] == ["joint_1", "joint_2"] and d["summary"]["resampled_from_hz"] == 200.0
     _, ents = read_rrd(out)
