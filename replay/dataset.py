@@ -14,9 +14,9 @@ from tqdm import tqdm
 from .errors import ConfigError, LogError
 from .faults import N_CLASSES, NORMAL_CLASS, class_of
 from .files import atomic_output, file_hash, find_logs
-from .joint_log import read_joint_log
+from .joint_log import read_arm_logs
 from .version import __version__
-from .windows import resample, window_log
+from .windows import require_signals, resample, window_log
 
 DEFAULT_WINDOW = 216  # the paper's ~216 samples a window
 DEFAULT_STRIDE = 29  # the paper's sliding step
@@ -30,7 +30,10 @@ def default_cache_dir() -> Path:
 
 @dataclass
 class WindowSet:
-    """Windows of many logs. Arrays have one entry per window; ``run`` indexes ``files``."""
+    """Windows of many logs. Arrays have one entry per window; ``run`` indexes ``files``.
+
+    A run is one arm of one log: a log with several arms (``joint_topic``) gives a run per arm,
+    its file repeated in ``files`` and the arm's topic in ``topics``."""
 
     x: np.ndarray  # float32 [N, C, L], not normalised
     y: np.ndarray  # int64 [N], class at the window's end
@@ -46,6 +49,7 @@ class WindowSet:
     length: int
     stride: int
     joints: list[list[str]] = field(default_factory=list)
+    topics: list[str] = field(default_factory=list)  # per run: the arm's JointState topic
 
     def __len__(self) -> int:
         return len(self.y)
@@ -53,7 +57,7 @@ class WindowSet:
     def subset(self, idx: np.ndarray) -> "WindowSet":
         return WindowSet(self.x[idx], self.y[idx], self.run[idx], self.joint[idx], self.straddle[idx],
                          self.end_s[idx], self.files, self.hashes, self.run_class, self.channels, self.rate_hz,
-                         self.length, self.stride, self.joints)
+                         self.length, self.stride, self.joints, self.topics)
 
     def class_counts(self) -> np.ndarray:
         return np.bincount(self.y, minlength=N_CLASSES)
@@ -81,33 +85,40 @@ def build_windows(inputs, channels, length: int = DEFAULT_WINDOW, stride: int = 
             try:
                 with np.load(cache, allow_pickle=False) as z:
                     meta = json.loads(str(z["meta"]))
+                    idx = meta["run_file"]
                     return WindowSet(z["x"], z["y"], z["run"], z["joint"], z["straddle"], z["end_s"],
-                                     [str(f) for f in files], hashes, z["run_class"], tuple(channels),
-                                     float(z["rate_hz"]), length, stride, meta["joints"])
+                                     [str(files[i]) for i in idx], [hashes[i] for i in idx], z["run_class"],
+                                     tuple(channels), float(z["rate_hz"]), length, stride, meta["joints"],
+                                     meta["topics"])
             except (OSError, ValueError, KeyError):
                 pass  # a damaged cache file is rebuilt
-    parts, run_class, joints, rate = [], [], [], rate_hz
-    for r, f in enumerate(tqdm(files, desc="windows", unit="log", disable=not progress or None, leave=False)):
-        log = read_joint_log(f, **read_options)
-        res = resample(log, rate)
-        rate = rate or res.rate_hz
-        w = window_log(res, channels, length, stride, f)
-        keep = w.usable & (w.labels >= 0) & (keep_straddling | ~w.straddle)
-        jj, ww = np.nonzero(keep)
-        parts.append((w.x[jj, ww], w.labels[jj, ww], np.full(len(jj), r), jj, w.straddle[jj, ww], w.end_s[ww]))
-        run_class.append(_run_class(log.run.get("fault_id"), w.labels))
-        joints.append(list(log.names))
+    parts, run_class, joints, topics, run_file, rate = [], [], [], [], [], rate_hz
+    for i, f in enumerate(tqdm(files, desc="windows", unit="log", disable=not progress or None, leave=False)):
+        for log in read_arm_logs(f, **read_options):
+            require_signals(log, channels)
+            res = resample(log, rate)
+            rate = rate or res.rate_hz
+            w = window_log(res, channels, length, stride, f)
+            keep = w.usable & (w.labels >= 0) & (keep_straddling | ~w.straddle)
+            jj, ww = np.nonzero(keep)
+            r = len(run_file)
+            parts.append((w.x[jj, ww], w.labels[jj, ww], np.full(len(jj), r), jj, w.straddle[jj, ww], w.end_s[ww]))
+            run_class.append(_run_class(log.run.get("fault_id"), w.labels))
+            joints.append(list(log.names))
+            topics.append(log.topic)
+            run_file.append(i)
     cat = [np.concatenate([p[i] for p in parts]) for i in range(6)]
     ws = WindowSet(cat[0].astype(np.float32), cat[1].astype(np.int64), cat[2].astype(np.int64),
                    cat[3].astype(np.int64), cat[4].astype(bool), cat[5].astype(np.float64),
-                   [str(f) for f in files], hashes, np.asarray(run_class, np.int64), tuple(channels),
-                   float(rate), length, stride, joints)
+                   [str(files[i]) for i in run_file], [hashes[i] for i in run_file], np.asarray(run_class, np.int64),
+                   tuple(channels), float(rate), length, stride, joints, topics)
     if cache is not None:
         try:
             cache.parent.mkdir(parents=True, exist_ok=True)
             with atomic_output(cache) as fh:
                 np.savez(fh, x=ws.x, y=ws.y, run=ws.run, joint=ws.joint, straddle=ws.straddle, end_s=ws.end_s,
-                         run_class=ws.run_class, rate_hz=ws.rate_hz, meta=json.dumps({"joints": joints}))
+                         run_class=ws.run_class, rate_hz=ws.rate_hz,
+                         meta=json.dumps({"joints": joints, "topics": topics, "run_file": run_file}))
         except OSError:
             pass  # an unwritable cache only costs time
     return ws

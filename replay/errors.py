@@ -39,3 +39,15 @@ class MissingJointError(LogError):
 
 class TooShortError(LogError):
     """The log holds fewer samples than one window."""
+
+
+class TopicTypeError(LogError):
+    """A topic named as joint data has another type (e.g. a camera_info topic as --joint-topic)."""
+
+
+class AmbiguousTopicError(LogError):
+    """Several topics could be the arm and no option says which."""
+
+
+class ChangingJointsError(LogError):
+    """A topic's joint set changes mid-log (not just the order or a subset per message)."""

@@ -1,16 +1,19 @@
-"""``read_joint_log``: a joint log (ours or a robot's ROS 2 bag) as time-aligned numpy arrays.
+"""``read_arm_logs`` / ``read_joint_log``: a joint log (ours or a robot's ROS 2 bag) as time-aligned arrays.
 
-JointState payloads are decoded in bulk when they share a fixed layout (same joints, frame
-id and array lengths: the usual case), a few layouts at a time when joints come in several
-orders or subsets, and by the general ``mcap_ros2`` decoder otherwise; both paths give the
-same numbers (``fast=False`` forces the general one).
+One :class:`JointLog` per arm: the arm's JointState topic, with its reference and command
+moved onto the arm's times (which topics: ``replay/mapping.py``; decoding: ``replay/decode.py``).
 
 Rules for what real robots write:
 - rows are messages in log-time order (``time_source="header"`` uses the header stamps);
-- a joint a message does not carry, and an empty velocity or effort array, read as NaN;
+- a signal no message carries is absent: ``None``, and not in :attr:`JointLog.signals` (a
+  leader arm without efforts gives a reference and reference velocity but no command);
+- a joint a message does not carry, and an empty array in some messages, read as NaN there;
+- a joint set may differ per message (order, subsets), but every kept joint must be named
+  from the first to the last second of its topic: a joint set that changes mid-log (a joint
+  that appears or disappears for good) is a :class:`~replay.errors.ChangingJointsError`;
 - NaN and infinite samples are counted (``nonfinite``), stored as NaN and treated as
   missing: resampling interpolates across them like any short hole and reports long ones
-  as gaps.
+  as gaps. A reference is moved onto the arm's times without bridging its own holes.
 """
 
 from __future__ import annotations
@@ -21,16 +24,17 @@ from pathlib import Path
 
 import numpy as np
 import yaml
-from mcap_ros2._dynamic import generate_dynamic
 
-from .errors import CorruptLogError, LogError, MissingJointError, MissingTopicError
+from .decode import Decoded, decode_topic, general_decoder, is_joint_type
+from .errors import AmbiguousTopicError, ChangingJointsError, CorruptLogError, LogError, MissingJointError
 from .faults import NORMAL_CLASS, class_of
-from .mcap.cdr import JointStateLayout
-from .mcap.scan import ChannelInfo, MessageBlock, ScanResult, scan_mcap
-from .topics import COMMAND_TOPIC, GROUND_TRUTH_TOPIC, JOINT_STATES_TOPIC, RUN_METADATA
+from .mapping import ArmTopics, ReadOptions, arm_name, map_arms, read_options
+from .mcap.scan import ChannelInfo, ScanResult, scan_mcap
+from .timing import median_rate, onto
+from .topics import JOINT_STATES_TOPIC, RUN_METADATA
 
-MAX_LAYOUTS = 16  # distinct fixed layouts tried before the general decoder takes the rest
-FIELDS = ("position", "velocity", "effort")
+SIGNALS = ("position", "velocity", "effort", "reference", "reference_velocity", "command")
+JOINT_SET_SLACK_S = 1.0  # a kept joint must be named within this long of its topic's first and last message
 
 
 class TruncatedLogWarning(UserWarning):
@@ -59,12 +63,15 @@ class JointLog:
     time_ns: np.ndarray  # int64 [N]
     names: list[str]
     position: np.ndarray  # float64 [N, J]
-    velocity: np.ndarray
-    effort: np.ndarray
+    velocity: np.ndarray | None  # None when the topic carries none
+    effort: np.ndarray | None
     header_stamp_ns: np.ndarray  # int64 [N]
-    reference: np.ndarray | None = None  # from the command topic, on time_ns; None without one
+    reference: np.ndarray | None = None  # from the reference topic, on time_ns; None without one
     reference_velocity: np.ndarray | None = None
-    command: np.ndarray | None = None
+    command: np.ndarray | None = None  # the commanded torque: the reference's efforts, a JTC's output.effort
+    topic: str = JOINT_STATES_TOPIC  # the arm's JointState topic
+    reference_topic: str | None = None  # where reference, reference velocity and command come from
+    sources: dict[str, str] = field(default_factory=dict)  # signal -> "topic field" it was read from
     ground_truth: list[GroundTruthEvent] = field(default_factory=list)
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     topics: dict[str, tuple[str, int]] = field(default_factory=dict)
@@ -75,6 +82,16 @@ class JointLog:
 
     def __len__(self) -> int:
         return len(self.time_ns)
+
+    @property
+    def signals(self) -> tuple[str, ...]:
+        """The signals this log has (of :data:`SIGNALS`); the others are None."""
+        return tuple(s for s in SIGNALS if getattr(self, s) is not None)
+
+    @property
+    def arm(self) -> str:
+        """The arm's short name, from its topic (``/robot/arm_left_follow/joint_states`` -> ``robot/arm_left_follow``)."""
+        return arm_name(self.topic)
 
     @property
     def run(self) -> dict[str, str]:
@@ -97,9 +114,7 @@ class JointLog:
     @property
     def rate_hz(self) -> float:
         """Median sample rate."""
-        dt = np.diff(self.time_ns)
-        dt = dt[dt > 0]
-        return float(1e9 / np.median(dt)) if len(dt) else 0.0
+        return median_rate(self.time_ns)
 
     def truth_changes(self) -> dict[str, list[tuple[int, int]]]:
         """joint -> [(time_ns, class index)] of its known ground-truth states, in time order."""
@@ -130,155 +145,6 @@ class JointLog:
                 for joint, ch in self.truth_changes().items() if any(c != NORMAL_CLASS for _, c in ch)}
 
 
-@dataclass
-class _Decoded:
-    time_ns: np.ndarray
-    stamp_ns: np.ndarray
-    names: list[str]
-    values: dict[str, np.ndarray]
-    nonfinite: int
-    bulk: int
-    general: int
-
-
-def _general_decoder(channel: ChannelInfo):
-    if channel.message_encoding != "cdr" or channel.schema_encoding != "ros2msg":
-        raise LogError(f"topic {channel.topic} is {channel.message_encoding}/{channel.schema_encoding}, "
-                       "not ros2 CDR")
-    return generate_dynamic(channel.schema_name, channel.schema_text)[channel.schema_name]
-
-
-class _Columns:
-    """Joint name -> column, in order of first appearance across every message."""
-
-    def __init__(self) -> None:
-        self.names: list[str] = []
-        self._col: dict[str, int] = {}
-
-    def __call__(self, msg_names) -> list[int]:
-        for n in msg_names:
-            if n not in self._col:
-                self._col[n] = len(self.names)
-                self.names.append(n)
-        return [self._col[n] for n in msg_names]
-
-
-# A decoded group of messages: (row numbers, their columns, field -> [rows, cols] values, header stamps).
-_Part = tuple[np.ndarray, list[int], dict[str, np.ndarray], np.ndarray]
-
-
-def _decode_block(blk: MessageBlock, decode, base: int, columns: _Columns, fast: bool) -> tuple[list[_Part], int, int]:
-    """One block's messages: fixed layouts in bulk (up to MAX_LAYOUTS), the rest one by one."""
-    parts: list[_Part] = []
-    left = np.arange(len(blk.start))
-    bulk = general = layouts = 0
-    while fast and len(left) and layouts < MAX_LAYOUTS:
-        first = decode(blk.payload(int(left[0])))
-        layout = JointStateLayout.build(first.name, first.header.frame_id, len(first.position),
-                                        len(first.velocity), len(first.effort))
-        layouts += 1
-        match = _match_layout(blk, left, layout)
-        if not match.any():
-            break  # not our CDR flavour (e.g. big-endian): the general decoder takes it
-        rows = left[match]
-        rec = _rows(blk, rows, layout)
-        values = {f: np.array(rec[f], np.float64) for f in FIELDS if f in rec.dtype.names}
-        stamp = rec["sec"].astype(np.int64) * 1_000_000_000 + rec["nanosec"]
-        parts.append((base + rows, columns(layout.names), values, stamp))
-        bulk += len(rows)
-        left = left[~match]
-    for i in left:
-        msg = decode(blk.payload(int(i)))
-        values = {f: np.asarray(getattr(msg, f), np.float64)[None] for f in FIELDS if len(getattr(msg, f))}
-        for f, v in values.items():
-            if v.shape[1] != len(msg.name):
-                raise LogError(f"a JointState message has {len(msg.name)} names but {v.shape[1]} {f} values")
-        stamp = np.array([msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec], np.int64)
-        parts.append((np.array([base + i]), columns(msg.name), values, stamp))
-        general += 1
-    return parts, bulk, general
-
-
-def _assemble(parts: list[_Part], total: int, J: int) -> tuple[dict[str, np.ndarray], np.ndarray, int]:
-    """The parts as [total, J] arrays per field (NaN where a message lacks a value), stamps, non-finite count."""
-    nonfinite = 0
-    full = list(range(J))
-    if parts and all(p[1] == full and set(p[2]) == set(parts[0][2]) for p in parts) and np.array_equal(
-            np.concatenate([p[0] for p in parts]), np.arange(total)):
-        # One layout for the whole topic, blocks in row order: concatenate, no re-assembly.
-        values = {f: np.concatenate([p[2][f] for p in parts]) if f in parts[0][2] else np.full((total, J), np.nan)
-                  for f in FIELDS}
-        for f in parts[0][2]:
-            bad = ~np.isfinite(values[f])
-            if bad.any():
-                nonfinite += int(bad.sum())
-                values[f][bad] = np.nan
-        return values, np.concatenate([p[3] for p in parts]), nonfinite
-    values = {f: np.full((total, J), np.nan) for f in FIELDS}
-    stamp_ns = np.zeros(total, np.int64)
-    for rows, cols, vals, stamp in parts:
-        stamp_ns[rows] = stamp
-        for f, v in vals.items():
-            bad = ~np.isfinite(v)
-            nonfinite += int(bad.sum())
-            values[f][rows[:, None], np.asarray(cols)[None, :]] = np.where(bad, np.nan, v)
-    return values, stamp_ns, nonfinite
-
-
-def _decode_joint_states(channels: list[ChannelInfo], scan: ScanResult, fast: bool) -> _Decoded:
-    """All JointState messages of ``channels`` into row-aligned arrays (rows in scan order)."""
-    blocks = [(b, _general_decoder(c)) for c in channels for b in scan.blocks.get(c.id, [])]
-    total = sum(len(b.start) for b, _ in blocks)
-    time_ns = np.concatenate([b.log_time for b, _ in blocks]) if blocks else np.zeros(0, np.int64)
-    base = np.cumsum([0] + [len(b.start) for b, _ in blocks])
-    columns = _Columns()
-    parts: list[_Part] = []
-    bulk = general = 0
-    for bi, (blk, decode) in enumerate(blocks):
-        p, nb, ng = _decode_block(blk, decode, int(base[bi]), columns, fast)
-        parts += p
-        bulk, general = bulk + nb, general + ng
-    values, stamp_ns, nonfinite = _assemble(parts, total, len(columns.names))
-    return _Decoded(time_ns, stamp_ns, columns.names, values, nonfinite, bulk, general)
-
-
-def _match_layout(blk: MessageBlock, rows: np.ndarray, layout: JointStateLayout) -> np.ndarray:
-    """Which ``rows`` of the block have exactly this layout's constant bytes."""
-    ok = blk.size[rows] == layout.size
-    idx = rows[ok]
-    if not len(idx):
-        return ok
-    template = np.frombuffer(layout.template, np.uint8)
-    view = _byte_rows(blk, idx, layout.size)
-    same = np.ones(len(idx), bool)
-    for a, b in layout.constant_spans():
-        same &= (view[:, a:b] == template[a:b]).all(axis=1)
-    ok[np.flatnonzero(ok)[~same]] = False
-    return ok
-
-
-def _byte_rows(blk: MessageBlock, rows: np.ndarray, size: int) -> np.ndarray:
-    """[n, size] bytes of the given payloads: a strided view when evenly spaced, else a gather."""
-    starts = blk.start[rows]
-    if len(starts) > 1:
-        step = np.diff(starts)
-        if step[0] > 0 and np.all(step == step[0]):
-            return np.lib.stride_tricks.as_strided(blk.buf[starts[0]:], shape=(len(starts), size),
-                                                   strides=(int(step[0]), 1), writeable=False)
-    return blk.buf[starts[:, None] + np.arange(size)]
-
-
-def _rows(blk: MessageBlock, rows: np.ndarray, layout: JointStateLayout) -> np.ndarray:
-    """The payloads as records of the layout's structured dtype."""
-    starts = blk.start[rows]
-    if len(starts) > 1:
-        step = np.diff(starts)
-        if step[0] >= layout.size and np.all(step == step[0]):
-            return np.ndarray(shape=(len(starts),), dtype=layout.dtype, buffer=blk.buf,
-                              offset=int(starts[0]), strides=(int(step[0]),))
-    return np.ascontiguousarray(_byte_rows(blk, rows, layout.size)).view(layout.dtype).reshape(-1)
-
-
 def _bag_files(path: Path) -> list[Path]:
     """The .mcap files of a rosbag2 folder (from its metadata.yaml), or the file itself."""
     if not path.is_dir():
@@ -299,27 +165,42 @@ def _bag_files(path: Path) -> list[Path]:
     return files
 
 
-def read_joint_log(path: str | Path, **options) -> JointLog:
-    """Read a joint log from an ``.mcap`` file or a rosbag2 folder.
+def read_arm_logs(path: str | Path, **options) -> list[JointLog]:
+    """Read every arm of a log (an ``.mcap`` file or a rosbag2 folder): one :class:`JointLog` per arm.
 
-    Options: ``joint_topic``, ``command_topic``, ``ground_truth_topic`` (None to skip);
-    ``joints`` keeps and orders those joints; ``start_s``/``end_s`` keep samples in
-    [start, end) seconds after the first one; ``time_source`` is ``"log"`` (record log time)
-    or ``"header"`` (JointState header stamps); ``fast=False`` forces the general decoder.
-    Raises a :class:`~replay.errors.LogError` subclass naming the file and the problem.
+    Options (:class:`~replay.mapping.ReadOptions`): ``joint_topic`` (topics or globs, one arm each;
+    ``"auto"``), ``reference_topic`` (a JointState or JTC controller state per arm; ``"auto"``; None:
+    none; ``command_topic`` is its old name), ``ground_truth_topic`` (None to skip); ``joints``
+    keeps and orders those joints; ``start_s``/``end_s`` keep samples in [start, end) seconds
+    after the first one; ``time_source`` is ``"log"`` (record log time) or ``"header"`` (header
+    stamps); ``fast=False`` forces the general decoder. Raises a
+    :class:`~replay.errors.LogError` subclass naming the file and the problem.
     """
+    opts = read_options(**options)
     try:
-        return _read_joint_log(Path(path), **options)
+        return _read(Path(path), opts)
     except LogError:
-        raise
-    except TypeError:
         raise
     except Exception as err:  # a damaged file can break any decoder: report it, never crash
         raise CorruptLogError(f"cannot decode the log ({type(err).__name__}: {err})", path) from None
 
 
-def _scan_files(path: Path, wanted: set[str]) -> tuple[list[ScanResult], list[str]]:
-    """Scan every file of the log; a cut-off one is read to its last complete chunk, with a warning."""
+def read_joint_log(path: str | Path, **options) -> JointLog:
+    """Read the one arm of a log (see :func:`read_arm_logs` for the options); a log whose options
+    map to several arms is an :class:`~replay.errors.AmbiguousTopicError`."""
+    logs = read_arm_logs(path, **options)
+    if len(logs) > 1:
+        raise AmbiguousTopicError(f"{len(logs)} arms ({', '.join(lg.topic for lg in logs)}); read_arm_logs "
+                                  "reads each, or choose one with joint_topic", path)
+    return logs[0]
+
+
+def scan_log(path: Path, ground_truth_topic: str | None = None) -> tuple[list[ScanResult], list[str]]:
+    """Scan every file of the log, collecting joint data (and the ground truth); a cut-off file is read
+    to its last complete chunk, with a warning."""
+    def wanted(c: ChannelInfo) -> bool:
+        return is_joint_type(c.schema_name) or c.topic == ground_truth_topic
+
     scans = [scan_mcap(p, wanted) for p in _bag_files(path)]
     notes = []
     for s in scans:
@@ -328,10 +209,12 @@ def _scan_files(path: Path, wanted: set[str]) -> tuple[list[ScanResult], list[st
                    f"{s.recovered_bytes:,} of {s.file_bytes:,} bytes ({100 * s.recovered_bytes / max(1, s.file_bytes):.0f} %)")
             warnings.warn(msg, TruncatedLogWarning, stacklevel=4)
             notes.append(msg)
+        notes += [f"{s.path}: {m}" for m in s.summary_mismatches()]
     return scans, notes
 
 
-def _topic_counts(scans: list[ScanResult]) -> dict[str, tuple[str, int]]:
+def topic_counts(scans: list[ScanResult]) -> dict[str, tuple[str, int]]:
+    """topic -> (type, message count) over every file of the log: every topic, its true count."""
     topics: dict[str, tuple[str, int]] = {}
     for s in scans:
         for t, (typ, n) in s.topics().items():
@@ -339,8 +222,8 @@ def _topic_counts(scans: list[ScanResult]) -> dict[str, tuple[str, int]]:
     return topics
 
 
-def _decode_topic(scans: list[ScanResult], topic: str, path: Path, fast: bool) -> _Decoded | None:
-    """The JointState messages of ``topic`` across every file, or None when no file has the topic."""
+def decode_log_topic(scans: list[ScanResult], topic: str, path: Path, fast: bool = True) -> Decoded | None:
+    """The messages of ``topic`` across every file, or None when no file has the topic."""
     merged = ScanResult(path)
     chans = []
     for s in scans:
@@ -352,18 +235,16 @@ def _decode_topic(scans: list[ScanResult], topic: str, path: Path, fast: bool) -
                                      c.schema_text))
     if not chans:
         return None
-    for c in chans:
-        if not c.schema_name.replace("/msg/", "/").endswith("sensor_msgs/JointState"):
-            raise LogError(f"topic {topic} has type {c.schema_name}, not sensor_msgs/msg/JointState", path)
-    return _decode_joint_states(chans, merged, fast)
+    kinds = {c.schema_name for c in chans}
+    if len(kinds) > 1 or not is_joint_type(chans[0].schema_name):
+        raise LogError(f"topic {topic} has type(s) {', '.join(sorted(kinds))}, not joint data", path)
+    return decode_topic(chans, merged, fast)
 
 
-def _in_time_order(js: _Decoded, time_source: str) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray]:
-    t_sort = js.stamp_ns if time_source == "header" else js.time_ns
-    if np.all(t_sort[1:] >= t_sort[:-1]):  # already in time order (the usual case): no copies
-        return t_sort, js.values, js.stamp_ns
-    order = np.argsort(t_sort, kind="stable")
-    return t_sort[order], {f: v[order] for f, v in js.values.items()}, js.stamp_ns[order]
+def _time_order(time_ns: np.ndarray) -> np.ndarray | slice:
+    if np.all(time_ns[1:] >= time_ns[:-1]):  # already in time order (the usual case): no copies
+        return slice(None)
+    return np.argsort(time_ns, kind="stable")
 
 
 def _time_range(time_ns: np.ndarray, start_s: float | None, end_s: float | None):
@@ -374,60 +255,149 @@ def _time_range(time_ns: np.ndarray, start_s: float | None, end_s: float | None)
     return (time_ns >= lo) & (time_ns < time_ns[0] + int(round(end_s * 1e9)) if end_s is not None else True)
 
 
-def _attach_reference(log: JointLog, cmd: _Decoded) -> None:
-    """Reference, reference velocity and command from the command topic, on the joint states' times."""
-    if not len(cmd.time_ns) or not all(n in cmd.names for n in log.names):
-        return
-    o = np.argsort(cmd.time_ns, kind="stable")
-    cols = [cmd.names.index(n) for n in log.names]
-    ct = cmd.time_ns[o]
-    for attr, f in (("reference", "position"), ("reference_velocity", "velocity"), ("command", "effort")):
-        v = cmd.values[f][o][:, cols]
-        if len(ct) == len(log.time_ns) and np.array_equal(ct, log.time_ns):
-            setattr(log, attr, v)
-        else:  # another clock: interpolate onto the joint states' times
-            setattr(log, attr, np.stack([np.interp(log.time_ns, ct, v[:, j], left=np.nan, right=np.nan)
-                                         for j in range(v.shape[1])], axis=1) if len(ct) > 1 else None)
-
-
-def _read_joint_log(path: Path, *, joint_topic: str = JOINT_STATES_TOPIC,
-                    command_topic: str | None = COMMAND_TOPIC, ground_truth_topic: str | None = GROUND_TRUTH_TOPIC,
-                    joints: list[str] | None = None, start_s: float | None = None, end_s: float | None = None,
-                    time_source: str = "log", fast: bool = True) -> JointLog:
+def _read(path: Path, opts: ReadOptions) -> list[JointLog]:
     if not path.exists():
         raise LogError("no such file or folder", path)
-    if time_source not in ("log", "header"):
-        raise TypeError(f"time_source must be 'log' or 'header', not {time_source!r}")
-    scans, notes = _scan_files(path, {t for t in (joint_topic, command_topic, ground_truth_topic) if t})
-    topics = _topic_counts(scans)
-    js = _decode_topic(scans, joint_topic, path, fast)
-    if (js is None or not len(js.time_ns)) and any(s.truncated for s in scans):
+    scans, notes = scan_log(path, opts.ground_truth_topic)
+    topics = topic_counts(scans)
+    types = {t: typ for t, (typ, _n) in topics.items()}
+    counts = {t: n for t, (_typ, n) in topics.items()}
+    collected = {c.topic for s in scans for c in s.channels.values() if s.blocks.get(c.id)}
+    if any(s.truncated for s in scans) and not collected:
         raise LogError("the recording is cut off before its first complete chunk: nothing to recover", path)
-    if js is None or not len(js.time_ns):
-        have = ", ".join(f"{t} ({typ})" for t, (typ, _n) in sorted(topics.items())) or "none"
-        raise MissingTopicError(f"no messages on {joint_topic}; the log's topics: {have}", path)
-    time_ns, values, stamp = _in_time_order(js, time_source)
-    names = js.names
-    if joints is not None:
-        missing = [j for j in joints if j not in names]
+    arms = map_arms(types, counts, opts, path)
+    decoded: dict[str, Decoded | None] = {}
+
+    def decoded_topic(topic: str) -> Decoded:
+        if topic not in decoded:
+            decoded[topic] = decode_log_topic(scans, topic, path, opts.fast)
+        return decoded[topic]
+
+    metadata = {k: v for s in scans for k, v in s.metadata.items()}
+    truth = _ground_truth(scans, opts.ground_truth_topic) if opts.ground_truth_topic else []
+    logs = []
+    for arm in arms:
+        log = _arm_log(path, arm, decoded_topic(arm.joint_topic), opts, len(arms) > 1)
+        log.metadata, log.topics, log.warnings = metadata, topics, list(notes)
+        if arm.reference_topic:
+            _attach_reference(log, decoded_topic(arm.reference_topic), arm, opts.time_source)
+        log.ground_truth = _arm_truth(truth, log.arm, len(arms) > 1)
+        logs.append(log)
+    if opts.joints and len(arms) > 1:
+        kept = {n for lg in logs for n in lg.names}
+        missing = [j for j in opts.joints if j not in kept]
         if missing:
+            raise MissingJointError(f"joint {missing[0]!r} is in none of the arms "
+                                    f"({', '.join(lg.topic for lg in logs)})", path)
+    return logs
+
+
+def _arm_log(path: Path, arm: ArmTopics, js: Decoded, opts: ReadOptions, several: bool) -> JointLog:
+    """One arm's JointState topic as a JointLog: time-ordered, joints chosen, time range kept."""
+    topic = arm.joint_topic
+    if not len(js.time_ns):
+        raise LogError(f"no messages on {topic} could be read", path)
+    if "position" not in js.present:
+        raise LogError(f"topic {topic} carries no positions (every position array is empty)", path)
+    t = js.stamp_ns if opts.time_source == "header" else js.time_ns
+    order = _time_order(t)
+    time_ns = t[order]
+    names = js.names
+    cols = list(range(len(names)))
+    if opts.joints is not None:
+        missing = [j for j in opts.joints if j not in names]
+        if missing and not several:
             raise MissingJointError(f"joint {missing[0]!r} is not in the log (it has: {', '.join(names)})", path)
-        cols = [names.index(j) for j in joints]
-        values = {f: v[:, cols] for f, v in values.items()}
-        names = list(joints)
-    keep = _time_range(time_ns, start_s, end_s)
-    log = JointLog(path=path, time_ns=time_ns[keep], names=list(names),
-                   position=values["position"][keep], velocity=values["velocity"][keep],
-                   effort=values["effort"][keep], header_stamp_ns=stamp[keep],
-                   metadata={k: v for s in scans for k, v in s.metadata.items()}, topics=topics,
-                   nonfinite=js.nonfinite, decoded_bulk=js.bulk, decoded_general=js.general, warnings=notes)
-    cmd = _decode_topic(scans, command_topic, path, fast) if command_topic else None
-    if cmd is not None:
-        _attach_reference(log, cmd)
-    if ground_truth_topic:
-        log.ground_truth = _ground_truth(scans, ground_truth_topic)
+        cols = [names.index(j) for j in opts.joints if j in names]
+        if not cols:
+            raise MissingJointError(f"{topic} has none of the joints {', '.join(opts.joints)} "
+                                    f"(it has: {', '.join(names)})", path)
+    keep = _time_range(time_ns, opts.start_s, opts.end_s)
+    time_ns = time_ns[keep]
+    named = js.named[order][keep][:, cols]
+    _check_joint_set(time_ns, named, [names[c] for c in cols], topic, path)
+
+    def signal(f: str) -> np.ndarray | None:
+        return js.values[f][order][keep][:, cols] if f in js.present else None
+
+    log = JointLog(path=path, time_ns=time_ns, names=[names[c] for c in cols], position=signal("position"),
+                   velocity=signal("velocity"), effort=signal("effort"), header_stamp_ns=js.stamp_ns[order][keep],
+                   topic=topic, nonfinite=js.nonfinite, decoded_bulk=js.bulk, decoded_general=js.general)
+    log.sources = {f: f"{topic} {js.origin[f]}" for f in ("position", "velocity", "effort") if f in js.present}
     return log
 
+
+def joint_spans(time_ns: np.ndarray, named: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per joint, the first and last time a message names it (int64 [J] each; -1 where never)."""
+    any_ = named.any(axis=0)
+    first = np.where(any_, time_ns[np.argmax(named, axis=0)], -1)
+    last = np.where(any_, time_ns[len(time_ns) - 1 - np.argmax(named[::-1], axis=0)], -1)
+    return first, last
+
+
+def changing_joints(time_ns: np.ndarray, named: np.ndarray, names: list[str]) -> list[str]:
+    """The joints not named from the first to the last second of the topic, as "name a-b s" lines."""
+    if not len(time_ns) or named.all():
+        return []
+    first, last = joint_spans(time_ns, named)
+    slack = int(JOINT_SET_SLACK_S * 1e9)
+    t0, t1 = int(time_ns[0]), int(time_ns[-1])
+    out = []
+    for j, name in enumerate(names):
+        if first[j] < 0 or first[j] > t0 + slack or last[j] < t1 - slack:
+            out.append(f"{name} named only {(first[j] - t0) / 1e9:.2f}-{(last[j] - t0) / 1e9:.2f} s"
+                       if first[j] >= 0 else f"{name} never named")
+    return out
+
+
+def _check_joint_set(time_ns: np.ndarray, named: np.ndarray, names: list[str], topic: str, path) -> None:
+    bad = changing_joints(time_ns, named, names)
+    if bad:
+        span = (time_ns[-1] - time_ns[0]) / 1e9
+        raise ChangingJointsError(f"the joint set of {topic} changes mid-log: {'; '.join(bad)} of 0.00-{span:.2f} s; "
+                                  "keep the joints named throughout with --joint-names", path)
+
+
+def _attach_reference(log: JointLog, ref: Decoded, arm: ArmTopics, time_source: str) -> None:
+    """Reference, reference velocity and command from the reference topic, on the arm's times."""
+    topic = arm.reference_topic
+    missing = [n for n in log.names if n not in ref.names]
+    if missing:
+        if arm.reference_auto:  # a convention that does not fit this log: no reference, said so
+            log.warnings.append(f"{topic} does not name {', '.join(missing)} of {log.topic}: not used as reference")
+            return
+        common = [n for n in log.names if n in ref.names]
+        hint = (f"; keep the joints both have with --joint-names {','.join(common)}" if common else
+                "; its joints are other joints than the arm's")
+        raise MissingJointError(f"the reference topic {topic} lacks joint(s) {', '.join(missing)} of the arm "
+                                f"{log.topic} (it has: {', '.join(ref.names)}){hint}", log.path)
+    t = ref.stamp_ns if time_source == "header" else ref.time_ns
+    o = np.argsort(t, kind="stable")
+    cols = [ref.names.index(n) for n in log.names]
+    rt = t[o]
+    log.reference_topic = topic
+    for attr, f in (("reference", "position"), ("reference_velocity", "velocity"), ("command", "effort")):
+        if f not in ref.present:
+            continue
+        v = ref.values[f][o][:, cols]
+        if len(rt) == len(log.time_ns) and np.array_equal(rt, log.time_ns):
+            setattr(log, attr, v)
+        elif len(rt) > 1:  # another clock: onto the arm's times, the reference's holes kept as holes
+            setattr(log, attr, onto(log.time_ns, rt, v))
+        else:
+            continue
+        log.sources[attr] = f"{topic} {ref.origin[f]}"
+
+
+def _arm_truth(events: list[GroundTruthEvent], arm: str, several: bool) -> list[GroundTruthEvent]:
+    """The ground truth of one arm: statuses named ``<arm>/<joint>`` for it, plain joint names for any arm."""
+    out = []
+    for e in events:
+        if several and e.joint.startswith(arm + "/"):
+            out.append(GroundTruthEvent(e.time_ns, e.joint[len(arm) + 1:], e.fault_id))
+        elif "/" not in e.joint or not several:
+            out.append(e)
+    return out
 
 def _ground_truth(scans: list[ScanResult], topic: str) -> list[GroundTruthEvent]:
     events = []
@@ -435,7 +405,7 @@ def _ground_truth(scans: list[ScanResult], topic: str) -> list[GroundTruthEvent]
         for c in s.channels_on(topic):
             if not c.schema_name.replace("/msg/", "/").endswith("diagnostic_msgs/DiagnosticArray"):
                 continue
-            decode = _general_decoder(c)
+            decode = general_decoder(c)
             for blk in s.blocks.get(c.id, []):
                 for i in range(len(blk.start)):
                     msg = decode(blk.payload(i))

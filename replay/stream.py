@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .joint_log import JointLog, read_joint_log
-from .windows import Resampled, resample, window_log
+from .windows import Resampled, require_signals, resample, window_log
 
 
 @dataclass
@@ -39,6 +39,7 @@ def stream_windows(log: JointLog | str | Path, channels, length: int, stride: in
     """Yield :class:`WindowStep` in time order; ``start_s``/``end_s`` bound the window ends."""
     if not isinstance(log, JointLog):
         log = read_joint_log(log, **read_options)
+    require_signals(log, channels)
     res = resampled or resample(log, rate_hz)
     w = window_log(res, channels, length, stride, log.path)
     wall0 = time.perf_counter()

@@ -1,6 +1,7 @@
 """From a JointLog to model inputs: a uniform grid, input channels, sliding windows, labels.
 
-Input channels (each [M, J] on the grid; ``reference``/``command`` need the command topic):
+Input channels (each [M, J] on the grid; ``reference``/``command`` need the reference topic, see
+:data:`CHANNEL_SIGNALS` for what each needs; a log without a needed signal is refused by name):
 
     tracking_error     reference - position           (the paper's Delta-Sensor)
     velocity_error     reference velocity - velocity
@@ -19,7 +20,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import LogError, TooShortError
-from .joint_log import JointLog
+from .joint_log import SIGNALS, JointLog
+from .timing import GAP_PERIODS
 
 FUSED_A = 10.0  # 1/rad
 FUSED_B = 0.1  # 1/(N m)
@@ -27,8 +29,31 @@ MULTI_CHANNELS = ("tracking_error", "velocity_error", "position", "velocity", "e
                   "reference", "reference_velocity", "command")
 FUSED_CHANNELS = ("fused",)
 INPUTS = {"multi": MULTI_CHANNELS, "fused": FUSED_CHANNELS}
-GAP_PERIODS = 3.0  # a hole longer than this many sample periods is a gap, not interpolated across
-_NEEDS_COMMAND = {"tracking_error", "velocity_error", "reference", "command", "actuator_residual", "fused"}
+# The log signals each input channel is made of (a channel not listed is the signal of its name).
+CHANNEL_SIGNALS = {"tracking_error": ("reference", "position"), "velocity_error": ("reference_velocity", "velocity"),
+                   "actuator_residual": ("effort", "command"), "fused": ("reference", "position", "effort")}
+_REFERENCE_SIGNALS = ("reference", "reference_velocity", "command")
+
+
+def needed_signals(channels) -> list[str]:
+    """The log signals the input channels are made of, in the order of first need."""
+    return list(dict.fromkeys(s for c in channels for s in CHANNEL_SIGNALS.get(c, (c,))))
+
+
+def require_signals(log: JointLog, channels) -> None:
+    """Refuse, naming them, the channels a log cannot give because it lacks their signals."""
+    missing = [s for s in needed_signals(channels) if s not in log.signals]
+    if not missing:
+        return
+    chans = [c for c in channels if set(CHANNEL_SIGNALS.get(c, (c,))) & set(missing)]
+    have = f"{log.topic} has {', '.join(log.signals)}"
+    if log.reference_topic:
+        have += f"; its reference topic {log.reference_topic} gives {', '.join(s for s in _REFERENCE_SIGNALS if s in log.signals) or 'nothing'}"
+    if set(missing) <= set(_REFERENCE_SIGNALS) and not log.reference_topic:
+        raise LogError(f"input channels {', '.join(chans)} need the reference and command topic, which this log "
+                       f"lacks ({have}); name it with --reference-topic", log.path)
+    raise LogError(f"input channels {', '.join(chans)} need {', '.join(missing)}, which this log lacks ({have})",
+                   log.path)
 
 
 def fused_signal(reference: np.ndarray, position: np.ndarray, effort: np.ndarray) -> np.ndarray:
@@ -84,10 +109,7 @@ def resample(log: JointLog, rate_hz: float | None = None, gap_periods: float = G
     traw = (log.time_ns - t0).astype(np.float64)
     max_hole = gap_periods * 1e9 / min(rate, log.rate_hz or rate)
 
-    sources = {"position": log.position, "velocity": log.velocity, "effort": log.effort}
-    for name in ("reference", "reference_velocity", "command"):
-        if getattr(log, name) is not None:
-            sources[name] = getattr(log, name)
+    sources = {name: getattr(log, name) for name in log.signals}
     J = len(log.names)
     signals = {k: np.full((m, J), np.nan) for k in sources}
     valid = np.ones((m, J), bool)
@@ -118,12 +140,14 @@ def resample(log: JointLog, rate_hz: float | None = None, gap_periods: float = G
 
 
 def input_channels(res: Resampled, channels: tuple[str, ...] | list[str], path=None) -> np.ndarray:
-    """The named input channels stacked as [M, J, C]."""
+    """The named input channels stacked as [M, J, C] (:func:`require_signals` names what a log lacks)."""
     s = res.signals
-    if _NEEDS_COMMAND & set(channels) and "reference" not in s:
-        raise LogError(f"input channels {', '.join(sorted(_NEEDS_COMMAND & set(channels)))} need the reference "
-                       "and command topic, which this log lacks (use --input fused? it needs it too; "
-                       "or name the topic with --command-topic)", path)
+    unknown = [c for c in channels if c not in CHANNEL_SIGNALS and c not in SIGNALS]
+    if unknown:
+        raise ValueError(f"unknown input channel {unknown[0]!r}")
+    missing = [x for x in needed_signals(channels) if x not in s]
+    if missing:
+        raise LogError(f"input channels need {', '.join(missing)}, which this log lacks", path)
     make = {
         "tracking_error": lambda: s["reference"] - s["position"],
         "velocity_error": lambda: s["reference_velocity"] - s["velocity"],
@@ -134,10 +158,8 @@ def input_channels(res: Resampled, channels: tuple[str, ...] | list[str], path=N
     for c in channels:
         if c in make:
             out.append(make[c]())
-        elif c in s:
-            out.append(s[c])
         else:
-            raise ValueError(f"unknown input channel {c!r}")
+            out.append(s[c])
     return np.stack(out, axis=-1)
 
 

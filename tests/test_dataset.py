@@ -54,8 +54,8 @@ def test_second_build_comes_from_the_cache(folder, tmp_path, monkeypatch):
     first = build_windows(folder, MULTI_CHANNELS, length=100, stride=50, cache_dir=tmp_path)
     assert len(list(tmp_path.glob("windows-*.npz"))) == 1
     calls = []
-    real = dataset_module.read_joint_log
-    monkeypatch.setattr(dataset_module, "read_joint_log", lambda *a, **k: calls.append(a) or real(*a, **k))
+    real = dataset_module.read_arm_logs
+    monkeypatch.setattr(dataset_module, "read_arm_logs", lambda *a, **k: calls.append(a) or real(*a, **k))
     second = build_windows(folder, MULTI_CHANNELS, length=100, stride=50, cache_dir=tmp_path)
     assert calls == []  # nothing decoded again
     np.testing.assert_array_equal(first.x, second.x)

@@ -90,7 +90,8 @@ def test_joint_subsets_per_message_and_empty_arrays(tmp_path):
     write_foreign_log(path, t, names, pos, [[]] * 200, [[]] * 200)
     log = read_joint_log(path)
     assert log.names == ["a", "b", "c"]
-    assert np.isnan(log.velocity).all() and np.isnan(log.effort).all()
+    assert log.velocity is None and log.effort is None  # no message carries them: absent, not NaN
+    assert log.signals == ("position",)
     np.testing.assert_array_equal(log.position[0::2, 0], np.arange(0, 200, 2))
     assert np.isnan(log.position[1::2, 0]).all() and np.isnan(log.position[0::2, 2]).all()
     assert log.nonfinite == 0  # absent joints are not bad samples

@@ -6,6 +6,10 @@ the records themselves, so no per-message Python runs on the usual file. Records
 do not cover (schemas and channels inside chunks, unindexed messages) are walked one by one,
 and so is a chunk without indexes. A file cut off mid-recording is read up to its last
 complete chunk; :attr:`ScanResult.truncated` says so.
+
+Every message record is counted, on every channel, wanted or not (``ScanResult.counts``): the
+true count of what the file holds. The file's own summary (the Statistics record's
+``channel_message_counts``) is kept beside it (``ScanResult.summary_counts``) to check against.
 """
 
 from __future__ import annotations
@@ -13,6 +17,7 @@ from __future__ import annotations
 import struct
 import zlib
 from dataclasses import dataclass, field
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -57,24 +62,35 @@ class ScanResult:
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     profile: str = ""
     library: str = ""
+    counts: dict[int, int] = field(default_factory=dict)  # channel id -> message records in the file
+    summary_counts: dict[int, int] | None = None  # what the file's Statistics record says, when it has one
     chunks: int = 0
     truncated: bool = False
     recovered_bytes: int = 0
     file_bytes: int = 0
 
     def count(self, channel_id: int) -> int:
-        return sum(len(b.start) for b in self.blocks.get(channel_id, []))
+        """Message records of the channel in the file (collected or not)."""
+        return self.counts.get(channel_id, 0)
 
     def channels_on(self, topic: str) -> list[ChannelInfo]:
         return [c for c in self.channels.values() if c.topic == topic]
 
     def topics(self) -> dict[str, tuple[str, int]]:
-        """topic -> (schema name, message count)."""
+        """topic -> (schema name, message count), for every topic of the file."""
         out: dict[str, tuple[str, int]] = {}
         for c in self.channels.values():
             prev = out.get(c.topic, (c.schema_name, 0))
             out[c.topic] = (prev[0], prev[1] + self.count(c.id))
         return out
+
+    def summary_mismatches(self) -> list[str]:
+        """Topics whose count in the file's own summary differs from the records it holds."""
+        if self.summary_counts is None or self.truncated:
+            return []
+        return [f"{c.topic}: the file's summary says {self.summary_counts.get(c.id, 0):,} messages, "
+                f"its records hold {self.count(c.id):,}" for c in self.channels.values()
+                if self.summary_counts.get(c.id, 0) != self.count(c.id)]
 
 
 def _string(body, pos: int) -> tuple[str, int]:
@@ -93,10 +109,13 @@ def _string_map(body, pos: int) -> tuple[dict[str, str], int]:
     return out, pos
 
 
+Wanted = set[str] | Callable[[ChannelInfo], bool] | None  # topics, a test of the channel, or None: all
+
+
 class _Scanner:
-    def __init__(self, path: Path, wanted_topics: set[str] | None):
+    def __init__(self, path: Path, wanted: Wanted):
         self.r = ScanResult(path)
-        self.wanted = wanted_topics  # None: all
+        self.wanted = wanted
         self.schemas: dict[int, tuple[str, str, str]] = {}
 
     # -- records that matter wherever they are --------------------------------------------
@@ -116,7 +135,19 @@ class _Scanner:
 
     def want(self, cid: int) -> bool:
         c = self.r.channels.get(cid)
-        return c is not None and (self.wanted is None or c.topic in self.wanted)
+        if c is None or self.wanted is None:
+            return c is not None
+        return self.wanted(c) if callable(self.wanted) else c.topic in self.wanted
+
+    def counted(self, cid: int, n: int) -> None:
+        self.r.counts[cid] = self.r.counts.get(cid, 0) + n
+
+    def statistics(self, body) -> None:
+        """The Statistics record's channel_message_counts (a map of u16 channel id -> u64 count)."""
+        pos = 8 + 2 + 4 + 4 + 4 + 4 + 8 + 8  # message, schema, channel, attachment, metadata, chunk counts; times
+        n = _u32.unpack_from(body, pos)[0]
+        pairs = np.frombuffer(bytes(body[pos + 4:pos + 4 + n]), np.dtype([("id", "<u2"), ("n", "<u8")]))
+        self.r.summary_counts = {int(c): int(k) for c, k in zip(pairs["id"], pairs["n"])}
 
     def add(self, cid: int, buf: np.ndarray, rec_start: np.ndarray, rec_len: np.ndarray, log_time: np.ndarray):
         self.r.blocks.setdefault(cid, []).append(MessageBlock(buf, rec_start + _MSG_HEAD, rec_len - 22, log_time))
@@ -144,6 +175,7 @@ class _Scanner:
                 self.channel(body)
             pos += 9 + length
         for cid, rows in found.items():
+            self.counted(cid, len(rows))
             if self.want(cid):
                 a = np.array(rows, dtype=np.int64).reshape(-1, 3)
                 self.add(cid, buf, a[:, 0], a[:, 1], a[:, 2])
@@ -210,6 +242,7 @@ class _Scanner:
         for a, b in zip(gap_from[gap_from < gap_to], gap_to[gap_from < gap_to]):
             self.walk(raw, buf, int(a), int(b))
         for cid, off, length, log_time in per_channel:
+            self.counted(cid, len(off))
             if self.want(cid):
                 self.add(cid, buf, off, length, log_time)
         return True
@@ -254,8 +287,13 @@ class _Scanner:
             elif op == Opcode.HEADER:
                 r.profile, p = _string(body, 0)
                 r.library, _ = _string(body, p)
-            elif op in (Opcode.DATA_END, Opcode.FOOTER):
+            elif op == Opcode.FOOTER:
                 finished = True
+                pos += 9 + length
+                break
+            elif op == Opcode.DATA_END:  # the summary section follows: only its Statistics matter
+                finished = True
+                self.summary(data, view, pos + 9 + length)
                 pos += 9 + length
                 break
             elif op == 0:  # the spec reserves 0x00 as invalid: a damaged file
@@ -270,8 +308,25 @@ class _Scanner:
         return r
 
 
-def scan_mcap(path: str | Path, topics: set[str] | None = None) -> ScanResult:
-    """Scan one MCAP file; ``topics`` limits which channels' messages are collected."""
+    def summary(self, data: bytes, view: memoryview, pos: int) -> None:
+        """Read the Statistics record of the summary section, if the file has one (it may not)."""
+        n = len(data)
+        while n - pos >= 9:
+            op, length = data[pos], _u64.unpack_from(data, pos + 1)[0]
+            if pos + 9 + length > n or op == Opcode.FOOTER:
+                return
+            if op == Opcode.STATISTICS:
+                try:
+                    self.statistics(view[pos + 9:pos + 9 + length])
+                except (struct.error, ValueError):  # a damaged summary only loses the cross-check
+                    self.r.summary_counts = None
+                return
+            pos += 9 + length
+
+
+def scan_mcap(path: str | Path, topics: Wanted = None) -> ScanResult:
+    """Scan one MCAP file; ``topics`` (names, or a test of a :class:`ChannelInfo`) limits which
+    channels' messages are collected. Every channel's messages are counted."""
     path = Path(path)
     try:
         data = path.read_bytes()

@@ -1,0 +1,230 @@
+"""Joint messages of one topic into row-aligned numpy arrays: JointState and JTC controller states.
+
+Both kinds give the same three fields per joint, ``position``, ``velocity`` and ``effort``:
+for a ``sensor_msgs/msg/JointState`` its own arrays; for a
+``control_msgs/msg/JointTrajectoryControllerState`` the set point (``reference``, or the older
+``desired``) as position and velocity, and the controller's ``output.effort`` as effort.
+
+JointState payloads are decoded in bulk when they share a fixed layout (same joints, frame
+id and array lengths: the usual case), a few layouts at a time when joints come in several
+orders or subsets, and by the general ``mcap_ros2`` decoder otherwise; both paths give the
+same numbers (``fast=False`` forces the general one). Controller states go through the
+general decoder.
+
+A field no message carries (every array of it empty) is not in :attr:`Decoded.present`: it is
+absent, not NaN. Where some messages carry it and others do not, the others read NaN.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from mcap_ros2._dynamic import generate_dynamic
+
+from .errors import LogError
+from .mcap.cdr import JointStateLayout
+from .mcap.scan import ChannelInfo, MessageBlock, ScanResult
+from .topics import JOINT_STATE_TYPE, JTC_STATE_TYPE, type_key
+
+MAX_LAYOUTS = 16  # distinct fixed layouts tried before the general decoder takes the rest
+FIELDS = ("position", "velocity", "effort")
+
+
+@dataclass
+class Decoded:
+    """One topic's messages; rows follow the scan (not yet time-sorted), columns follow ``names``."""
+
+    time_ns: np.ndarray  # int64 [N] log time
+    stamp_ns: np.ndarray  # int64 [N] header stamp
+    names: list[str]
+    values: dict[str, np.ndarray]  # field -> float64 [N, J], NaN where a message lacks a value
+    present: set[str]  # the fields at least one message carries
+    named: np.ndarray  # bool [N, J]: the message names that joint
+    origin: dict[str, str]  # field -> where in the message it came from ("position", "output.effort", ...)
+    nonfinite: int
+    bulk: int
+    general: int
+
+
+def general_decoder(channel: ChannelInfo):
+    if channel.message_encoding != "cdr" or channel.schema_encoding != "ros2msg":
+        raise LogError(f"topic {channel.topic} is {channel.message_encoding}/{channel.schema_encoding}, "
+                       "not ros2 CDR")
+    return generate_dynamic(channel.schema_name, channel.schema_text)[channel.schema_name]
+
+
+class _Columns:
+    """Joint name -> column, in order of first appearance across every message."""
+
+    def __init__(self) -> None:
+        self.names: list[str] = []
+        self._col: dict[str, int] = {}
+
+    def __call__(self, msg_names) -> list[int]:
+        for n in msg_names:
+            if n not in self._col:
+                self._col[n] = len(self.names)
+                self.names.append(n)
+        return [self._col[n] for n in msg_names]
+
+
+# A decoded group of messages: (row numbers, their columns, field -> [rows, cols] values, header stamps).
+_Part = tuple[np.ndarray, list[int], dict[str, np.ndarray], np.ndarray]
+
+
+def _joint_state_fields(msg) -> tuple[list[str], dict[str, list]]:
+    return msg.name, {f: getattr(msg, f) for f in FIELDS}
+
+
+def _controller_state_fields(msg) -> tuple[list[str], dict[str, list]]:
+    """The set point (``reference``, or ``desired`` in the older layout) and ``output.effort``."""
+    point = getattr(msg, "reference", None)
+    if point is None or not (len(point.positions) or len(point.velocities)):
+        point = getattr(msg, "desired", None) or point
+    output = getattr(msg, "output", None)
+    return msg.joint_names, {"position": point.positions if point is not None else [],
+                             "velocity": point.velocities if point is not None else [],
+                             "effort": output.effort if output is not None else []}
+
+
+def _controller_origin(channel: ChannelInfo) -> dict[str, str]:
+    """Which field of the layout a controller state's values come from (newer ``reference`` first)."""
+    fields = {line.split()[1] for line in channel.schema_text.split("=" * 80)[0].splitlines()
+              if len(line.split()) >= 2 and not line.lstrip().startswith("#")}
+    point = "reference" if "reference" in fields else "desired"
+    out = {"position": f"{point}.positions", "velocity": f"{point}.velocities"}
+    if "output" in fields:
+        out["effort"] = "output.effort"
+    return out
+
+
+def _decode_block(blk: MessageBlock, decode, fields_of, base: int, columns: _Columns, fast: bool,
+                  topic: str) -> tuple[list[_Part], int, int]:
+    """One block's messages: fixed JointState layouts in bulk (up to MAX_LAYOUTS), the rest one by one."""
+    parts: list[_Part] = []
+    left = np.arange(len(blk.start))
+    bulk = general = layouts = 0
+    while fast and len(left) and layouts < MAX_LAYOUTS:
+        first = decode(blk.payload(int(left[0])))
+        layout = JointStateLayout.build(first.name, first.header.frame_id, len(first.position),
+                                        len(first.velocity), len(first.effort))
+        layouts += 1
+        match = _match_layout(blk, left, layout)
+        if not match.any():
+            break  # not our CDR flavour (e.g. big-endian): the general decoder takes it
+        rows = left[match]
+        rec = _rows(blk, rows, layout)
+        values = {f: np.array(rec[f], np.float64) for f in FIELDS if f in rec.dtype.names}
+        stamp = rec["sec"].astype(np.int64) * 1_000_000_000 + rec["nanosec"]
+        parts.append((base + rows, columns(layout.names), values, stamp))
+        bulk += len(rows)
+        left = left[~match]
+    for i in left:
+        msg = decode(blk.payload(int(i)))
+        names, arrays = fields_of(msg)
+        values = {f: np.asarray(v, np.float64)[None] for f, v in arrays.items() if len(v)}
+        for f, v in values.items():
+            if v.shape[1] != len(names):
+                raise LogError(f"a message on {topic} has {len(names)} joint names but "
+                               f"{v.shape[1]} {f} values")
+        stamp = np.array([msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec], np.int64)
+        parts.append((np.array([base + i]), columns(names), values, stamp))
+        general += 1
+    return parts, bulk, general
+
+
+def _assemble(parts: list[_Part], total: int, J: int):
+    """The parts as [total, J] arrays per field (NaN where a message lacks a value), stamps, which joint
+    each message names, the fields present and the non-finite count."""
+    nonfinite = 0
+    full = list(range(J))
+    present = set().union(*(p[2] for p in parts)) if parts else set()
+    if parts and all(p[1] == full and set(p[2]) == present for p in parts) and np.array_equal(
+            np.concatenate([p[0] for p in parts]), np.arange(total)):
+        # One layout for the whole topic, blocks in row order: concatenate, no re-assembly.
+        values = {f: np.concatenate([p[2][f] for p in parts]) if f in present else np.full((total, J), np.nan)
+                  for f in FIELDS}
+        for f in present:
+            bad = ~np.isfinite(values[f])
+            if bad.any():
+                nonfinite += int(bad.sum())
+                values[f][bad] = np.nan
+        return values, np.concatenate([p[3] for p in parts]), np.ones((total, J), bool), present, nonfinite
+    values = {f: np.full((total, J), np.nan) for f in FIELDS}
+    stamp_ns = np.zeros(total, np.int64)
+    named = np.zeros((total, J), bool)
+    for rows, cols, vals, stamp in parts:
+        stamp_ns[rows] = stamp
+        named[rows[:, None], np.asarray(cols)[None, :]] = True
+        for f, v in vals.items():
+            bad = ~np.isfinite(v)
+            nonfinite += int(bad.sum())
+            values[f][rows[:, None], np.asarray(cols)[None, :]] = np.where(bad, np.nan, v)
+    return values, stamp_ns, named, present, nonfinite
+
+
+def decode_topic(channels: list[ChannelInfo], scan: ScanResult, fast: bool = True) -> Decoded:
+    """All messages of ``channels`` (one topic, one joint type) into row-aligned arrays (rows in scan order)."""
+    kind = type_key(channels[0].schema_name)
+    decoders = {c.id: general_decoder(c) for c in channels}
+    blocks = [(b, decoders[c.id]) for c in channels for b in scan.blocks.get(c.id, [])]
+    total = sum(len(b.start) for b, _ in blocks)
+    time_ns = np.concatenate([b.log_time for b, _ in blocks]) if blocks else np.zeros(0, np.int64)
+    base = np.cumsum([0] + [len(b.start) for b, _ in blocks])
+    columns = _Columns()
+    parts: list[_Part] = []
+    bulk = general = 0
+    joint_state = kind == type_key(JOINT_STATE_TYPE)
+    fields_of = _joint_state_fields if joint_state else _controller_state_fields
+    for bi, (blk, decode) in enumerate(blocks):
+        p, nb, ng = _decode_block(blk, decode, fields_of, int(base[bi]), columns, fast and joint_state,
+                                  channels[0].topic)
+        parts += p
+        bulk, general = bulk + nb, general + ng
+    values, stamp_ns, named, present, nonfinite = _assemble(parts, total, len(columns.names))
+    origin = {f: f for f in FIELDS} if joint_state else _controller_origin(channels[0])
+    return Decoded(time_ns, stamp_ns, columns.names, values, present, named,
+                   {f: o for f, o in origin.items() if f in present}, nonfinite, bulk, general)
+
+
+def is_joint_type(schema_name: str) -> bool:
+    """JointState or a JTC controller state: the two kinds of joint data the reader maps."""
+    return type_key(schema_name) in (type_key(JOINT_STATE_TYPE), type_key(JTC_STATE_TYPE))
+
+
+def _match_layout(blk: MessageBlock, rows: np.ndarray, layout: JointStateLayout) -> np.ndarray:
+    """Which ``rows`` of the block have exactly this layout's constant bytes."""
+    ok = blk.size[rows] == layout.size
+    idx = rows[ok]
+    if not len(idx):
+        return ok
+    template = np.frombuffer(layout.template, np.uint8)
+    view = _byte_rows(blk, idx, layout.size)
+    same = np.ones(len(idx), bool)
+    for a, b in layout.constant_spans():
+        same &= (view[:, a:b] == template[a:b]).all(axis=1)
+    ok[np.flatnonzero(ok)[~same]] = False
+    return ok
+
+
+def _byte_rows(blk: MessageBlock, rows: np.ndarray, size: int) -> np.ndarray:
+    """[n, size] bytes of the given payloads: a strided view when evenly spaced, else a gather."""
+    starts = blk.start[rows]
+    if len(starts) > 1:
+        step = np.diff(starts)
+        if step[0] > 0 and np.all(step == step[0]):
+            return np.lib.stride_tricks.as_strided(blk.buf[starts[0]:], shape=(len(starts), size),
+                                                   strides=(int(step[0]), 1), writeable=False)
+    return blk.buf[starts[:, None] + np.arange(size)]
+
+
+def _rows(blk: MessageBlock, rows: np.ndarray, layout: JointStateLayout) -> np.ndarray:
+    """The payloads as records of the layout's structured dtype."""
+    starts = blk.start[rows]
+    if len(starts) > 1:
+        step = np.diff(starts)
+        if step[0] >= layout.size and np.all(step == step[0]):
+            return np.ndarray(shape=(len(starts),), dtype=layout.dtype, buffer=blk.buf,
+                              offset=int(starts[0]), strides=(int(step[0]),))
+    return np.ascontiguousarray(_byte_rows(blk, rows, layout.size)).view(layout.dtype).reshape(-1)
