@@ -94,7 +94,7 @@ def cmd_train(args) -> int:
     if not replay.find_logs(args.data):
         raise ConfigError(f"{' '.join(args.data)}: holds no .mcap logs")
     ws = load_windows(args.data, args.input, args.window, args.stride, rate_hz=args.rate,
-                      cache_dir=False if args.no_cache else None, **_read_options(args))
+                      cache_dir=False if args.no_cache else None, **read_options(args))
     cfg = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, patience=args.patience,
                       seed=args.seed)
     result = fit_on_windows(ws, args.model, args.input, args.split, cfg)
@@ -121,7 +121,7 @@ def cmd_evaluate(args) -> int:
     diag = Diagnoser.load(args.model)
     diag.check_windows(args.window, args.stride, args.model)
     ws = load_windows(args.data, diag.input_name if diag.input_name in ("multi", "fused") else "multi",
-                      diag.window, diag.stride, rate_hz=diag.rate_hz, **_read_options(args))
+                      diag.window, diag.stride, rate_hz=diag.rate_hz, **read_options(args))
     if tuple(ws.channels) != tuple(diag.channels):
         raise ConfigError(f"the model reads channels {', '.join(diag.channels)}; the data gives {', '.join(ws.channels)}")
     m = evaluate_predictions(ws.y, diag.predict_proba(ws.x))
@@ -159,16 +159,18 @@ def _speed(value: str) -> float | None:
     return k
 
 
-def _print_replay(result, out, args_json: bool) -> None:
+def _print_replay(results, out, args_json: bool) -> None:
+    """One arm: its summary and windows; several: ``{"arms": [...]}`` of those, one per arm."""
     import json
 
     from .diagnosis import format_run
 
-    summary = result.summary()
     if args_json:
-        print(json.dumps({"summary": summary, "windows": result.window_rows()}, indent=1))
+        arms = [{"summary": r.summary(), "windows": r.window_rows()} for r in results]
+        print(json.dumps(arms[0] if len(arms) == 1 else {"arms": arms}, indent=1))
         return
-    print(format_run(summary))
+    for r in results:
+        print(format_run(r.summary()))
     if out:
         print(f"saved {out}; open it with: rerun {out}")
 
@@ -176,11 +178,11 @@ def _print_replay(result, out, args_json: bool) -> None:
 def cmd_replay(args) -> int:
     from .recording import replay_to_rerun
 
-    result, out, proxy = replay_to_rerun(
+    results, out, proxy = replay_to_rerun(
         args.log, args.model, save=args.save, spawn=args.spawn, serve=args.serve, port=args.port,
-        web_port=args.web_port, speed=args.speed, start_s=args.start, end_s=args.end, joint=args.joint,
-        read_options=_read_options(args))
-    _print_replay(result, out, args.json)
+        web_port=args.web_port, speed=args.speed, start_s=args.start, end_s=args.end,
+        read_options=read_options(args))
+    _print_replay(results, out, args.json)
     if proxy is not None:
         url = f"http://127.0.0.1:{args.web_port}/?url=rerun%2Bhttp://127.0.0.1:{args.port}/proxy"
         print(f"serving on 127.0.0.1 only: open {url} in a browser, or run "
@@ -202,7 +204,7 @@ def cmd_batch(args) -> int:
     if args.workers < 1:
         raise ConfigError(f"--workers must be >= 1, got {args.workers}")
     r = run_batch(args.inputs, args.model, args.out, rrd=args.rrd, workers=args.workers, engine=args.engine,
-                  ray_address=args.ray_address)
+                  ray_address=args.ray_address, read_options=read_options(args))
     s = r.summary
     if args.json:
         print(json.dumps({**s, "processed": r.processed, "skipped": r.skipped, "seconds": r.seconds,
@@ -241,27 +243,53 @@ def cmd_demo(args) -> int:
     return 0
 
 
-def _add_read_args(p: argparse.ArgumentParser) -> None:
-    g = p.add_argument_group("reading logs (defaults match jointdiag's own; real bags may differ)")
-    g.add_argument("--joint-topic", default=replay.JOINT_STATES_TOPIC, metavar="TOPIC",
-                   help="sensor_msgs/msg/JointState topic (default: %(default)s)")
-    g.add_argument("--command-topic", default=replay.COMMAND_TOPIC, metavar="TOPIC",
-                   help="JointState topic of the reference and torque command (default: %(default)s)")
+def add_read_options(p: argparse.ArgumentParser) -> None:
+    """The options that say what to read from a log: every verb that reads logs takes them."""
+    g = p.add_argument_group("reading logs (what the robot logs; by default detected: see jointdiag inspect LOG)")
+    g.add_argument("--joint-topic", action="append", metavar="TOPIC[,TOPIC...]|GLOB",
+                   help="sensor_msgs/msg/JointState topic(s) of the arm(s), each diagnosed on its own; a glob "
+                        "('/robot/*_follow/joint_states', * within one name level) or a comma list "
+                        "(default: the log's only JointState topic, or its only one named joint_states)")
+    g.add_argument("--reference-topic", "--command-topic", dest="reference_topic", action="append",
+                   metavar="TOPIC[,TOPIC...]|GLOB|none",
+                   help="the reference of each arm, in the same order or as a glob whose * are filled from "
+                        "--joint-topic's: a JointState (a leader arm, desired joint states; efforts = the "
+                        "commanded torque) or a control_msgs/msg/JointTrajectoryControllerState; none for "
+                        "none (default: /joint_command or ...desired_joint_states beside the arm's topic, or "
+                        "the log's only controller state)")
+    g.add_argument("--joint-names", metavar="A,B,...",
+                   help="the joints to diagnose, in this order (default: all of each arm's; a gripper is not "
+                        "an arm joint)")
     g.add_argument("--ground-truth-topic", default=replay.GROUND_TRUTH_TOPIC, metavar="TOPIC",
                    help="diagnostic_msgs/msg/DiagnosticArray ground truth (default: %(default)s)")
     g.add_argument("--time-source", choices=("log", "header"), default="log",
                    help="time stamps from the MCAP log time or the message headers (default: log)")
 
 
-def _read_options(args) -> dict:
-    return {"joint_topic": args.joint_topic, "command_topic": args.command_topic,
-            "ground_truth_topic": args.ground_truth_topic, "time_source": args.time_source}
+def read_options(args) -> dict:
+    """The reader's options from the command line (only those that differ from the defaults), checked."""
+    opts: dict = {}
+    if args.joint_topic:
+        opts["joint_topic"] = args.joint_topic
+    if args.reference_topic:
+        opts["reference_topic"] = None if [r.lower() for r in args.reference_topic] == ["none"] else args.reference_topic
+    joint = getattr(args, "joint", None)  # replay --joint NAME: the one-joint case
+    if joint and args.joint_names:
+        raise ConfigError("give --joint or --joint-names, not both")
+    if joint or args.joint_names:
+        opts["joints"] = [j.strip() for j in (joint or args.joint_names).split(",") if j.strip()]
+    if args.ground_truth_topic != replay.GROUND_TRUTH_TOPIC:
+        opts["ground_truth_topic"] = args.ground_truth_topic or None
+    if args.time_source != "log":
+        opts["time_source"] = args.time_source
+    replay.read_options(**opts)  # one line now for what cannot work, before any file is read
+    return opts
 
 
 def cmd_inspect(args) -> int:
     import json
 
-    d = replay.describe_log(args.log, **_read_options(args))
+    d = replay.describe_log(args.log, **read_options(args))
     print(json.dumps(d, indent=2) if args.json else replay.format_description(d))
     return 0
 
@@ -294,7 +322,7 @@ def _inspect_verb(verbs) -> None:
                          epilog="example:\n  jointdiag inspect recordings/sim/F3-actuator-stuck-0000.mcap --json")
     p.add_argument("log", metavar="LOG")
     p.add_argument("--json", action="store_true", help="print one JSON object for scripts")
-    _add_read_args(p)
+    add_read_options(p)
     p.set_defaults(func=cmd_inspect)
 
 
@@ -330,7 +358,7 @@ def _train_verb(verbs) -> None:
                    help="stop after N epochs without a better validation accuracy (default: 6)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the split and the training")
     p.add_argument("--no-cache", action="store_true", help="decode the logs again instead of using the window cache")
-    _add_read_args(p)
+    add_read_options(p)
     p.set_defaults(func=cmd_train)
 
 
@@ -344,7 +372,7 @@ def _evaluate_verb(verbs) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object for scripts")
     p.add_argument("--window", type=int, default=None, metavar="N", help="must match the model's, if given")
     p.add_argument("--stride", type=int, default=None, metavar="N", help="must match the model's, if given")
-    _add_read_args(p)
+    add_read_options(p)
     p.set_defaults(func=cmd_evaluate)
 
 
@@ -390,7 +418,7 @@ def _replay_verb(verbs) -> None:
     p.add_argument("--end", type=float, default=None, metavar="S", help="last window end, seconds from the start")
     p.add_argument("--joint", metavar="NAME", help="replay this joint only")
     p.add_argument("--json", action="store_true", help="print the per-window verdicts and the summary as JSON")
-    _add_read_args(p)
+    add_read_options(p)
     p.set_defaults(func=cmd_replay)
 
 
@@ -415,6 +443,7 @@ def _batch_verb(verbs) -> None:
                    help="local process pool, or Ray (pip install 'jointdiag[ray]') (default: local)")
     p.add_argument("--ray-address", metavar="ADDR", help="a running Ray cluster; default: a local Ray on 127.0.0.1")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    add_read_options(p)
     p.set_defaults(func=cmd_batch)
 
 

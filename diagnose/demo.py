@@ -61,7 +61,7 @@ def run_demo(out: str | Path, fault_id: str = "F6", onset_s: float = 20.0, runs_
                               progress=False)
     log_path = summary.files[0]
     say(f"3/4 simulated a fresh run, normal until {onset_s:g} s, then {fault.label}: {log_path}")
-    result, rrd, _ = replay_to_rerun(log_path, model, save=root / "demo.rrd")
+    (result,), rrd, _ = replay_to_rerun(log_path, model, save=root / "demo.rrd")
     say("4/4 " + format_run(result.summary()))
     pred = result.smoothed()[:, 0]
     before, after = pred[result.end_s < onset_s], pred[result.start_s >= onset_s]

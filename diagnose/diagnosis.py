@@ -12,7 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from replay import FAULT_IDS, FAULTS, N_CLASSES, NORMAL_CLASS, JointLog, LogError, read_joint_log, resample, stream_windows
+from replay import (FAULT_IDS, FAULTS, N_CLASSES, NORMAL_CLASS, JointLog, LogError, read_joint_log, require_signals,
+                    resample, stream_windows)
 
 from .diagnoser import Diagnoser, ModelError
 from .embeddings import place, view_features
@@ -36,6 +37,7 @@ class RunDiagnosis:
     latency_s: np.ndarray  # [W]: from a window's last sample being due to its verdict being out
     onset_s: dict = field(default_factory=dict)  # joint -> time the true fault starts
     resampled_from_hz: float | None = None
+    topic: str = ""  # the arm's JointState topic: rows are keyed by (topic, joint)
 
     @property
     def predicted(self) -> np.ndarray:
@@ -79,7 +81,8 @@ class RunDiagnosis:
     def summary(self) -> dict:
         ok = (self.truth >= 0) & ~self.straddle
         lat = self.latency_s[np.isfinite(self.latency_s)]
-        return {"run_id": self.run_id, "file": str(self.path), "joints": self.joints, "windows": int(len(self.end_s)),
+        return {"run_id": self.run_id, "file": str(self.path), "topic": self.topic, "joints": self.joints,
+                "windows": int(len(self.end_s)),
                 "duration_s": self.duration_s, "rate_hz": self.rate_hz, "resampled_from_hz": self.resampled_from_hz,
                 "accuracy": float((self.predicted[ok] == self.truth[ok]).mean()) if ok.any() else None,
                 "per_joint": self.joint_summary(),
@@ -91,7 +94,8 @@ class RunDiagnosis:
         for w in range(len(self.end_s)):
             for j, name in enumerate(self.joints):
                 c = int(self.proba[w, j].argmax())
-                rows.append({"joint": name, "start_s": float(self.start_s[w]), "end_s": float(self.end_s[w]),
+                rows.append({"topic": self.topic, "joint": name, "start_s": float(self.start_s[w]),
+                             "end_s": float(self.end_s[w]),
                              "class_id": FAULT_IDS[c], "class_name": FAULTS[c].name,
                              "confidence": float(self.proba[w, j, c]),
                              "truth": FAULT_IDS[self.truth[w, j]] if self.truth[w, j] >= 0 else None})
@@ -119,7 +123,8 @@ def detection_delay(verdicts: np.ndarray, end_s: np.ndarray, true_class: int | N
 
 
 def check_compatible(log: JointLog, diag: Diagnoser) -> None:
-    """Refuse what resampling cannot fix."""
+    """Refuse what resampling cannot fix, and a log without a signal the model reads."""
+    require_signals(log, diag.channels)
     if log.rate_hz < 0.5 * diag.rate_hz:
         raise LogError(f"the log runs at {log.rate_hz:.1f} Hz, the model at {diag.rate_hz:g} Hz: too coarse to "
                        "resample (it would invent signal); train a model at the log's rate", log.path)
@@ -176,13 +181,14 @@ def diagnose_log(path, diag: Diagnoser, *, sink=None, speed: float | None = None
     onset = log.fault_onsets()
     return RunDiagnosis(Path(path), log.run_id, list(log.names), diag.rate_hz, log.duration_s,
                         np.array(starts), np.array(ends), np.stack(probas), np.stack(truths).astype(np.int64),
-                        np.stack(straddles), np.array(lat), onset, resampled_from)
+                        np.stack(straddles), np.array(lat), onset, resampled_from, log.topic)
 
 
 def format_run(summary: dict) -> str:
     """The lines ``jointdiag replay`` prints for one run's summary."""
     acc = "" if summary["accuracy"] is None else f", accuracy {100 * summary['accuracy']:.2f} % against ground truth"
-    lines = [f"replayed {summary['run_id']}: {summary['windows']} windows{acc}"]
+    arm = f" ({summary['topic']})" if summary.get("topic") else ""
+    lines = [f"replayed {summary['run_id']}{arm}: {summary['windows']} windows{acc}"]
     for r in summary["per_joint"]:
         first = "" if r["first_fault_s"] is None else f", first fault verdict at {r['first_fault_s']:.2f} s"
         truth = ""

@@ -3,6 +3,8 @@
 Entity tree (time line ``time``: seconds since the log's first sample, from its own stamps):
 
     /joints/<joint>/signals/{reference,position,velocity,effort,command,fused}   Scalars, every sample
+    (a log with several arms: /joints/<arm>/<joint>/..., the arm named after its topic, e.g.
+    /joints/robot/arm_left_follow/waist/...; likewise /tsne/<view>/<arm>/<joint>)
     /joints/<joint>/probability        Scalars, one series per class, every window (at its end)
     /joints/<joint>/confidence         Scalars, the top probability
     /joints/<joint>/verdict            StateChange lane of the predicted class
@@ -26,10 +28,11 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from replay import CLASS_LABELS, FAULTS, ConfigError, JointLog, Resampled, atomic_path, fused_signal, prepare_out_dir, read_joint_log
+from replay import (CLASS_LABELS, FAULTS, ConfigError, JointLog, Resampled, atomic_path, fused_signal, prepare_out_dir,
+                    read_arm_logs)
 
 from .diagnoser import Diagnoser
-from .diagnosis import diagnose_log, load_model
+from .diagnosis import check_compatible, diagnose_log, load_model
 
 TIMELINE = "time"
 # Ten distinct colours (Tableau 10), normal last in grey.
@@ -73,22 +76,22 @@ class RerunSink:
     res: Resampled
     maps: dict
     live: bool = False
+    prefix: str = ""  # "<arm>/" when the recording holds several arms
     _sent_raw: int = 0
     _sent_grid: int = 0
     _rows: list = field(default_factory=list)  # buffered windows
     _last: dict = field(default_factory=dict)  # joint -> last verdict
 
-    def start(self, properties: dict[str, dict]) -> None:
+    @property
+    def entities(self) -> list[str]:
+        """The joints' names in the entity tree (``<arm>/<joint>`` with several arms)."""
+        return [f"{self.prefix}{n}" for n in self.log.names]
+
+    def start(self) -> None:
         rec = self.rec
-        rec.set_log_time_enabled(False)  # no wall-clock timeline: the same replay gives the same file
-        rec.log("/tsne", rr.AnnotationContext([rr.AnnotationInfo(id=i, label=label, color=CLASS_COLORS[i])
-                                               for i, label in enumerate(CLASS_LABELS)]), static=True)
-        for view, m in self.maps.items():
-            rec.log(f"/tsne/{view}/reference", rr.Points2D(m["embedding"], class_ids=m["labels"], radii=0.6, show_labels=False),
-                    static=True)
         state_cfg = rr.StateConfiguration(values=CLASS_LABELS, labels=CLASS_LABELS,
                                           colors=[_rgba(c) for c in CLASS_COLORS])
-        for j in self.log.names:
+        for j in self.entities:
             base = f"/joints/{j}"
             rec.log(f"{base}/probability", rr.SeriesLines(names=CLASS_LABELS, colors=CLASS_COLORS), static=True)
             rec.log(f"{base}/confidence", rr.SeriesLines(names="confidence", colors=[(0, 0, 0)], widths=2.0),
@@ -98,17 +101,15 @@ class RerunSink:
             rec.log(f"{base}/verdict", state_cfg, static=True)
             rec.log(f"{base}/ground_truth", state_cfg, static=True)
         self._ground_truth()
-        for name, values in properties.items():
-            rec.send_property(name, rr.AnyValues(**{k: str(v) for k, v in values.items()}))
 
     def _ground_truth(self) -> None:
         t0 = int(self.log.time_ns[0])
         truth = self.log.truth_changes()
-        for j in [n for n in self.log.names if n in truth]:
+        for j, entity in [(n, e) for n, e in zip(self.log.names, self.entities) if n in truth]:
             changes = truth[j]
             t = [max(0.0, (t_ns - t0) / 1e9) for t_ns, _ in changes]
             labels = [CLASS_LABELS[c] for _, c in changes]
-            self.rec.send_columns(f"/joints/{j}/ground_truth", indexes=_time(t),
+            self.rec.send_columns(f"/joints/{entity}/ground_truth", indexes=_time(t),
                                   columns=rr.StateChange.columns(state=labels))
 
     def _signals(self, until_s: float) -> None:
@@ -120,7 +121,7 @@ class RerunSink:
                "reference": log.reference, "command": log.command}
         if b > self._sent_raw:
             a = self._sent_raw
-            for j, name in enumerate(log.names):
+            for j, name in enumerate(self.entities):
                 for s, arr in raw.items():
                     if arr is not None and np.isfinite(arr[a:b, j]).any():
                         self.rec.send_columns(f"/joints/{name}/signals/{s}", indexes=_time(t_raw[a:b]),
@@ -128,11 +129,11 @@ class RerunSink:
             self._sent_raw = b
         t_grid = res.time_s
         g = int(np.searchsorted(t_grid, until_s, side="right"))
-        if g > self._sent_grid and "reference" in res.signals:
+        if g > self._sent_grid and {"reference", "effort"} <= set(res.signals):
             a = self._sent_grid
             fused = fused_signal(res.signals["reference"][a:g], res.signals["position"][a:g],
                                  res.signals["effort"][a:g])
-            for j, name in enumerate(log.names):
+            for j, name in enumerate(self.entities):
                 self.rec.send_columns(f"/joints/{name}/signals/fused", indexes=_time(t_grid[a:g]),
                                       columns=rr.Scalars.columns(scalars=fused[:, j]))
             self._sent_grid = g
@@ -151,7 +152,7 @@ class RerunSink:
         proba = np.stack([r[1] for r in rows])  # [K, J, 10]
         self._signals(float(t[-1]))
         cls = proba.argmax(-1)
-        for j, name in enumerate(self.log.names):
+        for j, name in enumerate(self.entities):
             base = f"/joints/{name}"
             self.rec.send_columns(f"{base}/probability", indexes=_time(t),
                                   columns=rr.Scalars.columns(scalars=proba[:, j]))
@@ -188,6 +189,18 @@ class RerunSink:
         self._signals(np.inf if until_s is None else until_s)
 
 
+def start_recording(rec: rr.RecordingStream, maps: dict, properties: dict[str, dict]) -> None:
+    """What a recording holds once, whatever its arms: the class colours, the t-SNE reference maps, properties."""
+    rec.set_log_time_enabled(False)  # no wall-clock timeline: the same replay gives the same file
+    rec.log("/tsne", rr.AnnotationContext([rr.AnnotationInfo(id=i, label=label, color=CLASS_COLORS[i])
+                                           for i, label in enumerate(CLASS_LABELS)]), static=True)
+    for view, m in maps.items():
+        rec.log(f"/tsne/{view}/reference", rr.Points2D(m["embedding"], class_ids=m["labels"], radii=0.6,
+                                                       show_labels=False), static=True)
+    for name, values in properties.items():
+        rec.send_property(name, rr.AnyValues(**{k: str(v) for k, v in values.items()}))
+
+
 def _short(c: int) -> str:
     return "normal" if FAULTS[c].is_normal else CLASS_LABELS[c]
 
@@ -204,15 +217,27 @@ def default_rrd(log_path: Path) -> Path:
 
 def replay_to_rerun(log_path, model_path, *, save=None, spawn=False, serve=False, port=9876, web_port=9090,
                     speed=None, start_s=None, end_s=None, joint=None, read_options=None):
-    """Replay a log into a recording delivered to a file, a spawned viewer and/or a local server.
+    """Replay a log into one recording delivered to a file, a spawned viewer and/or a local server.
 
-    ``model`` is a checkpoint path or a loaded :class:`Diagnoser`. Returns the
-    :class:`RunDiagnosis`, the saved path (or None) and the server process (or None).
+    ``model`` is a checkpoint path or a loaded :class:`Diagnoser`. Every arm of the log (see
+    ``replay.read_arm_logs``) is diagnosed on its own; with several, each arm's joints sit under
+    ``/joints/<arm>/``. Returns the :class:`RunDiagnosis` of each arm, the saved path (or None) and
+    the server process (or None). Every arm is checked before anything is written.
     """
     diag = model_path if isinstance(model_path, Diagnoser) else load_model(model_path)
-    log = read_joint_log(log_path, joints=[joint] if joint else None, **(read_options or {}))
+    options = dict(read_options or {})
+    if joint:
+        options["joints"] = [joint]
+    logs = read_arm_logs(log_path, **options)
+    if speed is not None and len(logs) > 1:
+        raise ConfigError(f"--speed paces one arm; the log maps {len(logs)} ({', '.join(lg.topic for lg in logs)}): "
+                          "choose one with --joint-topic")
+    for log in logs:
+        check_compatible(log, diag)
+    several = len(logs) > 1
+    prefixes = [f"{log.arm}/" if several else "" for log in logs]
     out = Path(save) if save else (None if spawn or serve else default_rrd(log_path))
-    rec = open_recording(log.run_id)
+    rec = open_recording(logs[0].run_id)
     sinks, proxy = [], None
     if spawn:
         rec.spawn(port=port, connect=False)
@@ -220,40 +245,45 @@ def replay_to_rerun(log_path, model_path, *, save=None, spawn=False, serve=False
     if serve:
         proxy = _start_proxy(port, web_port)
         sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{port}/proxy"))
-    bp = blueprint(log.names, list(diag.tsne))
+    bp = blueprint([f"{p}{n}" for p, log in zip(prefixes, logs) for n in log.names], list(diag.tsne))
 
     def run(file_path=None):
         rec.set_sinks(*sinks, *([rr.FileSink(str(file_path))] if file_path else []), default_blueprint=bp)
+        start_recording(rec, diag.tsne, {
+            "run": logs[0].run or {"file": str(log_path), "arms": ", ".join(lg.topic for lg in logs)},
+            "model": {"kind": diag.kind, "identity": diag.identity, "window": diag.window, "stride": diag.stride,
+                      "rate_hz": diag.rate_hz, "channels": ",".join(diag.channels), "created": diag.created}})
+        results = []
+        for log, prefix in zip(logs, prefixes):
+            def make_sink(lg, res, prefix=prefix):
+                sink = RerunSink(rec, lg, res, diag.tsne, live=speed is not None, prefix=prefix)
+                sink.start()
+                return sink
 
-        def make_sink(lg, res):
-            sink = RerunSink(rec, lg, res, diag.tsne, live=speed is not None)
-            sink.start({"run": log.run or {"file": str(log_path)},
-                        "model": {"kind": diag.kind, "identity": diag.identity,
-                                  "window": diag.window, "stride": diag.stride, "rate_hz": diag.rate_hz,
-                                  "channels": ",".join(diag.channels), "created": diag.created}})
-            return sink
-
-        result = diagnose_log(log_path, diag, sink=make_sink, speed=speed, start_s=start_s, end_s=end_s, log=log)
-        summary = result.summary()
+            results.append(diagnose_log(log_path, diag, sink=make_sink, speed=speed, start_s=start_s, end_s=end_s,
+                                        log=log))
+        verdicts = {f"verdict_{p}{r['joint']}": f"{r['verdict']} {r['verdict_name']}"
+                    for p, result in zip(prefixes, results) for r in result.summary()["per_joint"]}
+        windows = sum(len(r.end_s) for r in results)
+        accuracies = [r.summary()["accuracy"] for r in results if r.summary()["accuracy"] is not None]
         rec.send_property("result", rr.AnyValues(**{
-            "windows": str(summary["windows"]),
-            "accuracy": "n/a (no ground truth)" if summary["accuracy"] is None else f"{summary['accuracy']:.4f}",
-            **{f"verdict_{r['joint']}": f"{r['verdict']} {r['verdict_name']}" for r in summary["per_joint"]}}))
+            "windows": str(windows),
+            "accuracy": f"{np.mean(accuracies):.4f}" if accuracies else "n/a (no ground truth)", **verdicts}))
         rec.flush()
         rec.disconnect()
-        return result
+        return results
 
     if out is not None:
         if out.exists() and out.is_dir():
             raise ConfigError("is a folder; give a file name ending in .rrd", out)
         prepare_out_dir(out.parent)  # a folder we can write, or one clear line
         with atomic_path(out) as tmp:  # the recording streams to a temporary name, renamed on success
-            result = run(tmp)
+            results = run(tmp)
         if out.stat().st_size == 0:
             raise ConfigError("the recording came out empty", out)
     else:
-        result = run()
-    return result, out, proxy
+        results = run()
+    return results, out, proxy
 
 
 def _start_proxy(port: int, web_port: int):

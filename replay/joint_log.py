@@ -178,7 +178,7 @@ def read_arm_logs(path: str | Path, **options) -> list[JointLog]:
     """
     opts = read_options(**options)
     try:
-        return _read(Path(path), opts)
+        return read_scanned(Scanned.of(Path(path), opts), opts)
     except LogError:
         raise
     except Exception as err:  # a damaged file can break any decoder: report it, never crash
@@ -241,6 +241,30 @@ def decode_log_topic(scans: list[ScanResult], topic: str, path: Path, fast: bool
     return decode_topic(chans, merged, fast)
 
 
+@dataclass
+class Scanned:
+    """A log scanned once: its files' scans, notes, every topic's type and count, and topics decoded on demand."""
+
+    path: Path
+    scans: list[ScanResult]
+    notes: list[str]
+    topics: dict[str, tuple[str, int]]
+    fast: bool = True
+    _decoded: dict[str, Decoded | None] = field(default_factory=dict)
+
+    @classmethod
+    def of(cls, path: Path, opts: ReadOptions) -> "Scanned":
+        if not path.exists():
+            raise LogError("no such file or folder", path)
+        scans, notes = scan_log(path, opts.ground_truth_topic)
+        return cls(path, scans, notes, topic_counts(scans), opts.fast)
+
+    def decoded(self, topic: str) -> Decoded | None:
+        if topic not in self._decoded:
+            self._decoded[topic] = decode_log_topic(self.scans, topic, self.path, self.fast)
+        return self._decoded[topic]
+
+
 def _time_order(time_ns: np.ndarray) -> np.ndarray | slice:
     if np.all(time_ns[1:] >= time_ns[:-1]):  # already in time order (the usual case): no copies
         return slice(None)
@@ -255,23 +279,17 @@ def _time_range(time_ns: np.ndarray, start_s: float | None, end_s: float | None)
     return (time_ns >= lo) & (time_ns < time_ns[0] + int(round(end_s * 1e9)) if end_s is not None else True)
 
 
-def _read(path: Path, opts: ReadOptions) -> list[JointLog]:
-    if not path.exists():
-        raise LogError("no such file or folder", path)
-    scans, notes = scan_log(path, opts.ground_truth_topic)
-    topics = topic_counts(scans)
+def read_scanned(scanned: "Scanned", opts: ReadOptions) -> list[JointLog]:
+    """The arms of a scanned log, as the options map them."""
+    path, scans, notes = scanned.path, scanned.scans, scanned.notes
+    topics = scanned.topics
     types = {t: typ for t, (typ, _n) in topics.items()}
     counts = {t: n for t, (_typ, n) in topics.items()}
     collected = {c.topic for s in scans for c in s.channels.values() if s.blocks.get(c.id)}
     if any(s.truncated for s in scans) and not collected:
         raise LogError("the recording is cut off before its first complete chunk: nothing to recover", path)
     arms = map_arms(types, counts, opts, path)
-    decoded: dict[str, Decoded | None] = {}
-
-    def decoded_topic(topic: str) -> Decoded:
-        if topic not in decoded:
-            decoded[topic] = decode_log_topic(scans, topic, path, opts.fast)
-        return decoded[topic]
+    decoded_topic = scanned.decoded
 
     metadata = {k: v for s in scans for k, v in s.metadata.items()}
     truth = _ground_truth(scans, opts.ground_truth_topic) if opts.ground_truth_topic else []

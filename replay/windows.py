@@ -127,12 +127,13 @@ def resample(log: JointLog, rate_hz: float | None = None, gap_periods: float = G
             continue
         for k in present:
             signals[k][:, j] = np.interp(tg, t_ok, sources[k][ok, j])
-        # Holes: between consecutive good samples, and before the first / after the last.
-        edges = np.concatenate([[-np.inf], t_ok, [np.inf]])
+        # Holes: between consecutive good samples, and from the grid's start / to its end (where
+        # another signal of the joint starts earlier or ends later).
+        edges = np.concatenate([[min(tg[0], t_ok[0])], t_ok, [max(tg[-1], t_ok[-1])]])
         wide = np.flatnonzero(np.diff(edges) > max_hole)
         for w in wide:
             a, b = edges[w], edges[w + 1]
-            inside = (tg > a) & (tg < b)
+            inside = (tg > a if w else tg >= a) & (tg < b if w < len(edges) - 2 else tg <= b)
             if inside.any():
                 valid[inside, j] = False
                 gaps.append((joint, float(max(a, 0.0) / 1e9), float(min(b, tg[-1]) / 1e9)))

@@ -11,10 +11,16 @@ def test_inspect_text_and_json(cli, tmp_path):
     text = cli("inspect", log, check_rc=0).stdout
     assert "/joint_states" in text and "sensor_msgs/msg/JointState" in text and "500 messages" in text
     assert "2.00 s  joint_1: F6 sensor offset" in text and "fault_id = F6" in text
+    assert "to diagnose it: no flags needed" in text
     d = json.loads(cli("inspect", log, "--json", check_rc=0).stdout)
-    assert d["joints"] == ["joint_1"] and d["samples"] == 500 and d["rate_hz"] == 100.0
-    assert d["gaps"] == [] and d["metadata"]["jointdiag.run"]["onset_s"] == "2.0"
+    (arm,) = d["arms"]
+    assert arm["joints"] == ["joint_1"] and arm["samples"] == 500 and arm["rate_hz"] == 100.0
+    assert arm["joint_topic"] == "/joint_states" and arm["reference_topic"] == "/joint_command"
+    assert arm["signals"] == ["position", "velocity", "effort", "reference", "reference_velocity", "command"]
+    assert arm["gaps"] == [] and d["metadata"]["jointdiag.run"]["onset_s"] == "2.0"
     assert [g["fault_id"] for g in d["ground_truth"]] == ["F10", "F6"]
+    assert {j["topic"]: j["samples"] for j in d["joint_topics"]} == {"/joint_states": 500, "/joint_command": 500}
+    assert d["flags"] == "" and d["counts_checked_against_summary"]
 
 
 def test_inspect_reports_gaps_and_jitter(cli, tmp_path):
@@ -23,7 +29,8 @@ def test_inspect_reports_gaps_and_jitter(cli, tmp_path):
     write_foreign_log(path, (10**18 + t * 1e9).astype(np.int64), [["x"]] * len(t), np.zeros((len(t), 1)),
                       np.zeros((len(t), 1)), np.zeros((len(t), 1)))
     d = json.loads(cli("inspect", path, "--json", check_rc=0).stdout)
-    assert len(d["gaps"]) == 1 and d["max_period_ms"] > 490
+    (js,) = d["joint_topics"]
+    assert len(js["gaps"]) == 1 and js["max_period_ms"] > 490 and len(d["arms"][0]["gaps"]) == 1
     assert {t["topic"] for t in d["topics"]} == {"/joint_states", "/rosout_text"}
 
 

@@ -10,44 +10,63 @@ from pathlib import Path
 
 import numpy as np
 
-from replay import FAULT_IDS, FAULTS, NORMAL, JointDiagError
+from replay import FAULT_IDS, FAULTS, NORMAL, JointDiagError, read_arm_logs
 
 from ..diagnoser import Diagnoser
 from .parts import PROB_COLUMNS, RUN_SCHEMA, WINDOW_SCHEMA, content_key, write_part
 
-def analyse_log(path: str | Path, diag: Diagnoser, content_hash: str, rrd_dir: str | Path | None = None) -> tuple[dict, dict]:
-    """One log -> (its run row, its window columns). Bad logs give an ``error`` row, never raise."""
+def analyse_log(path: str | Path, diag: Diagnoser, content_hash: str, rrd_dir: str | Path | None = None,
+                read_options: dict | None = None) -> tuple[list[dict], dict]:
+    """One log -> (a run row per arm, the window columns). Each arm is diagnosed on its own; a log that
+    cannot be read gives one ``error`` row, an arm that cannot be diagnosed an ``error`` row of its own;
+    never raises."""
     path = Path(path)
     t0 = time.perf_counter()
-    run = {k: None for k in RUN_SCHEMA}
-    run.update(run_id=path.stem, file=str(path), content_hash=content_hash, model_id=diag.identity, windows=0)
+    base = {k: None for k in RUN_SCHEMA}
+    base.update(run_id=path.stem, file=str(path), content_hash=content_hash, model_id=diag.identity, windows=0)
     windows = {k: [] for k in WINDOW_SCHEMA}
+    runs: list[dict] = []
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # a cut-off log's note would go nowhere useful from a worker
             if rrd_dir is not None:
                 from ..recording import replay_to_rerun  # rerun is imported only where recordings are made
 
-                result, _, _ = replay_to_rerun(path, diag, save=Path(rrd_dir) / f"{path.stem}.rrd")
+                results, _, _ = replay_to_rerun(path, diag, save=Path(rrd_dir) / f"{path.stem}.rrd",
+                                                read_options=read_options)
             else:
                 from ..diagnosis import diagnose_log
 
-                result = diagnose_log(path, diag)
-        _fill(run, windows, result)
-        run["status"] = "ok"
+                results = []
+                for log in read_arm_logs(path, **(read_options or {})):
+                    try:
+                        results.append(diagnose_log(path, diag, log=log))
+                    except JointDiagError as err:
+                        runs.append({**base, "run_id": log.run_id, "topic": log.topic, "status": "error",
+                                     "message": str(err)})
+        for result in results:
+            row = dict(base)
+            _fill(row, windows, result)
+            row["status"] = "ok"
+            runs.append(row)
     except JointDiagError as err:
-        run.update(status="error", message=str(err))
+        runs = [{**base, "status": "error", "message": str(err)}]
     except Exception as err:  # noqa: BLE001 - one broken log must not end the batch
         where = traceback.extract_tb(err.__traceback__)[-1]
-        run.update(status="error", message=f"{path}: {type(err).__name__}: {err} ({Path(where.filename).name}:{where.lineno})")
-    run["processing_s"] = time.perf_counter() - t0
-    return run, windows
+        runs = [{**base, "status": "error",
+                 "message": f"{path}: {type(err).__name__}: {err} ({Path(where.filename).name}:{where.lineno})"}]
+    order = {t: k for k, t in enumerate(dict.fromkeys(r.get("topic") for r in runs))}
+    runs.sort(key=lambda r: order[r.get("topic")])  # stable: arms in the log's order
+    for r in runs:
+        r["processing_s"] = time.perf_counter() - t0
+    return runs, windows
 
 
 def _fill(run: dict, windows: dict, result) -> None:
     summary = result.summary()
     per_joint = summary["per_joint"]
-    run.update(run_id=result.run_id, duration_s=result.duration_s, joints=result.joints, windows=summary["windows"],
+    run.update(run_id=result.run_id, topic=result.topic, duration_s=result.duration_s, joints=result.joints,
+               windows=summary["windows"],
                verdicts=[r["verdict"] for r in per_joint], first_fault_s=[r["first_fault_s"] for r in per_joint],
                window_accuracy=summary["accuracy"])
     faulty = [r for r in per_joint if r["verdict"] != NORMAL.id]
@@ -61,31 +80,28 @@ def _fill(run: dict, windows: dict, result) -> None:
     elif all(r["truth"] == NORMAL.id for r in per_joint):
         run["truth"] = NORMAL.id
     w, j = result.proba.shape[:2]
-    cls = result.predicted
-    windows["run_id"] = [result.run_id] * (w * j)
-    windows["file"] = [str(result.path)] * (w * j)
-    windows["joint"] = result.joints * w
-    windows["start_s"] = np.repeat(result.start_s, j).tolist()
-    windows["end_s"] = np.repeat(result.end_s, j).tolist()
-    flat = cls.reshape(-1)
-    windows["class_id"] = [FAULT_IDS[c] for c in flat]
-    windows["class_name"] = [FAULTS[c].name for c in flat]
+    cls = result.predicted.reshape(-1)
     p = result.proba.reshape(w * j, -1)
-    windows["confidence"] = p.max(1).tolist()
-    for k, c in enumerate(PROB_COLUMNS):
-        windows[c] = p[:, k].tolist()
     truth = result.truth.reshape(-1)
-    windows["truth_id"] = [FAULT_IDS[t] if t >= 0 else None for t in truth]
+    columns = {"run_id": [result.run_id] * (w * j), "file": [str(result.path)] * (w * j),
+               "topic": [result.topic] * (w * j), "joint": result.joints * w,
+               "start_s": np.repeat(result.start_s, j).tolist(), "end_s": np.repeat(result.end_s, j).tolist(),
+               "class_id": [FAULT_IDS[c] for c in cls], "class_name": [FAULTS[c].name for c in cls],
+               "confidence": p.max(1).tolist(), **{c: p[:, k].tolist() for k, c in enumerate(PROB_COLUMNS)},
+               "truth_id": [FAULT_IDS[t] if t >= 0 else None for t in truth]}
+    for name, values in columns.items():  # appended: a log with several arms fills them arm after arm
+        windows[name] += values
 
 
-def process_one(path: str, diag: Diagnoser, parts: Path, rrd_dir: str | None) -> dict:
+def process_one(path: str, diag: Diagnoser, parts: Path, rrd_dir: str | None, read_options: dict | None = None) -> dict:
     """Hash one log, skip it when its part (and recording) exist, else analyse it and write its part."""
-    h, key = content_key(path, diag.identity)
+    h, key = content_key(path, diag.identity, read_options)
     if (parts / f"{key}.run.parquet").exists() and not (rrd_dir and not _rrd_exists(rrd_dir, path)):
         return {"key": key, "status": "skipped", "windows": 0}
-    run, windows = analyse_log(path, diag, h, rrd_dir)
-    write_part(parts, key, run, windows)
-    return {"key": key, "status": run["status"], "windows": run["windows"]}
+    runs, windows = analyse_log(path, diag, h, rrd_dir, read_options)
+    write_part(parts, key, runs, windows)
+    ok = all(r["status"] == "ok" for r in runs)
+    return {"key": key, "status": "ok" if ok else "error", "windows": sum(r["windows"] or 0 for r in runs)}
 
 
 def _rrd_exists(rrd_dir: str, path: str) -> bool:

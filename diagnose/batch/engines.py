@@ -27,11 +27,12 @@ def _init_worker(model_path: str, workers: int) -> None:
     _WORKER["diag"] = Diagnoser.load(model_path)
 
 
-def _work(path: str, parts: str, rrd_dir: str | None) -> dict:
-    return process_one(path, _WORKER["diag"], Path(parts), rrd_dir)
+def _work(path: str, parts: str, rrd_dir: str | None, read_options: dict | None) -> dict:
+    return process_one(path, _WORKER["diag"], Path(parts), rrd_dir, read_options)
 
 
-def run_local(todo: list[str], model_path: str, parts: Path, rrd_dir: str | None, workers: int, on_done) -> None:
+def run_local(todo: list[str], model_path: str, parts: Path, rrd_dir: str | None, workers: int, on_done,
+              read_options: dict | None = None) -> None:
     """A process pool, the model loaded once per worker; hashing is done in the workers too."""
     import multiprocessing as mp
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -39,7 +40,7 @@ def run_local(todo: list[str], model_path: str, parts: Path, rrd_dir: str | None
     if workers == 1:  # no pool to pay for
         _init_worker(model_path, workers)
         for path in todo:
-            on_done(_work(path, str(parts), rrd_dir))
+            on_done(_work(path, str(parts), rrd_dir, read_options))
         return
     with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_init_worker,
                              initargs=(model_path, workers)) as pool:
@@ -47,7 +48,7 @@ def run_local(todo: list[str], model_path: str, parts: Path, rrd_dir: str | None
         try:
             while queue or pending:
                 while queue and len(pending) < 2 * workers:  # a bounded queue: memory stays flat
-                    pending.add(pool.submit(_work, queue.pop(0), str(parts), rrd_dir))
+                    pending.add(pool.submit(_work, queue.pop(0), str(parts), rrd_dir, read_options))
                 done, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for f in done:
                     on_done(f.result())
@@ -61,17 +62,18 @@ def run_local(todo: list[str], model_path: str, parts: Path, rrd_dir: str | None
 class _Analyser:
     """A Ray actor: the model, loaded once, applied to one log per call."""
 
-    def __init__(self, model_path: str, parts: str, rrd_dir: str | None, workers: int):
+    def __init__(self, model_path: str, parts: str, rrd_dir: str | None, workers: int, read_options: dict | None):
         _init_worker(model_path, workers)
-        self.parts, self.rrd_dir = Path(parts), rrd_dir
+        self.parts, self.rrd_dir, self.read_options = Path(parts), rrd_dir, read_options
 
     def __call__(self, batch: dict) -> dict:
-        rows = [process_one(path, _WORKER["diag"], self.parts, self.rrd_dir) for path in batch["path"]]
+        rows = [process_one(path, _WORKER["diag"], self.parts, self.rrd_dir, self.read_options)
+                for path in batch["path"]]
         return {k: [r[k] for r in rows] for k in ("key", "status", "windows")}
 
 
 def run_ray(todo, model_path: str, parts: Path, rrd_dir: str | None, workers: int, on_done,
-            address: str | None) -> None:
+            address: str | None, read_options: dict | None = None) -> None:
     """Ray Data: the logs streamed through an actor pool, results handed on as they come."""
     try:
         import ray
@@ -93,7 +95,8 @@ def run_ray(todo, model_path: str, parts: Path, rrd_dir: str | None, workers: in
                                  override_num_blocks=max(1, min(len(todo), 4 * workers)))
         out = ds.map_batches(_Analyser, batch_size=1, compute=ray.data.ActorPoolStrategy(size=max(1, workers)),
                              fn_constructor_kwargs={"model_path": model_path, "parts": str(parts),
-                                                    "rrd_dir": rrd_dir, "workers": workers}, num_cpus=1)
+                                                    "rrd_dir": rrd_dir, "workers": workers,
+                                                    "read_options": read_options}, num_cpus=1)
         for row in out.iter_rows():
             on_done({"key": row["key"], "status": row["status"], "windows": row["windows"]})
     finally:

@@ -8,6 +8,7 @@ atomically, the run file last: its presence marks the log done).
 from __future__ import annotations
 
 import hashlib
+import json
 from pathlib import Path
 
 import numpy as np
@@ -17,10 +18,10 @@ from replay import FAULT_IDS, FAULTS, N_CLASSES, atomic_path, file_hash
 
 PARTS = "parts"
 PROB_COLUMNS = [f"p_{f}" for f in FAULT_IDS]
-WINDOW_SCHEMA = {"run_id": pl.String, "file": pl.String, "joint": pl.String, "start_s": pl.Float64,
+WINDOW_SCHEMA = {"run_id": pl.String, "file": pl.String, "topic": pl.String, "joint": pl.String, "start_s": pl.Float64,
                  "end_s": pl.Float64, "class_id": pl.String, "class_name": pl.String, "confidence": pl.Float64,
                  **{c: pl.Float64 for c in PROB_COLUMNS}, "truth_id": pl.String}
-RUN_SCHEMA = {"run_id": pl.String, "file": pl.String, "content_hash": pl.String, "status": pl.String,
+RUN_SCHEMA = {"run_id": pl.String, "file": pl.String, "topic": pl.String, "content_hash": pl.String, "status": pl.String,
               "message": pl.String, "duration_s": pl.Float64, "joints": pl.List(pl.String), "windows": pl.Int64,
               "verdict": pl.String, "fault_joint": pl.String, "verdicts": pl.List(pl.String),
               "first_fault_s": pl.List(pl.Float64), "first_detection_s": pl.Float64, "truth": pl.String,
@@ -28,24 +29,29 @@ RUN_SCHEMA = {"run_id": pl.String, "file": pl.String, "content_hash": pl.String,
               "window_accuracy": pl.Float64, "model_id": pl.String, "processing_s": pl.Float64}
 
 
-def part_key(content_hash: str, model_id: str) -> str:
-    return f"{content_hash[:20]}-{model_id}"
+def part_key(content_hash: str, model_id: str, read_options: dict | None = None) -> str:
+    """The part of a log diagnosed by a model; other read options (other topics or joints) are another part."""
+    key = f"{content_hash[:20]}-{model_id}"
+    if read_options:
+        key += "-" + hashlib.sha256(json.dumps(read_options, sort_keys=True, default=str).encode()).hexdigest()[:8]
+    return key
 
 
-def content_key(path: str, model_id: str) -> tuple[str, str]:
+def content_key(path: str, model_id: str, read_options: dict | None = None) -> tuple[str, str]:
     """(content sha256, part key) of a log; an unreadable file gets a key from its path."""
     try:
         h = file_hash(Path(path))
     except OSError:  # analyse_log reports why in the log's error row
         h = "unreadable-" + hashlib.sha256(path.encode()).hexdigest()
-    return h, part_key(h, model_id)
+    return h, part_key(h, model_id, read_options)
 
 
-def write_part(parts: Path, key: str, run: dict, windows: dict) -> None:
+def write_part(parts: Path, key: str, runs: list[dict], windows: dict) -> None:
+    """A log's window rows, then its run rows (one per arm)."""
     with atomic_path(parts / f"{key}.windows.parquet") as tmp:
         pl.DataFrame(windows, schema=WINDOW_SCHEMA).write_parquet(tmp)
     with atomic_path(parts / f"{key}.run.parquet") as tmp:  # last: its presence marks the log done
-        pl.DataFrame([run], schema=RUN_SCHEMA).write_parquet(tmp)
+        pl.DataFrame(runs, schema=RUN_SCHEMA).write_parquet(tmp)
 
 
 def consolidate(out: Path, keys: list[str]) -> dict:

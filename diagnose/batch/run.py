@@ -55,13 +55,14 @@ class _Tally:
         self.bar.update()
 
 
-def _run_engine(engine: str, todo, model_path, parts, rrd_dir, workers, on_done, ray_address) -> str | None:
+def _run_engine(engine: str, todo, model_path, parts, rrd_dir, workers, on_done, ray_address,
+                read_options) -> str | None:
     """Run the logs on the engine; returns why it stopped early (None when it finished)."""
     try:
         if engine == "ray":
-            run_ray(todo, str(model_path), parts, rrd_dir, workers, on_done, ray_address)
+            run_ray(todo, str(model_path), parts, rrd_dir, workers, on_done, ray_address, read_options)
         elif engine == "local":
-            run_local(todo, str(model_path), parts, rrd_dir, workers, on_done)
+            run_local(todo, str(model_path), parts, rrd_dir, workers, on_done, read_options)
         else:
             raise JointDiagError(f"unknown engine {engine!r}; use local or ray")
     except KeyboardInterrupt:
@@ -76,8 +77,12 @@ def _run_engine(engine: str, todo, model_path, parts, rrd_dir, workers, on_done,
 
 
 def run_batch(inputs, model_path: str | Path, out: str | Path, *, rrd: bool = False, workers: int = 1,
-              engine: str = "local", ray_address: str | None = None, progress: bool = True) -> BatchResult:
-    """Diagnose every log of ``inputs`` with the model into ``out``'s tables; see the module docstring."""
+              engine: str = "local", ray_address: str | None = None, progress: bool = True,
+              read_options: dict | None = None) -> BatchResult:
+    """Diagnose every log of ``inputs`` with the model into ``out``'s tables; see the module docstring.
+
+    ``read_options`` (as ``replay.read_arm_logs`` takes them) map each log's topics; each arm is
+    diagnosed on its own and gets its own run row (``topic`` column)."""
     out = prepare_out_dir(out)
     parts = out / PARTS
     parts.mkdir(exist_ok=True)
@@ -92,14 +97,15 @@ def run_batch(inputs, model_path: str | Path, out: str | Path, *, rrd: bool = Fa
     todo = [str(p) for p in logs]
     tally = _Tally(len(todo), progress)
     try:
-        interrupted = _run_engine(engine, todo, model_path, parts, rrd_dir, workers, tally, ray_address)
+        interrupted = _run_engine(engine, todo, model_path, parts, rrd_dir, workers, tally, ray_address,
+                                  read_options)
     finally:
         tally.bar.close()
     seconds = time.perf_counter() - tally.t0
     keys = tally.keys
     if interrupted:  # logs never reached still have their finished parts from earlier runs
         known = set(keys)
-        keys += [k for p in todo for k in [content_key(p, diag.identity)[1]] if k not in known]
+        keys += [k for p in todo for k in [content_key(p, diag.identity, read_options)[1]] if k not in known]
     summary = consolidate(out, keys)
     summary.update(windows_per_s=tally.windows / seconds if seconds > 0 and tally.windows else None,
                    runs_per_s=tally.done / seconds if seconds > 0 and tally.done else None)

@@ -38,14 +38,14 @@ def main() -> None:
         times = []
         for k in range(3):
             t0 = time.perf_counter()
-            result, _, _ = replay_to_rerun(log, diag, save=tmp / f"max{k}.rrd")
+            (result,), _, _ = replay_to_rerun(log, diag, save=tmp / f"max{k}.rrd")
             times.append(time.perf_counter() - t0)
         t_max = min(times)
         t0 = time.perf_counter()
         subprocess.run([sys.executable, "-m", "diagnose.cli", "replay", str(log), "--model", args.model,
                         "--save", str(tmp / "cli.rrd")], check=True, stdout=subprocess.DEVNULL)
         t_cli = time.perf_counter() - t0
-        live, _, _ = replay_to_rerun(log, diag, save=tmp / "live.rrd", speed=1.0, end_s=args.live_seconds)
+        (live,), _, _ = replay_to_rerun(log, diag, save=tmp / "live.rrd", speed=1.0, end_s=args.live_seconds)
     lat = live.latency_s * 1e3
     print(f"run: 40 s at 100 Hz, {len(result.end_s)} windows of {diag.window} every {diag.stride} samples, "
           f"model {diag.kind} with {len(diag.tsne)} t-SNE maps")
