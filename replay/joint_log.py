@@ -393,12 +393,16 @@ def _attach_reference(log: JointLog, ref: Decoded, arm: ArmTopics, time_source: 
     o = np.argsort(t, kind="stable")
     cols = [ref.names.index(n) for n in log.names]
     rt = t[o]
+    # The same samples (Franka's measured and desired states, a JTC and its broadcaster in one update):
+    # equal header stamps pair them exactly, whatever the log times say.
+    same = (len(rt) == len(log.time_ns) and np.array_equal(rt, log.time_ns)) or (
+        len(ref.stamp_ns) == len(log.header_stamp_ns) and np.array_equal(ref.stamp_ns[o], log.header_stamp_ns))
     log.reference_topic = topic
     for attr, f in (("reference", "position"), ("reference_velocity", "velocity"), ("command", "effort")):
         if f not in ref.present:
             continue
         v = ref.values[f][o][:, cols]
-        if len(rt) == len(log.time_ns) and np.array_equal(rt, log.time_ns):
+        if same:
             setattr(log, attr, v)
         elif len(rt) > 1:  # another clock: onto the arm's times, the reference's holes kept as holes
             setattr(log, attr, onto(log.time_ns, rt, v))

@@ -159,10 +159,14 @@ def _clock(t_s: np.ndarray, rng, clock_offset_ms: float) -> tuple[np.ndarray, np
 
 def write_teleop_log(path, *, duration_s: float = 20.0, rate_hz: float = 50.0, jitter_ms: float = 6.0,
                      holes=((4.0, 0.09), (9.5, 0.09), (15.2, 0.09)), sides=("left", "right"),
-                     leader_effort: bool = False, leader_gripper: bool = True, lag_s: float = 0.04,
+                     leader_effort: bool = False, leader_gripper: bool = True, leader_prefix: str = "",
+                     lag_s: float = 0.04,
                      clock_offset_ms: float = 0.0, cameras=("cam_high", "cam_low"), camera_hz: float = 10.0,
                      fault: tuple[str, Fault] | None = None, seed: int = 0) -> Written:
-    """Leader and follower arms per side (see the module docstring); ``fault`` = (side, Fault) on a follower."""
+    """Leader and follower arms per side (see the module docstring); ``fault`` = (side, Fault) on a follower.
+
+    ``leader_gripper=False``: the leaders have no gripper joint; ``leader_prefix``: their joints are named
+    otherwise (``lead_waist``, ...); ``leader_effort``: they log the torque they command."""
     rng = np.random.default_rng(seed)
     path = Path(path)
     out, log = Written(path), _Log()
@@ -177,7 +181,7 @@ def write_teleop_log(path, *, duration_s: float = 20.0, rate_hz: float = 50.0, j
         eff_f = 2.0 * np.cos(pos_f) + 0.3 * vel_f + rng.normal(0, 0.05, pos_f.shape)
         if fault is not None and fault[0] == side:
             pos_f, vel_f = apply_reading_fault(t_follow, pos_f, vel_f, names.index(fault[1].joint), fault[1])
-        lead_names = names if leader_gripper else list(ARM_JOINTS)
+        lead_names = [leader_prefix + n for n in (names if leader_gripper else ARM_JOINTS)]
         ncol = len(lead_names)
         eff_l = (2.0 * np.cos(pos_l) + 0.3 * vel_l)[:, :ncol] if leader_effort else None
         for topic, t, names_, p, v, e in (
