@@ -216,7 +216,7 @@ def _byte_rows(blk: MessageBlock, rows: np.ndarray, size: int) -> np.ndarray:
         if step[0] > 0 and np.all(step == step[0]):
             return np.lib.stride_tricks.as_strided(blk.buf[starts[0]:], shape=(len(starts), size),
                                                    strides=(int(step[0]), 1), writeable=False)
-    return blk.buf[starts[:, None] + np.arange(size)]
+    return np.lib.stride_tricks.sliding_window_view(blk.buf, size)[starts]  # gathers rows, no index array
 
 
 def _rows(blk: MessageBlock, rows: np.ndarray, layout: JointStateLayout) -> np.ndarray:

@@ -166,7 +166,7 @@ def input_channels(res: Resampled, channels: tuple[str, ...] | list[str], path=N
 
 @dataclass
 class LogWindows:
-    """All windows of one log, per joint: x is [J, W, C, L] float32."""
+    """All windows of one log, per joint: x is [J, W, C, L] float32 (a read-only view of the log's series)."""
 
     x: np.ndarray
     labels: np.ndarray  # [J, W] class at the window's end (-1 unknown)
@@ -183,12 +183,13 @@ def window_log(res: Resampled, channels, length: int, stride: int, path=None) ->
         raise TooShortError(f"the log has {len(res.time_ns)} samples at {res.rate_hz:g} Hz, fewer than one "
                             f"window of {length}", path)
     feats = input_channels(res, channels, path)  # [M, J, C]
-    win = sliding_windows(feats, length, stride)  # [W, L, J, C]
-    x = np.ascontiguousarray(win.transpose(2, 0, 3, 1), dtype=np.float32)  # [J, W, C, L]
+    series = np.ascontiguousarray(feats.transpose(1, 2, 0), dtype=np.float32)  # [J, C, M]
+    # Windows as a read-only view of the series (no copy of the overlapping samples): [J, W, C, L].
+    x = np.lib.stride_tricks.sliding_window_view(series, length, axis=2)[:, :, ::stride].transpose(0, 2, 1, 3)
     valid = sliding_windows(res.valid & np.isfinite(feats).all(-1), length, stride).all(axis=1).T
     lab = sliding_windows(res.labels, length, stride)  # [W, L, J]
     labels = lab[:, -1, :].T.copy()
     straddle = (lab != lab[:, -1:, :]).any(axis=1).T
-    starts = np.arange(win.shape[0]) * stride
+    starts = np.arange(x.shape[1]) * stride
     t = res.time_s
     return LogWindows(x, labels, straddle, valid, t[starts], t[starts + length - 1], list(res.names))
