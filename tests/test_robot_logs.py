@@ -330,3 +330,12 @@ def test_batch_rows_per_arm_and_error_rows(cli, model, logs, bad_logs, teleop_10
     assert s2["skipped"] == 0 and s2["runs"] == 3
     runs2 = pl.read_parquet(out / "runs.parquet")
     assert "no --joint-topic to choose" in " ".join(runs2["message"].drop_nulls())
+
+
+def test_inspect_a_log_without_joint_data(cli, tmp_path):
+    path = write_teleop_log(tmp_path / "cameras.mcap", duration_s=2.0, sides=()).path
+    d = json.loads(cli("inspect", path, "--json", check_rc=0).stdout)
+    assert {t["topic"]: t["messages"] for t in d["topics"]} == {"/robot/cam_high/camera_info": 20,
+                                                               "/robot/cam_low/camera_info": 20}
+    assert d["joint_topics"] == [] and d["arms"] == [] and "no sensor_msgs/msg/JointState topic" in d["mapping_note"]
+    assert "no joint data" in cli("inspect", path, check_rc=0).stdout
