@@ -8,8 +8,8 @@ for a ``sensor_msgs/msg/JointState`` its own arrays; for a
 JointState payloads are decoded in bulk when they share a fixed layout (same joints, frame
 id and array lengths: the usual case), a few layouts at a time when joints come in several
 orders or subsets, and by the general ``mcap_ros2`` decoder otherwise; both paths give the
-same numbers (``fast=False`` forces the general one). Controller states go through the
-general decoder.
+same numbers (``fast=False`` forces the general one). Controller states are read the same
+way, their fixed layouts found by walking the message definition (``mcap/fixed.py``).
 
 A field no message carries (every array of it empty) is not in :attr:`Decoded.present`: it is
 absent, not NaN. Where some messages carry it and others do not, the others read NaN.
@@ -24,6 +24,7 @@ from mcap_ros2._dynamic import generate_dynamic
 
 from .errors import LogError
 from .mcap.cdr import JointStateLayout
+from .mcap.fixed import fixed_layout, message_definitions
 from .mcap.scan import ChannelInfo, MessageBlock, ScanResult
 from .topics import JOINT_STATE_TYPE, JTC_STATE_TYPE, type_key
 
@@ -99,24 +100,65 @@ def _controller_origin(channel: ChannelInfo) -> dict[str, str]:
     return out
 
 
-def _decode_block(blk: MessageBlock, decode, fields_of, base: int, columns: _Columns, fast: bool,
+@dataclass
+class _Bulk:
+    """A fixed layout to decode in bulk: its bytes, its dtype, and which dtype fields are our fields."""
+
+    names: list[str]
+    size: int
+    template: bytes
+    spans: list[tuple[int, int]]
+    dtype: np.dtype
+    fields: dict[str, str]  # position/velocity/effort -> dtype field
+    stamp: tuple[str, str]  # dtype fields of the header stamp's sec and nanosec
+
+
+def _joint_state_bulk(first, payload: bytes) -> _Bulk | None:
+    layout = JointStateLayout.build(first.name, first.header.frame_id, len(first.position), len(first.velocity),
+                                    len(first.effort))
+    return _Bulk(list(layout.names), layout.size, layout.template, layout.constant_spans(), layout.dtype,
+                 {f: f for f in FIELDS if f in layout.dtype.names}, ("sec", "nanosec"))
+
+
+def _controller_state_bulk(defs: dict, schema_name: str):
+    """A controller state's fixed layout from its first payload (reference or desired, output.effort)."""
+    def bulk(first, payload: bytes) -> _Bulk | None:
+        fl = fixed_layout(payload, schema_name, "", defs)
+        names, arrays = _controller_state_fields(first)
+        if fl is None or any(len(v) not in (0, len(names)) for v in arrays.values()):
+            return None
+        point = "reference" if "reference.positions" in fl.arrays and (
+            fl.arrays["reference.positions"][1] or fl.arrays["reference.velocities"][1]) else "desired"
+        wanted = {"position": f"{point}.positions", "velocity": f"{point}.velocities", "effort": "output.effort"}
+        fields = {f: a for f, a in wanted.items() if a in fl.arrays and fl.arrays[a][1]}
+        stamp = ("header.stamp.sec", "header.stamp.nanosec")
+        if not all(x in fl.scalars for x in stamp):
+            return None
+        dtype = fl.dtype(list(dict.fromkeys(fields.values())), list(stamp))
+        rec = np.frombuffer(payload, dtype, count=1)
+        if any(not np.array_equal(rec[a][0], np.asarray(arrays[f], np.float64)) for f, a in fields.items()):
+            return None  # the walk disagrees with the general decoder: let it decode
+        return _Bulk(list(names), fl.size, fl.template, fl.constant_spans(), dtype, fields, stamp)
+    return bulk
+
+
+def _decode_block(blk: MessageBlock, decode, fields_of, bulk_of, base: int, columns: _Columns, fast: bool,
                   topic: str) -> tuple[list[_Part], int, int]:
-    """One block's messages: fixed JointState layouts in bulk (up to MAX_LAYOUTS), the rest one by one."""
+    """One block's messages: fixed layouts in bulk (up to MAX_LAYOUTS), the rest one by one."""
     parts: list[_Part] = []
     left = np.arange(len(blk.start))
     bulk = general = layouts = 0
     while fast and len(left) and layouts < MAX_LAYOUTS:
-        first = decode(blk.payload(int(left[0])))
-        layout = JointStateLayout.build(first.name, first.header.frame_id, len(first.position),
-                                        len(first.velocity), len(first.effort))
+        payload = blk.payload(int(left[0]))
+        layout = bulk_of(decode(payload), payload)
         layouts += 1
-        match = _match_layout(blk, left, layout)
+        match = _match_layout(blk, left, layout) if layout is not None else np.zeros(len(left), bool)
         if not match.any():
-            break  # not our CDR flavour (e.g. big-endian): the general decoder takes it
+            break  # not a layout read in bulk (e.g. big-endian): the general decoder takes it
         rows = left[match]
         rec = _rows(blk, rows, layout)
-        values = {f: np.array(rec[f], np.float64) for f in FIELDS if f in rec.dtype.names}
-        stamp = rec["sec"].astype(np.int64) * 1_000_000_000 + rec["nanosec"]
+        values = {f: np.array(rec[name], np.float64) for f, name in layout.fields.items()}
+        stamp = rec[layout.stamp[0]].astype(np.int64) * 1_000_000_000 + rec[layout.stamp[1]]
         parts.append((base + rows, columns(layout.names), values, stamp))
         bulk += len(rows)
         left = left[~match]
@@ -166,20 +208,21 @@ def _assemble(parts: list[_Part], total: int, J: int):
 
 def decode_topic(channels: list[ChannelInfo], scan: ScanResult, fast: bool = True) -> Decoded:
     """All messages of ``channels`` (one topic, one joint type) into row-aligned arrays (rows in scan order)."""
-    kind = type_key(channels[0].schema_name)
+    joint_state = type_key(channels[0].schema_name) == type_key(JOINT_STATE_TYPE)
+    fields_of = _joint_state_fields if joint_state else _controller_state_fields
     decoders = {c.id: general_decoder(c) for c in channels}
-    blocks = [(b, decoders[c.id]) for c in channels for b in scan.blocks.get(c.id, [])]
-    total = sum(len(b.start) for b, _ in blocks)
-    time_ns = np.concatenate([b.log_time for b, _ in blocks]) if blocks else np.zeros(0, np.int64)
-    base = np.cumsum([0] + [len(b.start) for b, _ in blocks])
+    bulks = {c.id: _joint_state_bulk if joint_state else
+             _controller_state_bulk(message_definitions(c.schema_name, c.schema_text), c.schema_name)
+             for c in channels}
+    blocks = [(b, decoders[c.id], bulks[c.id]) for c in channels for b in scan.blocks.get(c.id, [])]
+    total = sum(len(b.start) for b, _, _ in blocks)
+    time_ns = np.concatenate([b.log_time for b, _, _ in blocks]) if blocks else np.zeros(0, np.int64)
+    base = np.cumsum([0] + [len(b.start) for b, _, _ in blocks])
     columns = _Columns()
     parts: list[_Part] = []
     bulk = general = 0
-    joint_state = kind == type_key(JOINT_STATE_TYPE)
-    fields_of = _joint_state_fields if joint_state else _controller_state_fields
-    for bi, (blk, decode) in enumerate(blocks):
-        p, nb, ng = _decode_block(blk, decode, fields_of, int(base[bi]), columns, fast and joint_state,
-                                  channels[0].topic)
+    for bi, (blk, decode, bulk_of) in enumerate(blocks):
+        p, nb, ng = _decode_block(blk, decode, fields_of, bulk_of, int(base[bi]), columns, fast, channels[0].topic)
         parts += p
         bulk, general = bulk + nb, general + ng
     values, stamp_ns, named, present, nonfinite = _assemble(parts, total, len(columns.names))
@@ -193,7 +236,7 @@ def is_joint_type(schema_name: str) -> bool:
     return type_key(schema_name) in (type_key(JOINT_STATE_TYPE), type_key(JTC_STATE_TYPE))
 
 
-def _match_layout(blk: MessageBlock, rows: np.ndarray, layout: JointStateLayout) -> np.ndarray:
+def _match_layout(blk: MessageBlock, rows: np.ndarray, layout: _Bulk) -> np.ndarray:
     """Which ``rows`` of the block have exactly this layout's constant bytes."""
     ok = blk.size[rows] == layout.size
     idx = rows[ok]
@@ -202,7 +245,7 @@ def _match_layout(blk: MessageBlock, rows: np.ndarray, layout: JointStateLayout)
     template = np.frombuffer(layout.template, np.uint8)
     view = _byte_rows(blk, idx, layout.size)
     same = np.ones(len(idx), bool)
-    for a, b in layout.constant_spans():
+    for a, b in layout.spans:
         same &= (view[:, a:b] == template[a:b]).all(axis=1)
     ok[np.flatnonzero(ok)[~same]] = False
     return ok
@@ -219,7 +262,7 @@ def _byte_rows(blk: MessageBlock, rows: np.ndarray, size: int) -> np.ndarray:
     return np.lib.stride_tricks.sliding_window_view(blk.buf, size)[starts]  # gathers rows, no index array
 
 
-def _rows(blk: MessageBlock, rows: np.ndarray, layout: JointStateLayout) -> np.ndarray:
+def _rows(blk: MessageBlock, rows: np.ndarray, layout: _Bulk) -> np.ndarray:
     """The payloads as records of the layout's structured dtype."""
     starts = blk.start[rows]
     if len(starts) > 1:

@@ -182,6 +182,20 @@ def test_controller_state_layouts(logs, layout):
     np.testing.assert_array_equal(log.effort, w.topics["/joint_states"].effort)  # amperes, as the UR driver logs
 
 
+@pytest.mark.parametrize("layout", ["old", "humble", "jazzy"])
+def test_controller_states_decode_in_bulk_as_the_general_decoder_does(logs, layout):
+    from replay.joint_log import Scanned
+    from replay.mapping import read_options
+
+    path = logs[f"jtc-{layout}"].path
+    fast, general = read_joint_log(path), read_joint_log(path, fast=False)
+    assert fast.signals == general.signals and fast.sources == general.sources
+    for name in fast.signals:
+        np.testing.assert_array_equal(getattr(fast, name), getattr(general, name), err_msg=name)
+    jtc = Scanned.of(path, read_options()).decoded(JTC_TOPIC)
+    assert jtc.bulk == len(jtc.time_ns) and jtc.general == 0  # one fixed layout: no message decoded one by one
+
+
 @pytest.mark.parametrize("kind", ["frozen", "zeroed", "offset"])
 def test_injected_reading_fault(logs, tmp_path, kind):
     src = logs["teleop"].path
