@@ -7,7 +7,7 @@ options map (or auto-detection finds) with their signals; and the flags to pass 
 
 Leader and follower: two JointState topics where one's joints are all among the other's, and
 whose positions move together (mean correlation of the joints' positions >= PAIR_CORRELATION
-at the best lag within +-PAIR_MAX_LAG_S, found from the velocities). The one whose motion comes
+at the best lag within +-PAIR_MAX_LAG_S, found from the velocities of the first minute). The one whose motion comes
 first leads; at a lag under one sample, names decide (lead, leader, master, desired, command)
 and then which has no effort.
 """
@@ -30,6 +30,7 @@ from .windows import resample
 
 PAIR_CORRELATION = 0.9
 PAIR_MAX_LAG_S = 0.5
+PAIR_LAG_SEARCH_S = 60.0
 PAIR_RATE_HZ = 100.0  # the grid pairs are compared on (at most)
 LEADER_WORDS = ("lead", "leader", "master", "desired", "command", "target", "teleop")
 GRIPPER = re.compile(r"grip|finger|hand|claw", re.I)  # a gripper is not an arm joint
@@ -135,12 +136,15 @@ def _grid(a: Decoded, b: Decoded, time_source: str, rate: float):
 def _corr(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Per column Pearson correlation over rows where both are finite (NaN for a constant column)."""
     ok = np.isfinite(x) & np.isfinite(y)
-    out = np.full(x.shape[1], np.nan)
-    for j in range(x.shape[1]):
-        u, v = x[ok[:, j], j], y[ok[:, j], j]
-        if len(u) > 2 and u.std() > 1e-9 and v.std() > 1e-9:
-            out[j] = float(np.corrcoef(u, v)[0, 1])
-    return out
+    n = ok.sum(axis=0)
+    x, y = np.where(ok, x, 0.0), np.where(ok, y, 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mx, my = x.sum(0) / n, y.sum(0) / n
+        dx, dy = np.where(ok, x - mx, 0.0), np.where(ok, y - my, 0.0)
+        sxx, syy = (dx * dx).sum(0), (dy * dy).sum(0)
+        r = (dx * dy).sum(0) / np.sqrt(sxx * syy)
+    spread = np.sqrt(np.minimum(sxx, syy) / np.maximum(n, 1))
+    return np.where((n > 2) & (spread > 1e-9), r, np.nan)
 
 
 def _lagged(x: np.ndarray, y: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -163,7 +167,8 @@ def _pairs(decoded: dict[str, Decoded], time_source: str) -> list[dict]:
             if g is None:
                 continue
             common, pa, pb = g
-            va, vb = np.diff(pa, axis=0), np.diff(pb, axis=0)
+            span = int(PAIR_LAG_SEARCH_S * rate)  # the lag is found on the first minute: enough, and cheap
+            va, vb = np.diff(pa[:span], axis=0), np.diff(pb[:span], axis=0)
             lags = range(-int(PAIR_MAX_LAG_S * rate), int(PAIR_MAX_LAG_S * rate) + 1)
             score = [np.nanmean(c) if np.isfinite(c).any() else -1.0
                      for c in (_corr(*_lagged(va, vb, k)) for k in lags)]
