@@ -251,7 +251,7 @@ def add_read_options(p: argparse.ArgumentParser) -> None:
                         "('/robot/*_follow/joint_states', * within one name level) or a comma list "
                         "(default: the log's only JointState topic, or its only one named joint_states)")
     g.add_argument("--reference-topic", "--command-topic", dest="reference_topic", action="append",
-                   metavar="TOPIC[,TOPIC...]|GLOB|none",
+                   metavar="TOPIC|GLOB|none",
                    help="the reference of each arm, in the same order or as a glob whose * are filled from "
                         "--joint-topic's: a JointState (a leader arm, desired joint states; efforts = the "
                         "commanded torque) or a control_msgs/msg/JointTrajectoryControllerState; none for "
@@ -316,10 +316,18 @@ def _simulate_verb(verbs) -> None:
 def _inspect_verb(verbs) -> None:
     p = verbs.add_parser("inspect", help="what is in a log", formatter_class=_formatter,
                          description=textwrap.dedent("""\
-        Show what a log holds: topics with types and message counts, joints, duration, rate
-        and jitter, gaps, non-finite samples, the ground truth and the metadata. LOG is an
-        .mcap file or a rosbag2 folder (metadata.yaml + .mcap)."""),
-                         epilog="example:\n  jointdiag inspect recordings/sim/F3-actuator-stuck-0000.mcap --json")
+        Show what a log holds: every topic with its type and true message count; each joint
+        topic (JointState or JTC controller state) with its joints, rate and jitter, gaps,
+        non-finite samples and what it leaves empty; leader arms and the followers they
+        drive; the arms the reading options map, with their signals; the flags to pass to
+        diagnose it; the ground truth and the metadata. LOG is an .mcap file or a rosbag2
+        folder (metadata.yaml + .mcap). Without reading options it never fails on a valid log."""),
+                         epilog=textwrap.dedent("""\
+        examples:
+          jointdiag inspect recordings/sim/F3-actuator-stuck-0000.mcap --json
+          jointdiag inspect teleop.mcap        # prints e.g. --joint-topic .../arm_left_follow/joint_states ...
+          jointdiag inspect teleop.mcap --joint-topic '/robot/*_follow/joint_states' \\
+              --reference-topic '/robot/*_lead/joint_states' --joint-names waist,shoulder,elbow"""))
     p.add_argument("log", metavar="LOG")
     p.add_argument("--json", action="store_true", help="print one JSON object for scripts")
     add_read_options(p)
@@ -404,7 +412,10 @@ def _replay_verb(verbs) -> None:
         examples:
           jointdiag replay recordings/demo/run/F6-sensor-offset-0000.mcap --model recordings/demo/resnet.pt
           jointdiag replay robot.mcap --model m.pt --joint-topic /arm/joint_states --speed 1 --spawn
-          jointdiag replay run.mcap --model m.pt --serve --port 9876"""))
+          jointdiag replay run.mcap --model m.pt --serve --port 9876
+          jointdiag replay teleop.mcap --model m.pt --joint-topic '/robot/*_follow/joint_states' \\
+              --reference-topic '/robot/*_lead/joint_states' --joint-names waist,shoulder,elbow
+          jointdiag replay ur_bag/ --model m.pt --reference-topic /scaled_joint_trajectory_controller/controller_state"""))
     p.add_argument("log", metavar="LOG")
     p.add_argument("--model", required=True, metavar="MODEL", help="checkpoint from jointdiag train or demo")
     p.add_argument("--save", metavar="OUT.rrd", help="write the recording to this file")
@@ -433,7 +444,9 @@ def _batch_verb(verbs) -> None:
                          epilog=textwrap.dedent("""\
         examples:
           jointdiag batch recordings/fleet --model m.pt --out recordings/report --workers 2
-          jointdiag batch 'bags/**/*.mcap' --model m.pt --out report --engine ray --ray-address auto"""))
+          jointdiag batch 'bags/**/*.mcap' --model m.pt --out report --engine ray --ray-address auto
+          jointdiag batch teleop/ --model m.pt --out report --joint-topic '/robot/*_follow/joint_states' \\
+              --reference-topic '/robot/*_lead/joint_states'    # a run row per arm"""))
     p.add_argument("inputs", nargs="+", metavar="INPUTS")
     p.add_argument("--model", required=True, metavar="MODEL")
     p.add_argument("--out", required=True, metavar="DIR")
