@@ -181,7 +181,7 @@ def diagnose_log(path, diag: Diagnoser, *, sink=None, speed: float | None = None
     onset = log.fault_onsets()
     return RunDiagnosis(Path(path), log.run_id, list(log.names), diag.rate_hz, log.duration_s,
                         np.array(starts), np.array(ends), np.stack(probas), np.stack(truths).astype(np.int64),
-                        np.stack(straddles), np.array(lat), onset, resampled_from, log.topic)
+                        np.stack(straddles), np.array(lat), onset, resampled_from, topic=log.topic)
 
 
 def format_run(summary: dict) -> str:
