@@ -4,7 +4,7 @@ The torque residual channels depend on a fitted model of the robot (``preprocess
 and that model needs the whole arm's motion, so windows are cut from the logs held in memory
 (a 40 s run at 100 Hz is ~200 kB a joint) rather than from a cache of raw windows: the data
 set is re-windowed for each robot's model. A run's robot is its ``arm_id`` metadata (written by
-``jointdiag simulate --randomize``); logs without one are all one robot.
+``jointdiag simulate --randomize``), else its arm's name (from its JointState topic).
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import numpy as np
 from tqdm import tqdm
 
 from replay import (DEFAULT_STRIDE, DEFAULT_WINDOW, INPUTS, NORMAL_CLASS, ConfigError, LogError, Resampled, WindowSet,
-                    file_hash, find_logs, read_joint_log, resample, run_class_of, window_log)
+                    file_hash, find_logs, read_arm_logs, require_signals, resample, run_class_of, window_log)
 
 from .preprocess import RESIDUAL_CHANNELS, Preprocessor, TorqueModel
 
@@ -40,6 +40,7 @@ class LogSet:
     stride: int
     onset_s: list[dict] = field(default_factory=list)  # per run: joint -> onset of its fault
     source_rate_hz: list[float] = field(default_factory=list)  # each log's own median rate, before resampling
+    topics: list[str] = field(default_factory=list)  # each run's JointState topic (a log may hold several arms)
 
     def __len__(self) -> int:
         return len(self.files)
@@ -91,7 +92,8 @@ class LogSet:
         return WindowSet(cat[0].astype(np.float32), cat[1].astype(np.int64), cat[2].astype(np.int64),
                          cat[3].astype(np.int64), cat[4].astype(bool), cat[5].astype(np.float64), self.files,
                          self.hashes, self.run_class, channels, self.rate_hz, self.length, self.stride,
-                         [list(res.names) for res in self.logs], np.array([arms.index(a) for a in self.arm]), arms)
+                         joints=[list(res.names) for res in self.logs], topics=list(self.topics),
+                         run_arm=np.array([arms.index(a) for a in self.arm]), arms=arms)
 
 
 def load_windows(data, input_name: str = "multi", window: int = DEFAULT_WINDOW, stride: int = DEFAULT_STRIDE,
@@ -109,19 +111,23 @@ def load_windows(data, input_name: str = "multi", window: int = DEFAULT_WINDOW, 
     files = find_logs(data)
     if not files:
         raise LogError("holds no .mcap logs", Path(data if isinstance(data, (str, Path)) else data[0]))
-    logs, arms, classes, onsets, rates, rate = [], [], [], [], [], rate_hz
+    runs, logs, arms, classes, onsets, rates, topics, rate = [], [], [], [], [], [], [], rate_hz
     for f in tqdm(files, desc="read logs", unit="log", disable=not progress or None, leave=False):
-        log = read_joint_log(f, **read_options)
-        res = resample(log, rate)
-        rate = rate or res.rate_hz
-        if labelled:
-            classes.append(run_class_of(log.run.get("fault_id"), res.labels))
-        else:  # a robot's own logs: normal operation by the user's word
-            res.labels = np.where(res.labels >= 0, res.labels, NORMAL_CLASS)
-            classes.append(NORMAL_CLASS)
-        logs.append(res)
-        arms.append(log.run.get(ARM_KEY, ""))
-        onsets.append(log.fault_onsets())
-        rates.append(log.rate_hz)
-    return LogSet([str(f) for f in files], [file_hash(f) for f in files], logs, arms, np.asarray(classes, np.int64),
-                  INPUTS[input_name], input_name, float(rate), window, stride, onsets, rates)
+        for log in read_arm_logs(f, **read_options):  # every arm of a log is a run of its own
+            require_signals(log, INPUTS[input_name])
+            res = resample(log, rate)
+            rate = rate or res.rate_hz
+            if labelled:
+                classes.append(run_class_of(log.run.get("fault_id"), res.labels))
+            else:  # a robot's own logs: normal operation by the user's word
+                res.labels = np.where(res.labels >= 0, res.labels, NORMAL_CLASS)
+                classes.append(NORMAL_CLASS)
+            runs.append(f)
+            logs.append(res)
+            arms.append(log.run.get(ARM_KEY) or log.arm)  # a simulated arm's id, else the arm's topic
+            onsets.append(log.fault_onsets())
+            rates.append(log.rate_hz)
+            topics.append(log.topic)
+    hashes = {f: file_hash(f) for f in files}
+    return LogSet([str(f) for f in runs], [hashes[f] for f in runs], logs, arms, np.asarray(classes, np.int64),
+                  INPUTS[input_name], input_name, float(rate), window, stride, onsets, rates, topics)

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from replay import (FAULT_IDS, N_CLASSES, NORMAL_CLASS, UNKNOWN_CLASS, VERDICT_IDS, VERDICT_LABELS, JointLog, LogError,
-                    read_joint_log, resample, stream_windows)
+                    read_joint_log, require_signals, resample, stream_windows)
 
 from .diagnoser import Diagnoser, ModelError
 from .embeddings import place
@@ -40,6 +40,7 @@ class RunDiagnosis:
     latency_s: np.ndarray  # [W]: from a window's last sample being due to its verdict being out
     onset_s: dict = field(default_factory=dict)  # joint -> time the true fault starts
     resampled_from_hz: float | None = None
+    topic: str = ""  # the arm's JointState topic: rows are keyed by (topic, joint)
 
     @property
     def predicted(self) -> np.ndarray:
@@ -89,7 +90,8 @@ class RunDiagnosis:
     def summary(self) -> dict:
         ok = (self.truth >= 0) & ~self.straddle
         lat = self.latency_s[np.isfinite(self.latency_s)]
-        return {"run_id": self.run_id, "file": str(self.path), "joints": self.joints, "windows": int(len(self.end_s)),
+        return {"run_id": self.run_id, "file": str(self.path), "topic": self.topic, "joints": self.joints,
+                "windows": int(len(self.end_s)),
                 "duration_s": self.duration_s, "rate_hz": self.rate_hz, "resampled_from_hz": self.resampled_from_hz,
                 "accuracy": float((self.predicted[ok] == self.truth[ok]).mean()) if ok.any() else None,
                 "per_joint": self.joint_summary(),
@@ -101,7 +103,8 @@ class RunDiagnosis:
         for w in range(len(self.end_s)):
             for j, name in enumerate(self.joints):
                 c, v = int(self.proba[w, j].argmax()), int(self.verdict[w, j])
-                rows.append({"joint": name, "start_s": float(self.start_s[w]), "end_s": float(self.end_s[w]),
+                rows.append({"topic": self.topic, "joint": name, "start_s": float(self.start_s[w]),
+                             "end_s": float(self.end_s[w]),
                              "verdict": VERDICT_IDS[v], "class_id": FAULT_IDS[c], "class_name": _name(c),
                              "confidence": float(self.proba[w, j, c]), "health": _float(self.health[w, j]),
                              "truth": FAULT_IDS[self.truth[w, j]] if self.truth[w, j] >= 0 else None})
@@ -138,7 +141,9 @@ def detection_delay(verdicts: np.ndarray, end_s: np.ndarray, true_class: int | N
 
 
 def check_compatible(log: JointLog, diag: Diagnoser) -> None:
-    """Refuse what resampling cannot fix, and a robot the model was not calibrated for."""
+    """Refuse what resampling cannot fix, a log without a signal the model reads, and a robot the model
+    was not calibrated for."""
+    require_signals(log, diag.channels)
     joints = diag.calibration.get("joints")
     if joints and list(log.names) != list(joints):
         raise ModelError(f"the model is calibrated for the joints {', '.join(joints)}; this log has "
@@ -200,13 +205,14 @@ def diagnose_log(path, diag: Diagnoser, *, sink=None, speed: float | None = None
     return RunDiagnosis(Path(path), log.run_id, list(log.names), diag.rate_hz, log.duration_s,
                         np.array(starts), np.array(ends), np.stack(probas), np.stack(scores), np.stack(verdicts),
                         diag.health.threshold if diag.health else None, np.stack(truths).astype(np.int64),
-                        np.stack(straddles), np.array(lat), onset, resampled_from)
+                        np.stack(straddles), np.array(lat), onset, resampled_from, topic=log.topic)
 
 
 def format_run(summary: dict) -> str:
     """The lines ``jointdiag replay`` prints for one run's summary."""
     acc = "" if summary["accuracy"] is None else f", accuracy {100 * summary['accuracy']:.2f} % against ground truth"
-    lines = [f"replayed {summary['run_id']}: {summary['windows']} windows{acc}"]
+    arm = f" ({summary['topic']})" if summary.get("topic") else ""
+    lines = [f"replayed {summary['run_id']}{arm}: {summary['windows']} windows{acc}"]
     for r in summary["per_joint"]:
         first = "" if r["first_fault_s"] is None else f", first fault verdict at {r['first_fault_s']:.2f} s"
         truth = ""

@@ -1,7 +1,7 @@
 """jointdiag's log side: the fault catalogue, the simulator, MCAP in and out, windows and the replay engine.
 
-The flow, one direction: ``sim`` writes run logs; ``read_joint_log`` reads them (or a robot's bag)
-into a :class:`JointLog`; ``resample`` puts it on a uniform grid; ``window_log`` cuts windows;
+The flow, one direction: ``sim`` writes run logs; ``read_arm_logs`` reads them (or a robot's bag)
+into a :class:`JointLog` per arm (``read_joint_log``: the one arm); ``resample`` puts it on a uniform grid; ``window_log`` cuts windows;
 ``build_windows`` does that for a folder of logs (cached) and ``split`` divides it; ``stream_windows``
 yields windows as a live system would see them. Everything a user or ``diagnose`` calls is here;
 ``replay`` never imports ``diagnose``.
@@ -19,19 +19,24 @@ _MODULES = {
     ".faults": ("CLASS_LABELS", "FAULT_IDS", "FAULTS", "N_CLASSES", "NORMAL", "NORMAL_CLASS", "UNKNOWN_CLASS",
                 "VERDICT_IDS", "VERDICT_LABELS", "Fault", "class_index", "class_of", "custom_fault", "fault_catalog",
                 "get_fault", "parse_faults"),
-    ".errors": ("ConfigError", "CorruptLogError", "JointDiagError", "LogError", "MissingJointError",
-                "MissingTopicError", "NotMcapError", "TooShortError"),
+    ".errors": ("AmbiguousTopicError", "ChangingJointsError", "ConfigError", "CorruptLogError", "JointDiagError",
+                "LogError", "MissingJointError", "MissingTopicError", "NotMcapError", "TooShortError",
+                "TopicTypeError"),
     ".sim.dynamics": ("ArmParams", "PlanarArm"),
     ".sim.simulate": ("RunSpec", "SimulatedRuns", "SimulationConfig", "run_seed", "simulate_runs"),
     ".sim.arms": ("TORQUE_FLOOR_NM", "TORQUE_MARGIN", "ArmRanges", "DrawnArm", "draw_arms", "torque_limits_for"),
     ".sim.folder": ("RANDOM_JOINT", "SimulationSummary", "next_indices", "random_fault_joint", "simulate_folder"),
     ".sim.runlog": ("config_from_metadata", "run_metadata", "write_run_log"),
-    ".topics": ("COMMAND_TOPIC", "GROUND_TRUTH_TOPIC", "JOINT_STATES_TOPIC", "RUN_METADATA"),
+    ".topics": ("COMMAND_TOPIC", "GROUND_TRUTH_TOPIC", "JOINT_STATE_TYPE", "JOINT_STATES_TOPIC", "JTC_STATE_TYPE",
+                "RUN_METADATA"),
     ".version": ("__version__",),
-    ".joint_log": ("GroundTruthEvent", "JointLog", "TruncatedLogWarning", "read_joint_log"),
+    ".joint_log": ("SIGNALS", "GroundTruthEvent", "JointLog", "TruncatedLogWarning", "read_arm_logs", "read_joint_log"),
+    ".mapping": ("AUTO", "OPTION_NAMES", "ReadOptions", "arm_name", "read_options"),
+    ".timing": ("GAP_PERIODS",),
     ".inspect_log": ("describe_log", "format_description"),
-    ".windows": ("FUSED_A", "FUSED_B", "FUSED_CHANNELS", "GAP_PERIODS", "INPUTS", "MULTI_CHANNELS", "LogWindows",
-                 "Resampled", "fused_signal", "input_channels", "resample", "sliding_windows", "window_log"),
+    ".windows": ("CHANNEL_SIGNALS", "FUSED_A", "FUSED_B", "FUSED_CHANNELS", "INPUTS", "MULTI_CHANNELS", "LogWindows",
+                 "Resampled", "fused_signal", "input_channels", "needed_signals", "require_signals", "resample",
+                 "sliding_windows", "window_log"),
     ".stream": ("WindowStep", "stream_windows"),
     ".dataset": ("DEFAULT_SPLIT", "DEFAULT_STRIDE", "DEFAULT_WINDOW", "WindowSet", "build_windows",
                  "default_cache_dir", "run_class_of", "split", "split_by_run", "split_by_window"),

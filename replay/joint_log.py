@@ -1,18 +1,19 @@
-"""``read_joint_log``: a joint log (ours or a robot's ROS 2 bag) as time-aligned numpy arrays.
+"""``read_arm_logs`` / ``read_joint_log``: a joint log (ours or a robot's ROS 2 bag) as time-aligned arrays.
 
-JointState payloads are decoded in bulk when they share a fixed layout (same joints, frame
-id and array lengths: the usual case), a few layouts at a time when joints come in several
-orders or subsets, and by the general ``mcap_ros2`` decoder otherwise; both paths give the
-same numbers (``fast=False`` forces the general one). Each chunk is decoded as soon as the
-scanner has checked it, into arrays sized from the message indexes, so its values are copied
-once while the chunk is still in the cache and the decompressed log is never held whole.
+One :class:`JointLog` per arm: the arm's JointState topic, with its reference and command
+moved onto the arm's times (which topics: ``replay/mapping.py``; decoding: ``replay/decode.py``).
 
 Rules for what real robots write:
 - rows are messages in log-time order (``time_source="header"`` uses the header stamps);
-- a joint a message does not carry, and an empty velocity or effort array, read as NaN;
+- a signal no message carries is absent: ``None``, and not in :attr:`JointLog.signals` (a
+  leader arm without efforts gives a reference and reference velocity but no command);
+- a joint a message does not carry, and an empty array in some messages, read as NaN there;
+- a joint set may differ per message (order, subsets), but every kept joint must be named
+  from the first to the last second of its topic: a joint set that changes mid-log (a joint
+  that appears or disappears for good) is a :class:`~replay.errors.ChangingJointsError`;
 - NaN and infinite samples are counted (``nonfinite``), stored as NaN and treated as
   missing: resampling interpolates across them like any short hole and reports long ones
-  as gaps.
+  as gaps. A reference is moved onto the arm's times without bridging its own holes.
 """
 
 from __future__ import annotations
@@ -22,16 +23,18 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from mcap_ros2._dynamic import generate_dynamic
+import yaml
 
-from .errors import CorruptLogError, LogError, MissingJointError, MissingTopicError
+from .decode import Decoded, decode_topic, general_decoder, is_joint_type
+from .errors import AmbiguousTopicError, ChangingJointsError, CorruptLogError, LogError, MissingJointError
 from .faults import NORMAL_CLASS, class_of
-from .mcap.cdr import JointStateLayout
-from .mcap.scan import ChannelInfo, MessageBlock, ScanResult, scan_mcap
-from .topics import COMMAND_TOPIC, GROUND_TRUTH_TOPIC, JOINT_STATES_TOPIC, RUN_METADATA
+from .mapping import ArmTopics, ReadOptions, arm_name, map_arms, read_options
+from .mcap.scan import ChannelInfo, ScanResult, scan_mcap
+from .timing import median_rate, onto
+from .topics import JOINT_STATES_TOPIC, RUN_METADATA
 
-MAX_LAYOUTS = 16  # distinct fixed layouts tried before the general decoder takes the rest
-FIELDS = ("position", "velocity", "effort")
+SIGNALS = ("position", "velocity", "effort", "reference", "reference_velocity", "command")
+JOINT_SET_SLACK_S = 1.0  # a kept joint must be named within this long of its topic's first and last message
 
 
 class TruncatedLogWarning(UserWarning):
@@ -60,12 +63,15 @@ class JointLog:
     time_ns: np.ndarray  # int64 [N]
     names: list[str]
     position: np.ndarray  # float64 [N, J]
-    velocity: np.ndarray
-    effort: np.ndarray
+    velocity: np.ndarray | None  # None when the topic carries none
+    effort: np.ndarray | None
     header_stamp_ns: np.ndarray  # int64 [N]
-    reference: np.ndarray | None = None  # from the command topic, on time_ns; None without one
+    reference: np.ndarray | None = None  # from the reference topic, on time_ns; None without one
     reference_velocity: np.ndarray | None = None
-    command: np.ndarray | None = None
+    command: np.ndarray | None = None  # the commanded torque: the reference's efforts, a JTC's output.effort
+    topic: str = JOINT_STATES_TOPIC  # the arm's JointState topic
+    reference_topic: str | None = None  # where reference, reference velocity and command come from
+    sources: dict[str, str] = field(default_factory=dict)  # signal -> "topic field" it was read from
     ground_truth: list[GroundTruthEvent] = field(default_factory=list)
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     topics: dict[str, tuple[str, int]] = field(default_factory=dict)
@@ -76,6 +82,16 @@ class JointLog:
 
     def __len__(self) -> int:
         return len(self.time_ns)
+
+    @property
+    def signals(self) -> tuple[str, ...]:
+        """The signals this log has (of :data:`SIGNALS`); the others are None."""
+        return tuple(s for s in SIGNALS if getattr(self, s) is not None)
+
+    @property
+    def arm(self) -> str:
+        """The arm's short name, from its topic (``/robot/arm_left_follow/joint_states`` -> ``robot/arm_left_follow``)."""
+        return arm_name(self.topic)
 
     @property
     def run(self) -> dict[str, str]:
@@ -98,9 +114,7 @@ class JointLog:
     @property
     def rate_hz(self) -> float:
         """Median sample rate."""
-        dt = np.diff(self.time_ns)
-        dt = dt[dt > 0]
-        return float(1e9 / np.median(dt)) if len(dt) else 0.0
+        return median_rate(self.time_ns)
 
     def truth_changes(self) -> dict[str, list[tuple[int, int]]]:
         """joint -> [(time_ns, class index)] of its known ground-truth states, in time order."""
@@ -131,269 +145,12 @@ class JointLog:
                 for joint, ch in self.truth_changes().items() if any(c != NORMAL_CLASS for _, c in ch)}
 
 
-@dataclass
-class _Decoded:
-    time_ns: np.ndarray
-    stamp_ns: np.ndarray
-    names: list[str]
-    values: dict[str, np.ndarray]
-    nonfinite: int
-    bulk: int
-    general: int
-
-
-def _general_decoder(channel: ChannelInfo):
-    if channel.message_encoding != "cdr" or channel.schema_encoding != "ros2msg":
-        raise LogError(f"topic {channel.topic} is {channel.message_encoding}/{channel.schema_encoding}, "
-                       "not ros2 CDR")
-    return generate_dynamic(channel.schema_name, channel.schema_text)[channel.schema_name]
-
-
-def _is_joint_state(channel: ChannelInfo) -> bool:
-    return channel.schema_name.replace("/msg/", "/").endswith("sensor_msgs/JointState")
-
-
-class _Columns:
-    """Joint name -> column, in order of first appearance across every message."""
-
-    def __init__(self) -> None:
-        self.names: list[str] = []
-        self._col: dict[str, int] = {}
-
-    def __call__(self, msg_names) -> list[int]:
-        for n in msg_names:
-            if n not in self._col:
-                self._col[n] = len(self.names)
-                self.names.append(n)
-        return [self._col[n] for n in msg_names]
-
-
-# A decoded group of one block's messages: (their rows in the block: a slice for all of them, else row
-# numbers; joint names; field -> [rows, joints] values; header stamps). Bulk values are views of the chunk.
-_Part = tuple[slice | np.ndarray, list[str], dict[str, np.ndarray], np.ndarray]
-
-
-def _decode_block(blk: MessageBlock, decode, known: list[JointStateLayout],
-                  fast: bool) -> tuple[list[_Part], int, int]:
-    """One block's messages: fixed layouts in bulk (up to MAX_LAYOUTS), the rest one by one."""
-    parts: list[_Part] = []
-    left = np.arange(len(blk.start))
-    bulk = general = layouts = 0
-    while fast and len(left) and layouts < MAX_LAYOUTS:
-        layout = _layout_of(blk.payload(int(left[0])), decode, known)
-        layouts += 1
-        match = _match_layout(blk, left, layout)
-        if not match.any():
-            break  # not our CDR flavour (e.g. big-endian): the general decoder takes it
-        for f, count in zip(FIELDS, (layout.n_position, layout.n_velocity, layout.n_effort)):
-            if count and count != len(layout.names):
-                raise LogError(f"a JointState message has {len(layout.names)} names but {count} {f} values")
-        rows = left[match]
-        rec = _records(blk, rows, layout.dtype)
-        values = {f: rec[f] for f in FIELDS if f in rec.dtype.names}
-        stamp = rec["sec"].astype(np.int64) * 1_000_000_000 + rec["nanosec"]
-        parts.append((slice(0, len(rows)) if len(rows) == len(blk.start) else rows, list(layout.names), values,
-                      stamp))
-        bulk += len(rows)
-        left = left[~match]
-    for i in left:
-        msg = decode(blk.payload(int(i)))
-        values = {f: np.asarray(getattr(msg, f), np.float64)[None] for f in FIELDS if len(getattr(msg, f))}
-        for f, v in values.items():
-            if v.shape[1] != len(msg.name):
-                raise LogError(f"a JointState message has {len(msg.name)} names but {v.shape[1]} {f} values")
-        stamp = np.array([msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec], np.int64)
-        parts.append((np.array([i]), list(msg.name), values, stamp))
-        general += 1
-    return parts, bulk, general
-
-
-def _layout_of(payload: bytes, decode, known: list[JointStateLayout]) -> JointStateLayout:
-    """The fixed layout of ``payload``: one seen before when its bytes match (the usual case, no decoding),
-    else built from the decoded message. ``known`` holds the latest MAX_LAYOUTS, most recent first."""
-    for k, layout in enumerate(known):
-        if layout.matches_payload(payload):  # then decoding it would give this very layout
-            known.insert(0, known.pop(k))
-            return layout
-    first = decode(payload)
-    layout = JointStateLayout.build(first.name, first.header.frame_id, len(first.position),
-                                    len(first.velocity), len(first.effort))
-    known.insert(0, layout)
-    del known[MAX_LAYOUTS:]
-    return layout
-
-
-class _ChannelRows:
-    """One channel's JointState messages as rows, decoded block by block while the chunk is fresh in memory.
-
-    The arrays are sized from the message indexes and grow when they are short (rows) or when a joint
-    turns up later (columns); every cell a message does not carry is NaN. A decoding error is kept,
-    and raised when the topic is asked for, after the whole file has been scanned (its CRC errors first).
-    """
-
-    def __init__(self, channel: ChannelInfo, fast: bool, expected: int):
-        self.fast = fast
-        self.decode = self.setup_error = self.error = None
-        try:
-            self.decode = _general_decoder(channel)
-        except Exception as err:  # raised later, in its place (a damaged schema can break the parser)
-            self.setup_error = err
-        self.columns = _Columns()
-        self.n = self.nonfinite = self.bulk = self.general = 0
-        self.time_ns = np.empty(expected, np.int64)
-        self.stamp_ns = np.empty(expected, np.int64)
-        self.values = {f: np.empty((expected, 0)) for f in FIELDS}
-
-    def add(self, blk: MessageBlock, known: list[JointStateLayout]) -> None:
-        if self.decode is None or self.error is not None:
-            return
-        try:
-            self._add(blk, known)
-        except Exception as err:  # raised later, in its place, like any decoding error
-            self.error = err
-
-    def _add(self, blk: MessageBlock, known: list[JointStateLayout]) -> None:
-        m = len(blk.start)
-        self._reserve(self.n + m)
-        self.time_ns[self.n:self.n + m] = blk.log_time
-        parts, bulk, general = _decode_block(blk, self.decode, known, self.fast)
-        for at, names, vals, stamp in parts:
-            cols = self.columns(names)
-            self._widen(len(self.columns.names), self.n + m)
-            rows = slice(self.n + at.start, self.n + at.stop) if isinstance(at, slice) else self.n + at
-            self.stamp_ns[rows] = stamp
-            self._put(rows, cols, vals)
-        self.n += m
-        self.bulk += bulk
-        self.general += general
-
-    def _put(self, rows: slice | np.ndarray, cols: list[int], vals: dict[str, np.ndarray]) -> None:
-        """Write a part's values (NaN for the fields and joints it lacks), counting non-finite ones as NaN."""
-        every = cols == list(range(len(self.columns.names)))
-        for f in FIELDS:
-            out = self.values[f]
-            if f not in vals:
-                out[rows] = np.nan
-            elif every and isinstance(rows, slice):  # the usual block: one copy, checked where it landed
-                dst = out[rows]
-                dst[...] = vals[f]
-                self._count_nonfinite(dst)
-            else:
-                v = np.array(vals[f], np.float64)
-                self._count_nonfinite(v)
-                at = np.arange(rows.start, rows.stop) if isinstance(rows, slice) else rows
-                if not every:
-                    out[at] = np.nan
-                out[at[:, None], np.asarray(cols)[None, :]] = v
-
-    def _count_nonfinite(self, v: np.ndarray) -> None:
-        bad = ~np.isfinite(v)
-        if bad.any():
-            self.nonfinite += int(bad.sum())
-            v[bad] = np.nan
-
-    def _reserve(self, rows: int) -> None:
-        if rows > len(self.time_ns):
-            cap = max(rows, 2 * len(self.time_ns))
-            self.time_ns, self.stamp_ns = (self._grown(a, cap) for a in (self.time_ns, self.stamp_ns))
-            self.values = {f: self._grown(v, cap) for f, v in self.values.items()}
-
-    def _grown(self, a: np.ndarray, cap: int) -> np.ndarray:
-        out = np.empty((cap, *a.shape[1:]), a.dtype)
-        out[:self.n] = a[:self.n]
-        return out
-
-    def _widen(self, width: int, rows: int) -> None:
-        """Room for ``width`` joints; the new ones read NaN in the first ``rows`` rows (the later ones get
-        every column written)."""
-        for f, v in self.values.items():
-            if v.shape[1] < width:
-                self.values[f] = np.empty((len(v), width))
-                self.values[f][:rows, :v.shape[1]] = v[:rows]
-                self.values[f][:rows, v.shape[1]:] = np.nan
-
-    def result(self) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
-        """values, log times and stamps of the rows read (trimmed: a copy only when the indexes were short)."""
-        trim = (lambda a: a[:self.n]) if self.n == len(self.time_ns) else (lambda a: a[:self.n].copy())
-        return {f: trim(v) for f, v in self.values.items()}, trim(self.time_ns), trim(self.stamp_ns)
-
-
-class _TopicRows:
-    """The JointState messages of one topic, in every file of the log, decoded as the scanner reads them."""
-
-    def __init__(self, fast: bool):
-        self.fast = fast
-        self.known: list[JointStateLayout] = []  # layouts seen, shared by the topic's channels
-        self.channels: dict[tuple[int, int], _ChannelRows] = {}  # (file, channel id) -> rows
-
-    def sink(self, file: int):
-        """The scanner's sink for this topic in file number ``file``."""
-        def add(channel: ChannelInfo, blk: MessageBlock, expected: int) -> None:
-            key = (file, channel.id)
-            if key not in self.channels:
-                if not _is_joint_state(channel):
-                    return  # _decode_topic reports the topic's type
-                self.channels[key] = _ChannelRows(channel, self.fast, expected)
-            self.channels[key].add(blk, self.known)
-        return add
-
-    def decoded(self, keys: list[tuple[int, int]]) -> _Decoded:
-        """The rows of these channels, in this order (the errors met while decoding them raised here)."""
-        chans = [self.channels[k] for k in keys if k in self.channels]
-        for err in [c.setup_error for c in chans] + [c.error for c in chans]:
-            if err is not None:
-                raise err
-        bulk, general, nonfinite = (sum(getattr(c, a) for c in chans) for a in ("bulk", "general", "nonfinite"))
-        if len(chans) == 1:  # the usual case: the channel's arrays are the topic's
-            values, time_ns, stamp_ns = chans[0].result()
-            return _Decoded(time_ns, stamp_ns, chans[0].columns.names, values, nonfinite, bulk, general)
-        columns = _Columns()
-        placed = [(c, columns(c.columns.names), c.result()) for c in chans]
-        total = sum(c.n for c in chans)
-        values = {f: np.full((total, len(columns.names)), np.nan) for f in FIELDS}
-        row = 0
-        for c, cols, (vals, _, _) in placed:
-            for f in FIELDS:
-                values[f][row:row + c.n, cols] = vals[f]
-            row += c.n
-        time_ns = np.concatenate([r[1] for _, _, r in placed]) if placed else np.zeros(0, np.int64)
-        stamp_ns = np.concatenate([r[2] for _, _, r in placed]) if placed else np.zeros(0, np.int64)
-        return _Decoded(time_ns, stamp_ns, columns.names, values, nonfinite, bulk, general)
-
-
-def _match_layout(blk: MessageBlock, rows: np.ndarray, layout: JointStateLayout) -> np.ndarray:
-    """Which ``rows`` of the block have exactly this layout's constant bytes."""
-    ok = blk.size[rows] == layout.size
-    idx = rows[ok]
-    if len(idx):
-        ok[np.flatnonzero(ok)[~layout.matches(_records(blk, idx, layout.constant_words))]] = False
-    return ok
-
-
-def _records(blk: MessageBlock, rows: np.ndarray, dtype: np.dtype) -> np.ndarray:
-    """The payloads ``rows`` (each at least ``dtype.itemsize`` long) as records of a structured dtype.
-
-    Evenly spaced payloads (one channel, one layout: the usual chunk) are a strided view, no copy;
-    others are gathered from a view with a record at every byte.
-    """
-    starts = blk.start[rows]
-    if len(starts) > 1:
-        step = np.diff(starts)
-        if step[0] >= dtype.itemsize and np.all(step == step[0]):
-            return np.ndarray(shape=(len(starts),), dtype=dtype, buffer=blk.buf, offset=int(starts[0]),
-                              strides=(int(step[0]),))
-    every = np.ndarray(shape=(len(blk.buf) - dtype.itemsize + 1,), dtype=dtype, buffer=blk.buf, strides=(1,))
-    return every[starts]
-
-
 def _bag_files(path: Path) -> list[Path]:
     """The .mcap files of a rosbag2 folder (from its metadata.yaml), or the file itself."""
     if not path.is_dir():
         return [path]
     meta = path / "metadata.yaml"
     if meta.exists():
-        import yaml  # only rosbag2 folders need it (~10 ms to import)
-
         try:
             info = yaml.safe_load(meta.read_text())["rosbag2_bagfile_information"]
             files = [path / p for p in info.get("relative_file_paths", [])]
@@ -408,30 +165,43 @@ def _bag_files(path: Path) -> list[Path]:
     return files
 
 
-def read_joint_log(path: str | Path, **options) -> JointLog:
-    """Read a joint log from an ``.mcap`` file or a rosbag2 folder.
+def read_arm_logs(path: str | Path, **options) -> list[JointLog]:
+    """Read every arm of a log (an ``.mcap`` file or a rosbag2 folder): one :class:`JointLog` per arm.
 
-    Options: ``joint_topic``, ``command_topic``, ``ground_truth_topic`` (None to skip);
-    ``joints`` keeps and orders those joints; ``start_s``/``end_s`` keep samples in
-    [start, end) seconds after the first one; ``time_source`` is ``"log"`` (record log time)
-    or ``"header"`` (JointState header stamps); ``fast=False`` forces the general decoder.
-    Raises a :class:`~replay.errors.LogError` subclass naming the file and the problem.
+    Options (:class:`~replay.mapping.ReadOptions`): ``joint_topic`` (topics or globs, one arm each;
+    ``"auto"``), ``reference_topic`` (a JointState or JTC controller state per arm; ``"auto"``; None:
+    none; ``command_topic`` is its old name), ``ground_truth_topic`` (None to skip); ``joints``
+    keeps and orders those joints; ``start_s``/``end_s`` keep samples in [start, end) seconds
+    after the first one; ``time_source`` is ``"log"`` (record log time) or ``"header"`` (header
+    stamps); ``fast=False`` forces the general decoder. Raises a
+    :class:`~replay.errors.LogError` subclass naming the file and the problem.
     """
+    opts = read_options(**options)
     try:
-        return _read_joint_log(Path(path), **options)
+        return read_scanned(Scanned.of(Path(path), opts), opts)
     except LogError:
-        raise
-    except TypeError:
         raise
     except Exception as err:  # a damaged file can break any decoder: report it, never crash
         raise CorruptLogError(f"cannot decode the log ({type(err).__name__}: {err})", path) from None
 
 
-def _scan_files(path: Path, wanted: set[str], decoders: dict[str, _TopicRows]) -> tuple[list[ScanResult], list[str]]:
-    """Scan every file of the log, the JointState topics decoded on the way; a cut-off one is read to its
-    last complete chunk, with a warning."""
-    scans = [scan_mcap(p, wanted, {t: rows.sink(k) for t, rows in decoders.items()})
-             for k, p in enumerate(_bag_files(path))]
+def read_joint_log(path: str | Path, **options) -> JointLog:
+    """Read the one arm of a log (see :func:`read_arm_logs` for the options); a log whose options
+    map to several arms is an :class:`~replay.errors.AmbiguousTopicError`."""
+    logs = read_arm_logs(path, **options)
+    if len(logs) > 1:
+        raise AmbiguousTopicError(f"{len(logs)} arms ({', '.join(lg.topic for lg in logs)}); read_arm_logs "
+                                  "reads each, or choose one with joint_topic", path)
+    return logs[0]
+
+
+def scan_log(path: Path, ground_truth_topic: str | None = None) -> tuple[list[ScanResult], list[str]]:
+    """Scan every file of the log, collecting joint data (and the ground truth); a cut-off file is read
+    to its last complete chunk, with a warning."""
+    def wanted(c: ChannelInfo) -> bool:
+        return is_joint_type(c.schema_name) or c.topic == ground_truth_topic
+
+    scans = [scan_mcap(p, wanted) for p in _bag_files(path)]
     notes = []
     for s in scans:
         if s.truncated:
@@ -439,10 +209,12 @@ def _scan_files(path: Path, wanted: set[str], decoders: dict[str, _TopicRows]) -
                    f"{s.recovered_bytes:,} of {s.file_bytes:,} bytes ({100 * s.recovered_bytes / max(1, s.file_bytes):.0f} %)")
             warnings.warn(msg, TruncatedLogWarning, stacklevel=4)
             notes.append(msg)
+        notes += [f"{s.path}: {m}" for m in s.summary_mismatches()]
     return scans, notes
 
 
-def _topic_counts(scans: list[ScanResult]) -> dict[str, tuple[str, int]]:
+def topic_counts(scans: list[ScanResult]) -> dict[str, tuple[str, int]]:
+    """topic -> (type, message count) over every file of the log: every topic, its true count."""
     topics: dict[str, tuple[str, int]] = {}
     for s in scans:
         for t, (typ, n) in s.topics().items():
@@ -450,23 +222,53 @@ def _topic_counts(scans: list[ScanResult]) -> dict[str, tuple[str, int]]:
     return topics
 
 
-def _decode_topic(scans: list[ScanResult], topic: str, path: Path, rows: _TopicRows) -> _Decoded | None:
-    """The JointState messages of ``topic`` across every file, or None when no file has the topic."""
-    chans = [(k, c) for k, s in enumerate(scans) for c in s.channels_on(topic)]
+def decode_log_topic(scans: list[ScanResult], topic: str, path: Path, fast: bool = True) -> Decoded | None:
+    """The messages of ``topic`` across every file, or None when no file has the topic."""
+    merged = ScanResult(path)
+    chans = []
+    for s in scans:
+        for c in s.channels_on(topic):
+            key = len(merged.channels) + 1
+            merged.channels[key] = c
+            merged.blocks[key] = s.blocks.get(c.id, [])
+            chans.append(ChannelInfo(key, c.topic, c.message_encoding, c.schema_name, c.schema_encoding,
+                                     c.schema_text))
     if not chans:
         return None
-    for _, c in chans:
-        if not _is_joint_state(c):
-            raise LogError(f"topic {topic} has type {c.schema_name}, not sensor_msgs/msg/JointState", path)
-    return rows.decoded([(k, c.id) for k, c in chans])
+    kinds = {c.schema_name for c in chans}
+    if len(kinds) > 1 or not is_joint_type(chans[0].schema_name):
+        raise LogError(f"topic {topic} has type(s) {', '.join(sorted(kinds))}, not joint data", path)
+    return decode_topic(chans, merged, fast)
 
 
-def _in_time_order(js: _Decoded, time_source: str) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray]:
-    t_sort = js.stamp_ns if time_source == "header" else js.time_ns
-    if np.all(t_sort[1:] >= t_sort[:-1]):  # already in time order (the usual case): no copies
-        return t_sort, js.values, js.stamp_ns
-    order = np.argsort(t_sort, kind="stable")
-    return t_sort[order], {f: v[order] for f, v in js.values.items()}, js.stamp_ns[order]
+@dataclass
+class Scanned:
+    """A log scanned once: its files' scans, notes, every topic's type and count, and topics decoded on demand."""
+
+    path: Path
+    scans: list[ScanResult]
+    notes: list[str]
+    topics: dict[str, tuple[str, int]]
+    fast: bool = True
+    _decoded: dict[str, Decoded | None] = field(default_factory=dict)
+
+    @classmethod
+    def of(cls, path: Path, opts: ReadOptions) -> "Scanned":
+        if not path.exists():
+            raise LogError("no such file or folder", path)
+        scans, notes = scan_log(path, opts.ground_truth_topic)
+        return cls(path, scans, notes, topic_counts(scans), opts.fast)
+
+    def decoded(self, topic: str) -> Decoded | None:
+        if topic not in self._decoded:
+            self._decoded[topic] = decode_log_topic(self.scans, topic, self.path, self.fast)
+        return self._decoded[topic]
+
+
+def _time_order(time_ns: np.ndarray) -> np.ndarray | slice:
+    if np.all(time_ns[1:] >= time_ns[:-1]):  # already in time order (the usual case): no copies
+        return slice(None)
+    return np.argsort(time_ns, kind="stable")
 
 
 def _time_range(time_ns: np.ndarray, start_s: float | None, end_s: float | None):
@@ -477,61 +279,147 @@ def _time_range(time_ns: np.ndarray, start_s: float | None, end_s: float | None)
     return (time_ns >= lo) & (time_ns < time_ns[0] + int(round(end_s * 1e9)) if end_s is not None else True)
 
 
-def _attach_reference(log: JointLog, cmd: _Decoded) -> None:
-    """Reference, reference velocity and command from the command topic, on the joint states' times."""
-    if not len(cmd.time_ns) or not all(n in cmd.names for n in log.names):
-        return
-    o = np.argsort(cmd.time_ns, kind="stable")
-    cols = [cmd.names.index(n) for n in log.names]
-    ct = cmd.time_ns[o]
-    for attr, f in (("reference", "position"), ("reference_velocity", "velocity"), ("command", "effort")):
-        v = cmd.values[f][o][:, cols]
-        if len(ct) == len(log.time_ns) and np.array_equal(ct, log.time_ns):
-            setattr(log, attr, v)
-        else:  # another clock: interpolate onto the joint states' times
-            setattr(log, attr, np.stack([np.interp(log.time_ns, ct, v[:, j], left=np.nan, right=np.nan)
-                                         for j in range(v.shape[1])], axis=1) if len(ct) > 1 else None)
-
-
-def _read_joint_log(path: Path, *, joint_topic: str = JOINT_STATES_TOPIC,
-                    command_topic: str | None = COMMAND_TOPIC, ground_truth_topic: str | None = GROUND_TRUTH_TOPIC,
-                    joints: list[str] | None = None, start_s: float | None = None, end_s: float | None = None,
-                    time_source: str = "log", fast: bool = True) -> JointLog:
-    if not path.exists():
-        raise LogError("no such file or folder", path)
-    if time_source not in ("log", "header"):
-        raise TypeError(f"time_source must be 'log' or 'header', not {time_source!r}")
-    decoders = {t: _TopicRows(fast) for t in (joint_topic, command_topic) if t}
-    scans, notes = _scan_files(path, {t for t in (joint_topic, command_topic, ground_truth_topic) if t}, decoders)
-    topics = _topic_counts(scans)
-    js = _decode_topic(scans, joint_topic, path, decoders[joint_topic])
-    if (js is None or not len(js.time_ns)) and any(s.truncated for s in scans):
+def read_scanned(scanned: "Scanned", opts: ReadOptions) -> list[JointLog]:
+    """The arms of a scanned log, as the options map them."""
+    path, scans, notes = scanned.path, scanned.scans, scanned.notes
+    topics = scanned.topics
+    types = {t: typ for t, (typ, _n) in topics.items()}
+    counts = {t: n for t, (_typ, n) in topics.items()}
+    collected = {c.topic for s in scans for c in s.channels.values() if s.blocks.get(c.id)}
+    if any(s.truncated for s in scans) and not collected:
         raise LogError("the recording is cut off before its first complete chunk: nothing to recover", path)
-    if js is None or not len(js.time_ns):
-        have = ", ".join(f"{t} ({typ})" for t, (typ, _n) in sorted(topics.items())) or "none"
-        raise MissingTopicError(f"no messages on {joint_topic}; the log's topics: {have}", path)
-    time_ns, values, stamp = _in_time_order(js, time_source)
-    names = js.names
-    if joints is not None:
-        missing = [j for j in joints if j not in names]
+    arms = map_arms(types, counts, opts, path)
+    decoded_topic = scanned.decoded
+
+    metadata = {k: v for s in scans for k, v in s.metadata.items()}
+    truth = _ground_truth(scans, opts.ground_truth_topic) if opts.ground_truth_topic else []
+    logs = []
+    for arm in arms:
+        log = _arm_log(path, arm, decoded_topic(arm.joint_topic), opts, len(arms) > 1)
+        log.metadata, log.topics, log.warnings = metadata, topics, list(notes)
+        if arm.reference_topic:
+            _attach_reference(log, decoded_topic(arm.reference_topic), arm, opts.time_source)
+        log.ground_truth = _arm_truth(truth, log.arm, len(arms) > 1)
+        logs.append(log)
+    if opts.joints and len(arms) > 1:
+        kept = {n for lg in logs for n in lg.names}
+        missing = [j for j in opts.joints if j not in kept]
         if missing:
+            raise MissingJointError(f"joint {missing[0]!r} is in none of the arms "
+                                    f"({', '.join(lg.topic for lg in logs)})", path)
+    return logs
+
+
+def _arm_log(path: Path, arm: ArmTopics, js: Decoded, opts: ReadOptions, several: bool) -> JointLog:
+    """One arm's JointState topic as a JointLog: time-ordered, joints chosen, time range kept."""
+    topic = arm.joint_topic
+    if not len(js.time_ns):
+        raise LogError(f"no messages on {topic} could be read", path)
+    if "position" not in js.present:
+        raise LogError(f"topic {topic} carries no positions (every position array is empty)", path)
+    t = js.stamp_ns if opts.time_source == "header" else js.time_ns
+    order = _time_order(t)
+    time_ns = t[order]
+    names = js.names
+    cols = list(range(len(names)))
+    if opts.joints is not None:
+        missing = [j for j in opts.joints if j not in names]
+        if missing and not several:
             raise MissingJointError(f"joint {missing[0]!r} is not in the log (it has: {', '.join(names)})", path)
-        cols = [names.index(j) for j in joints]
-        values = {f: v[:, cols] for f, v in values.items()}
-        names = list(joints)
-    keep = _time_range(time_ns, start_s, end_s)
-    log = JointLog(path=path, time_ns=time_ns[keep], names=list(names),
-                   position=values["position"][keep], velocity=values["velocity"][keep],
-                   effort=values["effort"][keep], header_stamp_ns=stamp[keep],
-                   metadata={k: v for s in scans for k, v in s.metadata.items()}, topics=topics,
-                   nonfinite=js.nonfinite, decoded_bulk=js.bulk, decoded_general=js.general, warnings=notes)
-    cmd = _decode_topic(scans, command_topic, path, decoders[command_topic]) if command_topic else None
-    if cmd is not None:
-        _attach_reference(log, cmd)
-    if ground_truth_topic:
-        log.ground_truth = _ground_truth(scans, ground_truth_topic)
+        cols = [names.index(j) for j in opts.joints if j in names]
+        if not cols:
+            raise MissingJointError(f"{topic} has none of the joints {', '.join(opts.joints)} "
+                                    f"(it has: {', '.join(names)})", path)
+    keep = _time_range(time_ns, opts.start_s, opts.end_s)
+    time_ns = time_ns[keep]
+    named = js.named[order][keep][:, cols]
+    _check_joint_set(time_ns, named, [names[c] for c in cols], topic, path)
+
+    def signal(f: str) -> np.ndarray | None:
+        return js.values[f][order][keep][:, cols] if f in js.present else None
+
+    log = JointLog(path=path, time_ns=time_ns, names=[names[c] for c in cols], position=signal("position"),
+                   velocity=signal("velocity"), effort=signal("effort"), header_stamp_ns=js.stamp_ns[order][keep],
+                   topic=topic, nonfinite=js.nonfinite, decoded_bulk=js.bulk, decoded_general=js.general)
+    log.sources = {f: f"{topic} {js.origin[f]}" for f in ("position", "velocity", "effort") if f in js.present}
     return log
 
+
+def joint_spans(time_ns: np.ndarray, named: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per joint, the first and last time a message names it (int64 [J] each; -1 where never)."""
+    any_ = named.any(axis=0)
+    first = np.where(any_, time_ns[np.argmax(named, axis=0)], -1)
+    last = np.where(any_, time_ns[len(time_ns) - 1 - np.argmax(named[::-1], axis=0)], -1)
+    return first, last
+
+
+def changing_joints(time_ns: np.ndarray, named: np.ndarray, names: list[str]) -> list[str]:
+    """The joints not named from the first to the last second of the topic, as "name a-b s" lines."""
+    if not len(time_ns) or named.all():
+        return []
+    first, last = joint_spans(time_ns, named)
+    slack = int(JOINT_SET_SLACK_S * 1e9)
+    t0, t1 = int(time_ns[0]), int(time_ns[-1])
+    out = []
+    for j, name in enumerate(names):
+        if first[j] < 0 or first[j] > t0 + slack or last[j] < t1 - slack:
+            out.append(f"{name} named only {(first[j] - t0) / 1e9:.2f}-{(last[j] - t0) / 1e9:.2f} s"
+                       if first[j] >= 0 else f"{name} never named")
+    return out
+
+
+def _check_joint_set(time_ns: np.ndarray, named: np.ndarray, names: list[str], topic: str, path) -> None:
+    bad = changing_joints(time_ns, named, names)
+    if bad:
+        span = (time_ns[-1] - time_ns[0]) / 1e9
+        raise ChangingJointsError(f"the joint set of {topic} changes mid-log: {'; '.join(bad)} of 0.00-{span:.2f} s; "
+                                  "keep the joints named throughout with --joint-names", path)
+
+
+def _attach_reference(log: JointLog, ref: Decoded, arm: ArmTopics, time_source: str) -> None:
+    """Reference, reference velocity and command from the reference topic, on the arm's times."""
+    topic = arm.reference_topic
+    missing = [n for n in log.names if n not in ref.names]
+    if missing:
+        if arm.reference_auto:  # a convention that does not fit this log: no reference, said so
+            log.warnings.append(f"{topic} does not name {', '.join(missing)} of {log.topic}: not used as reference")
+            return
+        common = [n for n in log.names if n in ref.names]
+        hint = (f"; keep the joints both have with --joint-names {','.join(common)}" if common else
+                "; its joints are other joints than the arm's")
+        raise MissingJointError(f"the reference topic {topic} lacks joint(s) {', '.join(missing)} of the arm "
+                                f"{log.topic} (it has: {', '.join(ref.names)}){hint}", log.path)
+    t = ref.stamp_ns if time_source == "header" else ref.time_ns
+    o = np.argsort(t, kind="stable")
+    cols = [ref.names.index(n) for n in log.names]
+    rt = t[o]
+    # The same samples (Franka's measured and desired states, a JTC and its broadcaster in one update):
+    # equal header stamps pair them exactly, whatever the log times say.
+    same = (len(rt) == len(log.time_ns) and np.array_equal(rt, log.time_ns)) or (
+        len(ref.stamp_ns) == len(log.header_stamp_ns) and np.array_equal(ref.stamp_ns[o], log.header_stamp_ns))
+    log.reference_topic = topic
+    for attr, f in (("reference", "position"), ("reference_velocity", "velocity"), ("command", "effort")):
+        if f not in ref.present:
+            continue
+        v = ref.values[f][o][:, cols]
+        if same:
+            setattr(log, attr, v)
+        elif len(rt) > 1:  # another clock: onto the arm's times, the reference's holes kept as holes
+            setattr(log, attr, onto(log.time_ns, rt, v))
+        else:
+            continue
+        log.sources[attr] = f"{topic} {ref.origin[f]}"
+
+
+def _arm_truth(events: list[GroundTruthEvent], arm: str, several: bool) -> list[GroundTruthEvent]:
+    """The ground truth of one arm: statuses named ``<arm>/<joint>`` for it, plain joint names for any arm."""
+    out = []
+    for e in events:
+        if several and e.joint.startswith(arm + "/"):
+            out.append(GroundTruthEvent(e.time_ns, e.joint[len(arm) + 1:], e.fault_id))
+        elif "/" not in e.joint or not several:
+            out.append(e)
+    return out
 
 def _ground_truth(scans: list[ScanResult], topic: str) -> list[GroundTruthEvent]:
     events = []
@@ -539,7 +427,7 @@ def _ground_truth(scans: list[ScanResult], topic: str) -> list[GroundTruthEvent]
         for c in s.channels_on(topic):
             if not c.schema_name.replace("/msg/", "/").endswith("diagnostic_msgs/DiagnosticArray"):
                 continue
-            decode = _general_decoder(c)
+            decode = general_decoder(c)
             for blk in s.blocks.get(c.id, []):
                 for i in range(len(blk.start)):
                     msg = decode(blk.payload(i))

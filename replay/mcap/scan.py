@@ -1,21 +1,23 @@
 """A fast, defensive MCAP scanner: every message of the wanted channels as numpy arrays.
 
-It lists the file's top-level records once (a few per chunk), then, in file order,
-decompresses each chunk, checks its CRC and finds the messages through the chunk's message
-indexes, checked against the records themselves, so no per-message Python runs on the usual
-file. Records the indexes do not cover (schemas and channels inside chunks, unindexed
-messages) are walked one by one, and so is a chunk without indexes. A sink can take each
-chunk's messages of a topic while the chunk is fresh in memory (``read_joint_log`` decodes
-them there). A file cut off mid-recording is read up to its last complete chunk;
-:attr:`ScanResult.truncated` says so.
+It walks the file's top-level records once (a few per chunk), decompresses each chunk and
+checks its CRC, then finds the messages through the chunk's message indexes, checked against
+the records themselves, so no per-message Python runs on the usual file. Records the indexes
+do not cover (schemas and channels inside chunks, unindexed messages) are walked one by one,
+and so is a chunk without indexes. A file cut off mid-recording is read up to its last
+complete chunk; :attr:`ScanResult.truncated` says so.
+
+Every message record is counted, on every channel, wanted or not (``ScanResult.counts``): the
+true count of what the file holds. The file's own summary (the Statistics record's
+``channel_message_counts``) is kept beside it (``ScanResult.summary_counts``) to check against.
 """
 
 from __future__ import annotations
 
 import struct
 import zlib
-from collections.abc import Callable
 from dataclasses import dataclass, field
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -52,36 +54,43 @@ class MessageBlock:
         return self.buf[self.start[i]:self.start[i] + self.size[i]].tobytes()
 
 
-Sink = Callable[[ChannelInfo, MessageBlock, int], None]
-
-
 @dataclass
 class ScanResult:
     path: Path
     channels: dict[int, ChannelInfo] = field(default_factory=dict)
-    blocks: dict[int, list[MessageBlock]] = field(default_factory=dict)  # of channels without a sink
-    counts: dict[int, int] = field(default_factory=dict)  # messages collected per channel
+    blocks: dict[int, list[MessageBlock]] = field(default_factory=dict)
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     profile: str = ""
     library: str = ""
+    counts: dict[int, int] = field(default_factory=dict)  # channel id -> message records in the file
+    summary_counts: dict[int, int] | None = None  # what the file's Statistics record says, when it has one
     chunks: int = 0
     truncated: bool = False
     recovered_bytes: int = 0
     file_bytes: int = 0
 
     def count(self, channel_id: int) -> int:
+        """Message records of the channel in the file (collected or not)."""
         return self.counts.get(channel_id, 0)
 
     def channels_on(self, topic: str) -> list[ChannelInfo]:
         return [c for c in self.channels.values() if c.topic == topic]
 
     def topics(self) -> dict[str, tuple[str, int]]:
-        """topic -> (schema name, message count)."""
+        """topic -> (schema name, message count), for every topic of the file."""
         out: dict[str, tuple[str, int]] = {}
         for c in self.channels.values():
             prev = out.get(c.topic, (c.schema_name, 0))
             out[c.topic] = (prev[0], prev[1] + self.count(c.id))
         return out
+
+    def summary_mismatches(self) -> list[str]:
+        """Topics whose count in the file's own summary differs from the records it holds."""
+        if self.summary_counts is None or self.truncated:
+            return []
+        return [f"{c.topic}: the file's summary says {self.summary_counts.get(c.id, 0):,} messages, "
+                f"its records hold {self.count(c.id):,}" for c in self.channels.values()
+                if self.summary_counts.get(c.id, 0) != self.count(c.id)]
 
 
 def _string(body, pos: int) -> tuple[str, int]:
@@ -100,13 +109,14 @@ def _string_map(body, pos: int) -> tuple[dict[str, str], int]:
     return out, pos
 
 
+Wanted = set[str] | Callable[[ChannelInfo], bool] | None  # topics, a test of the channel, or None: all
+
+
 class _Scanner:
-    def __init__(self, path: Path, wanted_topics: set[str] | None, sinks: dict[str, Sink] | None = None):
+    def __init__(self, path: Path, wanted: Wanted):
         self.r = ScanResult(path)
-        self.wanted = wanted_topics  # None: all
-        self.sinks = sinks or {}
+        self.wanted = wanted
         self.schemas: dict[int, tuple[str, str, str]] = {}
-        self.expected: dict[int, int] = {}  # messages per channel, as the message indexes count them
 
     # -- records that matter wherever they are --------------------------------------------
     def schema(self, body) -> None:
@@ -125,17 +135,22 @@ class _Scanner:
 
     def want(self, cid: int) -> bool:
         c = self.r.channels.get(cid)
-        return c is not None and (self.wanted is None or c.topic in self.wanted)
+        if c is None or self.wanted is None:
+            return c is not None
+        return self.wanted(c) if callable(self.wanted) else c.topic in self.wanted
+
+    def counted(self, cid: int, n: int) -> None:
+        self.r.counts[cid] = self.r.counts.get(cid, 0) + n
+
+    def statistics(self, body) -> None:
+        """The Statistics record's channel_message_counts (a map of u16 channel id -> u64 count)."""
+        pos = 8 + 2 + 4 + 4 + 4 + 4 + 8 + 8  # message, schema, channel, attachment, metadata, chunk counts; times
+        n = _u32.unpack_from(body, pos)[0]
+        pairs = np.frombuffer(bytes(body[pos + 4:pos + 4 + n]), np.dtype([("id", "<u2"), ("n", "<u8")]))
+        self.r.summary_counts = {int(c): int(k) for c, k in zip(pairs["id"], pairs["n"])}
 
     def add(self, cid: int, buf: np.ndarray, rec_start: np.ndarray, rec_len: np.ndarray, log_time: np.ndarray):
-        block = MessageBlock(buf, rec_start + _MSG_HEAD, rec_len - 22, log_time)
-        self.r.counts[cid] = self.r.counts.get(cid, 0) + len(rec_start)
-        channel = self.r.channels[cid]
-        sink = self.sinks.get(channel.topic)
-        if sink is None:
-            self.r.blocks.setdefault(cid, []).append(block)
-        else:
-            sink(channel, block, self.expected.get(cid, 0))
+        self.r.blocks.setdefault(cid, []).append(MessageBlock(buf, rec_start + _MSG_HEAD, rec_len - 22, log_time))
 
     # -- chunks -----------------------------------------------------------------------------
     def walk(self, raw, buf: np.ndarray, begin: int, end: int) -> None:
@@ -160,12 +175,12 @@ class _Scanner:
                 self.channel(body)
             pos += 9 + length
         for cid, rows in found.items():
+            self.counted(cid, len(rows))
             if self.want(cid):
                 a = np.array(rows, dtype=np.int64).reshape(-1, 3)
                 self.add(cid, buf, a[:, 0], a[:, 1], a[:, 2])
 
-    def inflate(self, body, at: int) -> bytes:
-        """A chunk's records, decompressed and checked against its length and CRC."""
+    def chunk(self, body, at: int, indexes: list) -> None:
         start_t, end_t, usize, crc = struct.unpack_from("<QQQI", body, 0)
         compression, pos = _string(body, 28)
         n = _u64.unpack_from(body, pos)[0]
@@ -189,9 +204,6 @@ class _Scanner:
             raise CorruptLogError(f"chunk at byte {at} decompresses to {len(raw)} bytes, not {usize}", self.r.path)
         if crc and zlib.crc32(raw) != crc:
             raise CorruptLogError(f"chunk at byte {at} fails its CRC check", self.r.path)
-        return raw
-
-    def chunk(self, raw: bytes, indexes: list) -> None:
         self.r.chunks += 1
         buf = np.frombuffer(raw, np.uint8)
         if not self.indexed(raw, buf, indexes):
@@ -208,21 +220,18 @@ class _Scanner:
                 return False
             pairs = np.frombuffer(body, "<u8", count=nbytes // 8, offset=6).reshape(-1, 2).astype(np.int64)
             off = pairs[:, 1]
-            if not len(off):
-                per_channel.append((cid, off, off, off))
-                continue
-            if off.min() < 0 or off.max() + _MSG_HEAD > len(raw):
+            if len(off) and (off.min() < 0 or off.max() + _MSG_HEAD > len(raw)):
                 return False
-            head = _heads(buf, off)
-            length = head["length"].astype(np.int64)
-            if (np.any(head["opcode"] != Opcode.MESSAGE) or np.any(head["channel"] != cid)
+            head = buf[off[:, None] + np.arange(_MSG_HEAD)]
+            length = head[:, 1:9].copy().view("<u8")[:, 0].astype(np.int64)
+            if (np.any(head[:, 0] != Opcode.MESSAGE) or np.any(head[:, 9:11].copy().view("<u2")[:, 0] != cid)
                     or np.any(length < 22) or np.any(off + 9 + length > len(raw))):
                 return False
-            per_channel.append((cid, off, length, head["log_time"].astype(np.int64)))
+            log_time = head[:, 15:23].copy().view("<u8")[:, 0].astype(np.int64)
+            per_channel.append((cid, off, length, log_time))
             starts.append(off)
             ends.append(off + 9 + length)
-        s = np.concatenate(starts) if starts else np.zeros(0, np.int64)
-        e = np.concatenate(ends) if ends else np.zeros(0, np.int64)
+        s, e = np.concatenate(starts), np.concatenate(ends)
         order = np.argsort(s, kind="stable")
         s, e = s[order], e[order]
         if np.any(s[1:] < e[:-1]):  # overlapping records: the index is wrong
@@ -233,60 +242,12 @@ class _Scanner:
         for a, b in zip(gap_from[gap_from < gap_to], gap_to[gap_from < gap_to]):
             self.walk(raw, buf, int(a), int(b))
         for cid, off, length, log_time in per_channel:
+            self.counted(cid, len(off))
             if self.want(cid):
                 self.add(cid, buf, off, length, log_time)
         return True
 
-    def count_indexed(self, indexes: list) -> None:
-        """Add a chunk's message counts per channel, as its indexes claim them, to ``expected`` (a hint only:
-        never more entries than an index record holds)."""
-        for body in indexes:
-            if len(body) >= 6:
-                cid, nbytes = _u16.unpack_from(body, 0)[0], _u32.unpack_from(body, 2)[0]
-                if 6 + nbytes <= len(body):
-                    self.expected[cid] = self.expected.get(cid, 0) + nbytes // 16
-
     # -- the file -----------------------------------------------------------------------------
-    def records(self, data: bytes) -> list[tuple]:
-        """The top-level records that matter, in file order: (opcode, byte offset, body, message indexes).
-
-        Stops at the data end or footer (``truncated`` stays False), at a record running past the end
-        of the file (a cut-off recording), or at an invalid opcode (kept, to be reported in its place).
-        """
-        r = self.r
-        view = memoryview(data)
-        pos, n = len(MAGIC), len(data)
-        out: list[tuple] = []
-        indexes: list | None = None  # the message indexes of the chunk just before, while they follow it
-        r.truncated = True
-        while pos < n:
-            if n - pos < 9:
-                break
-            op, length = data[pos], _u64.unpack_from(data, pos + 1)[0]
-            if pos + 9 + length > n:
-                break
-            body = view[pos + 9:pos + 9 + length]
-            pos += 9 + length
-            if op == Opcode.MESSAGE_INDEX and indexes is not None:
-                indexes.append(body)
-                continue
-            indexes = None
-            if op == Opcode.CHUNK:
-                indexes = []
-                out.append((op, pos - 9 - length, body, indexes))
-            elif op in _KEPT:
-                out.append((op, pos - 9 - length, body, None))
-            elif op in (Opcode.DATA_END, Opcode.FOOTER):
-                r.truncated = False
-                break
-            elif op == 0:  # the spec reserves 0x00 as invalid: a damaged file
-                out.append((op, pos - 9 - length, body, None))
-                break
-            # Anything else (attachments, indexes, statistics, the spec's user records 0x80-0xFF
-            # and opcodes of later versions) is skipped, as the mcap library's reader does.
-        r.recovered_bytes = pos
-        return out
-
     def scan(self, data: bytes) -> ScanResult:
         r = self.r
         r.file_bytes = len(data)
@@ -294,52 +255,78 @@ class _Scanner:
             raise LogError("empty file", r.path)
         if not data.startswith(MAGIC):
             raise NotMcapError("not an MCAP file (no MCAP magic bytes at the start)", r.path)
-        records = self.records(data)
-        for op, _, _, indexes in records:
+        view = memoryview(data)
+        pos, n = len(MAGIC), len(data)
+        pending_chunk: tuple | None = None
+        finished = False
+        while pos < n:
+            if n - pos < 9:
+                break
+            op, length = data[pos], _u64.unpack_from(data, pos + 1)[0]
+            if pos + 9 + length > n:
+                break
+            body = view[pos + 9:pos + 9 + length]
+            if op == Opcode.MESSAGE_INDEX and pending_chunk is not None:
+                pending_chunk[2].append(body)
+                pos += 9 + length
+                continue
+            if pending_chunk is not None:
+                self.chunk(*pending_chunk)
+                pending_chunk = None
             if op == Opcode.CHUNK:
-                self.count_indexed(indexes)
-        for op, at, body, indexes in records:
-            if op == Opcode.CHUNK:
-                self.chunk(self.inflate(body, at), indexes)
+                pending_chunk = (body, pos, [])
             elif op == Opcode.SCHEMA:
                 self.schema(body)
             elif op == Opcode.CHANNEL:
                 self.channel(body)
             elif op == Opcode.MESSAGE:
-                self.walk(data, np.frombuffer(data, np.uint8), at, at + 9 + len(body))
+                self.walk(data, np.frombuffer(data, np.uint8), pos, pos + 9 + length)
             elif op == Opcode.METADATA:
                 name, p = _string(body, 0)
                 r.metadata[name], _ = _string_map(body, p)
             elif op == Opcode.HEADER:
                 r.profile, p = _string(body, 0)
                 r.library, _ = _string(body, p)
-            else:
-                raise CorruptLogError(f"invalid record opcode 0x00 at byte {at}", r.path)
+            elif op == Opcode.FOOTER:
+                finished = True
+                pos += 9 + length
+                break
+            elif op == Opcode.DATA_END:  # the summary section follows: only its Statistics matter
+                finished = True
+                self.summary(data, view, pos + 9 + length)
+                pos += 9 + length
+                break
+            elif op == 0:  # the spec reserves 0x00 as invalid: a damaged file
+                raise CorruptLogError(f"invalid record opcode 0x00 at byte {pos}", r.path)
+            # Anything else (attachments, indexes, statistics, the spec's user records 0x80-0xFF
+            # and opcodes of later versions) is skipped, as the mcap library's reader does.
+            pos += 9 + length
+        if pending_chunk is not None:
+            self.chunk(*pending_chunk)
+        r.truncated = not finished
+        r.recovered_bytes = pos
         return r
 
 
-_KEPT = (Opcode.SCHEMA, Opcode.CHANNEL, Opcode.MESSAGE, Opcode.METADATA, Opcode.HEADER)
-_HEAD = np.dtype({"names": ["opcode", "length", "channel", "log_time"], "formats": ["u1", "<u8", "<u2", "<u8"],
-                  "offsets": [0, 1, 9, 15], "itemsize": _MSG_HEAD})
+    def summary(self, data: bytes, view: memoryview, pos: int) -> None:
+        """Read the Statistics record of the summary section, if the file has one (it may not)."""
+        n = len(data)
+        while n - pos >= 9:
+            op, length = data[pos], _u64.unpack_from(data, pos + 1)[0]
+            if pos + 9 + length > n or op == Opcode.FOOTER:
+                return
+            if op == Opcode.STATISTICS:
+                try:
+                    self.statistics(view[pos + 9:pos + 9 + length])
+                except (struct.error, ValueError):  # a damaged summary only loses the cross-check
+                    self.r.summary_counts = None
+                return
+            pos += 9 + length
 
 
-def _heads(buf: np.ndarray, off: np.ndarray) -> dict[str, np.ndarray]:
-    """The fields of the message record headers at byte offsets ``off`` (each in ``buf``).
-
-    A view of a header at every byte offset, gathered field by field: about 3x faster than
-    gathering the bytes and reinterpreting them.
-    """
-    every = np.ndarray((len(buf) - _MSG_HEAD + 1,), _HEAD, buffer=buf, strides=(1,))
-    return {f: every[f][off] for f in _HEAD.names}
-
-
-def scan_mcap(path: str | Path, topics: set[str] | None = None, sinks: dict[str, Sink] | None = None) -> ScanResult:
-    """Scan one MCAP file; ``topics`` limits which channels' messages are collected.
-
-    ``sinks`` maps a topic to a function that takes each block of its messages as soon as its chunk
-    is read, while the chunk is fresh in memory, with the channel's message count from the indexes
-    (0 without them): those blocks are not kept in :attr:`ScanResult.blocks`, only counted.
-    """
+def scan_mcap(path: str | Path, topics: Wanted = None) -> ScanResult:
+    """Scan one MCAP file; ``topics`` (names, or a test of a :class:`ChannelInfo`) limits which
+    channels' messages are collected. Every channel's messages are counted."""
     path = Path(path)
     try:
         data = path.read_bytes()
@@ -348,7 +335,7 @@ def scan_mcap(path: str | Path, topics: set[str] | None = None, sinks: dict[str,
     except OSError as err:
         raise LogError(f"cannot read ({err.strerror or err})", path) from None
     try:
-        return _Scanner(path, topics, sinks).scan(data)
+        return _Scanner(path, topics).scan(data)
     except LogError:
         raise
     except (struct.error, ValueError, IndexError, UnicodeDecodeError, OverflowError, MemoryError) as err:
