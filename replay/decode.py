@@ -116,7 +116,7 @@ class _Bulk:
 def _joint_state_bulk(first, payload: bytes) -> _Bulk | None:
     layout = JointStateLayout.build(first.name, first.header.frame_id, len(first.position), len(first.velocity),
                                     len(first.effort))
-    return _Bulk(list(layout.names), layout.size, layout.template, layout.constant_spans(), layout.dtype,
+    return _Bulk(list(layout.names), layout.size, layout.template, layout.constant_spans, layout.dtype,
                  {f: f for f in FIELDS if f in layout.dtype.names}, ("sec", "nanosec"))
 
 

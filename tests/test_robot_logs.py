@@ -229,6 +229,19 @@ def model(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
+def multi_model(tmp_path_factory):
+    """A multi-input model: it reads the command, and says so when a log has none."""
+    root = tmp_path_factory.mktemp("multi")
+    simulate_folder(root / "train", [get_fault(f) for f in ("F3", "F10")], 3, SimulationConfig(duration_s=6.0),
+                    seed=1, progress=False)
+    res = fit_on_windows(load_windows(root / "train", "multi", window=100, stride=25, progress=False), "mlp",
+                         "multi", "run", TrainConfig(epochs=1), progress=False)
+    res.attach_maps()
+    res.diagnoser.save(root / "m.pt")
+    return root / "m.pt"
+
+
+@pytest.fixture(scope="module")
 def bad_logs(tmp_path_factory):
     d = tmp_path_factory.mktemp("bad")
     write_teleop_log(d / "no-gripper-lead.mcap", duration_s=6.0, leader_gripper=False, cameras=())
@@ -264,11 +277,11 @@ READ_BY_REPLAY = {"ambiguous", "no-command"}  # the rest by inspect (it starts f
 
 
 @pytest.mark.parametrize("case", sorted(BAD))
-def test_bad_mappings_are_one_line(cli, logs, bad_logs, model, tmp_path, case):
+def test_bad_mappings_are_one_line(cli, logs, bad_logs, model, multi_model, tmp_path, case):
     name, flags, message = BAD[case]
     log = bad_logs / name if (bad_logs / name).exists() else logs[name.removesuffix(".mcap")].path
     if case in READ_BY_REPLAY:
-        proc = cli("replay", log, "--model", model, "--save", tmp_path / "out.rrd", *flags)
+        proc = cli("replay", log, "--model", multi_model, "--save", tmp_path / "out.rrd", *flags)
     else:
         proc = cli("inspect", log, *flags)
     assert proc.returncode == 2 and message in proc.stderr and proc.stderr.count("\n") == 1, proc.stderr
