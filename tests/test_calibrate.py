@@ -65,7 +65,7 @@ def test_bad_calibration_input_one_line_exit_2_nothing_written(cli, setup, tmp_p
         args, msg = [normal[0], test[1]], "calibrate on logs of normal operation only"
     elif case == "too-coarse":
         logs = simulate_folder(tmp_path / "slow", [get_fault("F10")], 1,
-                               SimulationConfig(duration_s=200.0, rate_hz=40.0, arm=HEAVY), progress=False).files
+                               SimulationConfig(duration_s=20.0, rate_hz=40.0, arm=HEAVY), progress=False).files
         args, msg = [*logs], "too coarse to resample"
     else:
         args, msg = [*normal, "--false-alarms-per-hour", "-1"], "must be > 0"

@@ -96,7 +96,11 @@ class Transfer:
         return path
 
     def train(self, joints: int) -> Diagnoser:
+        """The model of ``joints``-joint arms (kept in the output folder: a resumed bench reuses it)."""
         p = self.plan
+        path = self.out / f"model-j{joints}.pt"
+        if path.exists():
+            return Diagnoser.load(path)
         folder = self._sim(f"train-j{joints}", FAULTS, p.runs_per_fault, self._config(joints),
                            draw_arms(p.train_arms, joints, p.seed), p.seed, normal_runs=p.normal_runs)
         data = load_windows(folder, "multi", p.window, p.stride, progress=self.progress)
@@ -104,6 +108,7 @@ class Transfer:
                                                                          seed=p.seed), progress=self.progress)
         self.log(f"{joints} joint(s): trained on {len(data)} runs of {p.train_arms} arms in {res.seconds:.0f} s, "
                  f"validation {100 * res.diagnoser.metrics['val']['accuracy']:.2f} %")
+        res.diagnoser.save(path)
         return res.diagnoser
 
     def target(self, diag: Diagnoser, joints: int, k: int, arm) -> dict:
@@ -154,16 +159,37 @@ class Transfer:
         return row
 
     def run(self) -> dict:
+        """Every condition; each finished target is journalled (``rows.jsonl``) and the report rewritten,
+        so an interrupted bench leaves its tables and resumes where it stopped."""
         p = self.plan
         t0 = time.perf_counter()
+        journal = self.out / "rows.jsonl"
+        done = {}
+        if journal.exists():
+            for line in journal.read_text().splitlines():
+                row = json.loads(line)
+                if row.get("plan") == asdict(p):
+                    done[(row["joints"], row["arm"])] = row
         rows = []
         for joints in p.joints:
-            diag = self.train(joints)
             targets = [("inside", a) for a in draw_arms(p.targets_inside, joints, p.target_seed)]
             targets += [("outside", a) for a in draw_arms(p.targets_outside, joints, p.target_seed, outside=True)]
+            diag = None
             for k, (where, arm) in enumerate(targets):
-                rows.append({"where": where, **self.target(diag, joints, k, arm)})
-        return {"plan": asdict(p), "rows": rows, "seconds": time.perf_counter() - t0, "smooth": SMOOTH}
+                row = done.get((joints, arm.arm_id))
+                if row is None:
+                    diag = diag or self.train(joints)
+                    row = {"where": where, **self.target(diag, joints, k, arm), "plan": asdict(p)}
+                    self.out.mkdir(parents=True, exist_ok=True)
+                    with open(journal, "a") as f:
+                        f.write(json.dumps(row, default=float) + "\n")
+                rows.append(row)
+                write_transfer_report(self.out, self._results(rows, t0, partial=True))
+        return self._results(rows, t0, partial=False)
+
+    def _results(self, rows: list[dict], t0: float, partial: bool) -> dict:
+        return {"plan": asdict(self.plan), "rows": rows, "seconds": time.perf_counter() - t0, "smooth": SMOOTH,
+                "partial": partial}
 
 
 def _pct(v) -> str:
@@ -174,7 +200,8 @@ def write_transfer_report(out: Path, results: dict) -> Path:
     """transfer.md (one table per condition) and transfer.json."""
     rows = results["rows"]
     md = ["# jointdiag bench --transfer", "",
-          f"Plan: {json.dumps(results['plan'])}", "", f"Total {results['seconds'] / 60:.1f} min.", ""]
+          f"Plan: {json.dumps(results['plan'])}", "", f"Total {results['seconds'] / 60:.1f} min"
+          + (" so far (partial: the conditions finished until now)." if results.get("partial") else "."), ""]
     for joints in sorted({r["joints"] for r in rows}):
         for where in ("inside", "outside"):
             sel = [r for r in rows if r["joints"] == joints and r["where"] == where]
