@@ -18,12 +18,13 @@ absent, not NaN. Where some messages carry it and others do not, the others read
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from mcap_ros2._dynamic import generate_dynamic
 
 from .errors import LogError
-from .mcap.cdr import JointStateLayout
+from .mcap.cdr import JointStateLayout, constant_words
 from .mcap.fixed import fixed_layout, message_definitions
 from .mcap.scan import ChannelInfo, MessageBlock, ScanResult
 from .topics import JOINT_STATE_TYPE, JTC_STATE_TYPE, type_key
@@ -112,6 +113,15 @@ class _Bulk:
     fields: dict[str, str]  # position/velocity/effort -> dtype field
     stamp: tuple[str, str]  # dtype fields of the header stamp's sec and nanosec
 
+    @cached_property
+    def words(self) -> np.dtype:
+        """The constant bytes as 8-byte words (mostly): a few compares a payload to check the layout."""
+        return constant_words(self.spans, self.size)
+
+    def fits(self, payload: bytes) -> bool:
+        """One payload has this layout (its constant bytes): no need to decode it to find its layout."""
+        return len(payload) == self.size and all(payload[a:b] == self.template[a:b] for a, b in self.spans)
+
 
 def _joint_state_bulk(first, payload: bytes) -> _Bulk | None:
     layout = JointStateLayout.build(first.name, first.header.frame_id, len(first.position), len(first.velocity),
@@ -142,21 +152,28 @@ def _controller_state_bulk(defs: dict, schema_name: str):
     return bulk
 
 
-def _decode_block(blk: MessageBlock, decode, fields_of, bulk_of, base: int, columns: _Columns, fast: bool,
-                  topic: str) -> tuple[list[_Part], int, int]:
-    """One block's messages: fixed layouts in bulk (up to MAX_LAYOUTS), the rest one by one."""
+def _decode_block(blk: MessageBlock, decode, fields_of, bulk_of, seen: list[_Bulk], base: int, columns: _Columns,
+                  fast: bool, topic: str) -> tuple[list[_Part], int, int]:
+    """One block's messages: fixed layouts in bulk (up to MAX_LAYOUTS), the rest one by one.
+
+    ``seen`` holds the channel's layouts of earlier blocks: a payload of one of them is recognised
+    from its bytes, not decoded."""
     parts: list[_Part] = []
     left = np.arange(len(blk.start))
     bulk = general = layouts = 0
     while fast and len(left) and layouts < MAX_LAYOUTS:
         payload = blk.payload(int(left[0]))
-        layout = bulk_of(decode(payload), payload)
+        layout = next((k for k in seen if k.fits(payload)), None)
+        if layout is None:
+            layout = bulk_of(decode(payload), payload)
+            if layout is not None:
+                seen.append(layout)
         layouts += 1
         match = _match_layout(blk, left, layout) if layout is not None else np.zeros(len(left), bool)
         if not match.any():
             break  # not a layout read in bulk (e.g. big-endian): the general decoder takes it
         rows = left[match]
-        rec = _rows(blk, rows, layout)
+        rec = _rows(blk, rows, layout.size, layout.dtype)
         values = {f: np.array(rec[name], np.float64) for f, name in layout.fields.items()}
         stamp = rec[layout.stamp[0]].astype(np.int64) * 1_000_000_000 + rec[layout.stamp[1]]
         parts.append((base + rows, columns(layout.names), values, stamp))
@@ -214,15 +231,17 @@ def decode_topic(channels: list[ChannelInfo], scan: ScanResult, fast: bool = Tru
     bulks = {c.id: _joint_state_bulk if joint_state else
              _controller_state_bulk(message_definitions(c.schema_name, c.schema_text), c.schema_name)
              for c in channels}
-    blocks = [(b, decoders[c.id], bulks[c.id]) for c in channels for b in scan.blocks.get(c.id, [])]
-    total = sum(len(b.start) for b, _, _ in blocks)
-    time_ns = np.concatenate([b.log_time for b, _, _ in blocks]) if blocks else np.zeros(0, np.int64)
-    base = np.cumsum([0] + [len(b.start) for b, _, _ in blocks])
+    blocks = [(b, decoders[c.id], bulks[c.id], c.id) for c in channels for b in scan.blocks.get(c.id, [])]
+    total = sum(len(b[0].start) for b in blocks)
+    time_ns = np.concatenate([b[0].log_time for b in blocks]) if blocks else np.zeros(0, np.int64)
+    base = np.cumsum([0] + [len(b[0].start) for b in blocks])
+    seen: dict[int, list[_Bulk]] = {c.id: [] for c in channels}
     columns = _Columns()
     parts: list[_Part] = []
     bulk = general = 0
-    for bi, (blk, decode, bulk_of) in enumerate(blocks):
-        p, nb, ng = _decode_block(blk, decode, fields_of, bulk_of, int(base[bi]), columns, fast, channels[0].topic)
+    for bi, (blk, decode, bulk_of, cid) in enumerate(blocks):
+        p, nb, ng = _decode_block(blk, decode, fields_of, bulk_of, seen[cid], int(base[bi]), columns, fast,
+                                  channels[0].topic)
         parts += p
         bulk, general = bulk + nb, general + ng
     values, stamp_ns, named, present, nonfinite = _assemble(parts, total, len(columns.names))
@@ -237,16 +256,16 @@ def is_joint_type(schema_name: str) -> bool:
 
 
 def _match_layout(blk: MessageBlock, rows: np.ndarray, layout: _Bulk) -> np.ndarray:
-    """Which ``rows`` of the block have exactly this layout's constant bytes."""
+    """Which ``rows`` of the block have exactly this layout's constant bytes (compared as words)."""
     ok = blk.size[rows] == layout.size
     idx = rows[ok]
     if not len(idx):
         return ok
-    template = np.frombuffer(layout.template, np.uint8)
-    view = _byte_rows(blk, idx, layout.size)
+    words = _rows(blk, idx, layout.size, layout.words)
+    template = np.frombuffer(layout.template, layout.words)[0]
     same = np.ones(len(idx), bool)
-    for a, b in layout.spans:
-        same &= (view[:, a:b] == template[a:b]).all(axis=1)
+    for name in layout.words.names:
+        same &= words[name] == template[name]
     ok[np.flatnonzero(ok)[~same]] = False
     return ok
 
@@ -262,12 +281,12 @@ def _byte_rows(blk: MessageBlock, rows: np.ndarray, size: int) -> np.ndarray:
     return np.lib.stride_tricks.sliding_window_view(blk.buf, size)[starts]  # gathers rows, no index array
 
 
-def _rows(blk: MessageBlock, rows: np.ndarray, layout: _Bulk) -> np.ndarray:
-    """The payloads as records of the layout's structured dtype."""
+def _rows(blk: MessageBlock, rows: np.ndarray, size: int, dtype: np.dtype) -> np.ndarray:
+    """The ``size``-byte payloads as records of ``dtype``: a strided view when evenly spaced, else a copy."""
     starts = blk.start[rows]
     if len(starts) > 1:
         step = np.diff(starts)
-        if step[0] >= layout.size and np.all(step == step[0]):
-            return np.ndarray(shape=(len(starts),), dtype=layout.dtype, buffer=blk.buf,
+        if step[0] >= size and np.all(step == step[0]):
+            return np.ndarray(shape=(len(starts),), dtype=dtype, buffer=blk.buf,
                               offset=int(starts[0]), strides=(int(step[0]),))
-    return np.ascontiguousarray(_byte_rows(blk, rows, layout.size)).view(layout.dtype).reshape(-1)
+    return np.ascontiguousarray(_byte_rows(blk, rows, size)).view(dtype).reshape(-1)

@@ -102,29 +102,8 @@ class JointStateLayout:
 
     @cached_property
     def constant_words(self) -> np.dtype:
-        """The shared bytes as unaligned integer fields of a payload, 8 bytes wide where they can be.
-
-        Comparing ~15 words a payload instead of ~120 bytes makes checking a million payloads
-        against the layout a few times faster.
-        """
-        offsets, formats = [], []
-        for a, b in self.constant_spans:
-            at = a
-            while b - at >= 8:
-                offsets.append(at)
-                formats.append("<u8")
-                at += 8
-            if at < b and b - a >= 8:  # the tail as one more word, overlapping the one before
-                offsets.append(b - 8)
-                formats.append("<u8")
-            else:
-                for width, fmt in ((4, "<u4"), (2, "<u2"), (1, "u1")):
-                    while b - at >= width:
-                        offsets.append(at)
-                        formats.append(fmt)
-                        at += width
-        return np.dtype({"names": [f"w{i}" for i in range(len(offsets))], "formats": formats, "offsets": offsets,
-                         "itemsize": self.size})
+        """The shared bytes as unaligned integer fields of a payload (see :func:`constant_words`)."""
+        return constant_words(self.constant_spans, self.size)
 
     def matches(self, payloads: np.ndarray) -> np.ndarray:
         """Which of ``payloads`` (records of :attr:`constant_words`, any strides) have exactly this layout's bytes."""
@@ -137,6 +116,33 @@ class JointStateLayout:
     def matches_payload(self, payload: bytes) -> bool:
         """One payload (bytes) against the layout, without numpy."""
         return len(payload) == self.size and all(payload[a:b] == self.template[a:b] for a, b in self.constant_spans)
+
+
+def constant_words(spans: list[tuple[int, int]], size: int) -> np.dtype:
+    """The byte ranges ``spans`` of a ``size``-byte payload as unaligned integer fields, 8 bytes wide where
+    they can be.
+
+    Comparing ~15 words a payload instead of ~120 bytes makes checking a million payloads
+    against a layout a few times faster.
+    """
+    offsets, formats = [], []
+    for a, b in spans:
+        at = a
+        while b - at >= 8:
+            offsets.append(at)
+            formats.append("<u8")
+            at += 8
+        if at < b and b - a >= 8:  # the tail as one more word, overlapping the one before
+            offsets.append(b - 8)
+            formats.append("<u8")
+        else:
+            for width, fmt in ((4, "<u4"), (2, "<u2"), (1, "u1")):
+                while b - at >= width:
+                    offsets.append(at)
+                    formats.append(fmt)
+                    at += width
+    return np.dtype({"names": [f"w{i}" for i in range(len(offsets))], "formats": formats, "offsets": offsets,
+                     "itemsize": size})
 
 
 def encode_joint_states(layout: JointStateLayout, stamp_ns: np.ndarray, position=None,

@@ -117,6 +117,7 @@ class _Scanner:
         self.r = ScanResult(path)
         self.wanted = wanted
         self.schemas: dict[int, tuple[str, str, str]] = {}
+        self.zstd = zstandard.ZstdDecompressor()  # one context for every chunk
 
     # -- records that matter wherever they are --------------------------------------------
     def schema(self, body) -> None:
@@ -189,7 +190,7 @@ class _Scanner:
             raise CorruptLogError(f"chunk at byte {at} is shorter than it says", self.r.path)
         try:
             if compression == "zstd":
-                raw = zstandard.ZstdDecompressor().decompress(data, max_output_size=usize)
+                raw = self.zstd.decompress(data, max_output_size=usize)
             elif compression == "lz4":
                 import lz4.frame  # optional: only lz4-compressed files need it
 
@@ -222,12 +223,12 @@ class _Scanner:
             off = pairs[:, 1]
             if len(off) and (off.min() < 0 or off.max() + _MSG_HEAD > len(raw)):
                 return False
-            head = buf[off[:, None] + np.arange(_MSG_HEAD)]
-            length = head[:, 1:9].copy().view("<u8")[:, 0].astype(np.int64)
-            if (np.any(head[:, 0] != Opcode.MESSAGE) or np.any(head[:, 9:11].copy().view("<u2")[:, 0] != cid)
+            head = _heads(buf, off)
+            length = head["length"].astype(np.int64)
+            if (np.any(head["opcode"] != Opcode.MESSAGE) or np.any(head["channel"] != cid)
                     or np.any(length < 22) or np.any(off + 9 + length > len(raw))):
                 return False
-            log_time = head[:, 15:23].copy().view("<u8")[:, 0].astype(np.int64)
+            log_time = head["log_time"].astype(np.int64)
             per_channel.append((cid, off, length, log_time))
             starts.append(off)
             ends.append(off + 9 + length)
@@ -322,6 +323,22 @@ class _Scanner:
                     self.r.summary_counts = None
                 return
             pos += 9 + length
+
+
+_HEAD = np.dtype({"names": ["opcode", "length", "channel", "log_time"], "formats": ["u1", "<u8", "<u2", "<u8"],
+                  "offsets": [0, 1, 9, 15], "itemsize": _MSG_HEAD})
+
+
+def _heads(buf: np.ndarray, off: np.ndarray) -> dict[str, np.ndarray]:
+    """The fields of the message record headers at byte offsets ``off`` (each in ``buf``).
+
+    A view of a header at every byte offset, gathered field by field: about 3x faster than
+    gathering the bytes and reinterpreting them.
+    """
+    if not len(off):
+        return {f: np.zeros(0, _HEAD[f]) for f in _HEAD.names}
+    every = np.ndarray((len(buf) - _MSG_HEAD + 1,), _HEAD, buffer=buf, strides=(1,))
+    return {f: every[f][off] for f in _HEAD.names}
 
 
 def scan_mcap(path: str | Path, topics: Wanted = None) -> ScanResult:
