@@ -2,7 +2,9 @@
 
 ``fit(x, y, x_val, y_val) -> self`` (the per-epoch history on ``.history``), ``predict_proba``,
 ``predict``, ``score`` (accuracy), and ``state`` / ``from_state`` for the checkpoint.
-``TorchClassifier`` wraps a network of :mod:`diagnose.models` trained by :mod:`diagnose.train`;
+``TorchClassifier`` wraps a network of :mod:`diagnose.models` trained by :mod:`diagnose.train` and
+predicts through its inference copy (``models.inference_network``) in its ``precision`` (fp32, or
+bf16 on CPUs that have it; kept in the checkpoint, chosen again at load);
 ``SVMClassifier`` is scikit-learn's RBF SVC on the flattened, standardised windows. Constructors
 have no global side effects: seeding and warning filters are scoped to the call that needs them.
 """
@@ -17,7 +19,9 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 import torch
 
-from .models import ArchConfig, build_network
+from replay import ConfigError
+
+from .models import PRECISIONS, ArchConfig, build_network, inference_network, precision_context
 from .train import TrainConfig, log_loss_and_accuracy, train_network
 
 
@@ -28,6 +32,7 @@ class Classifier(Protocol):
     kind: str
     arch: ArchConfig
     history: list[dict]
+    precision: str  # of predictions: "fp32" or "bf16"
 
     def fit(self, x: np.ndarray, y: np.ndarray, x_val: np.ndarray | None = None, y_val: np.ndarray | None = None,
             progress: bool = True, desc: str | None = None) -> "Classifier": ...
@@ -55,51 +60,83 @@ class _Scoring:
 class TorchClassifier(_Scoring):
     """A network from :mod:`diagnose.models` and the settings it is trained with."""
 
-    def __init__(self, arch: ArchConfig, train: TrainConfig | None = None):
+    def __init__(self, arch: ArchConfig, train: TrainConfig | None = None, precision: str = "fp32"):
         self.arch = arch
         self.train_cfg = train or TrainConfig()
         with torch.random.fork_rng(devices=[]):  # the seed decides the initial weights, nothing else
             torch.manual_seed(self.train_cfg.seed)
             self.net = build_network(arch)
         self.history: list[dict] = []
+        self.precision = precision
+        self._inference = None  # inference_network(self.net), made on first use after the weights last changed
 
     @property
     def kind(self) -> str:
         return self.arch.kind
 
+    @property
+    def precision(self) -> str:
+        return self._precision
+
+    @precision.setter
+    def precision(self, value: str) -> None:
+        if value not in PRECISIONS:
+            raise ConfigError(f"unknown precision {value!r}; use one of {', '.join(PRECISIONS)}")
+        self._precision = value
+
     def fit(self, x, y, x_val=None, y_val=None, progress: bool = True, desc: str | None = None) -> "TorchClassifier":
-        self.history = train_network(self.net, x, y, x_val, y_val, self.train_cfg, self.predict_proba, progress,
+        self._inference = None
+        # Validation runs on the network as trained, so early stopping, and with it the weights, do not
+        # depend on the inference path.
+        self.history = train_network(self.net, x, y, x_val, y_val, self.train_cfg, self._trained_proba, progress,
                                      desc or f"train {self.kind}")
+        self._inference = None
         return self
 
     @torch.no_grad()
-    def predict_proba(self, x: np.ndarray, batch: int = 512) -> np.ndarray:
+    def _trained_proba(self, x: np.ndarray, batch: int = 512) -> np.ndarray:
         self.net.eval()
-        out = [torch.softmax(self.net(torch.from_numpy(np.ascontiguousarray(x[i:i + batch]))), 1).numpy()
+        return self._batched(lambda xb: self.net(xb), x, batch)
+
+    def _network(self) -> torch.nn.Module:
+        if self._inference is None:
+            self._inference = inference_network(self.net)
+        return self._inference
+
+    @torch.inference_mode()
+    def predict_proba(self, x: np.ndarray, batch: int = 512) -> np.ndarray:
+        net = self._network()
+        with precision_context(self.precision):
+            return self._batched(net, x, batch)
+
+    def _batched(self, net, x: np.ndarray, batch: int) -> np.ndarray:
+        out = [torch.softmax(net(torch.from_numpy(np.ascontiguousarray(x[i:i + batch]))).float(), 1).numpy()
                for i in range(0, len(x), batch)]
         return np.concatenate(out) if out else np.zeros((0, self.arch.classes), np.float32)
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def features(self, x: np.ndarray, batch: int = 512) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """Probabilities and every named intermediate output, each flattened to [N, D]."""
-        self.net.eval()
+        net = self._network()
         probs, feats = [], {}
         for i in range(0, len(x), batch):
-            logits, f = self.net.features(torch.from_numpy(np.ascontiguousarray(x[i:i + batch])))
-            probs.append(torch.softmax(logits, 1).numpy())
+            with precision_context(self.precision):
+                logits, f = net.features(torch.from_numpy(np.ascontiguousarray(x[i:i + batch])))
+            probs.append(torch.softmax(logits.float(), 1).numpy())
             for k, v in f.items():
                 # Conv features [B, C, L] are summarised by their per-channel mean and max over time.
                 v = torch.cat([v.mean(-1), v.amax(-1)], 1) if v.dim() == 3 else v
-                feats.setdefault(k, []).append(v.numpy())
+                feats.setdefault(k, []).append(v.float().numpy())
         return np.concatenate(probs), {k: np.concatenate(v) for k, v in feats.items()}
 
     def state(self) -> tuple[dict, dict[str, torch.Tensor]]:
-        return ({"arch": self.arch.as_dict(), "train": self.train_cfg.as_dict(), "history": self.history},
-                {f"net.{k}": v for k, v in self.net.state_dict().items()})
+        return ({"arch": self.arch.as_dict(), "train": self.train_cfg.as_dict(), "history": self.history,
+                 "precision": self.precision}, {f"net.{k}": v for k, v in self.net.state_dict().items()})
 
     @classmethod
     def from_state(cls, config: dict, tensors: dict[str, torch.Tensor]) -> "TorchClassifier":
-        model = cls(ArchConfig.from_dict(config["arch"]), TrainConfig(**config["train"]))
+        model = cls(ArchConfig.from_dict(config["arch"]), TrainConfig(**config["train"]),
+                    config.get("precision", "fp32"))  # checkpoints from before the setting: fp32
         model.net.load_state_dict({k[4:]: v for k, v in tensors.items() if k.startswith("net.")})
         model.net.eval()
         model.history = config.get("history", [])
@@ -113,6 +150,15 @@ class SVMClassifier(_Scoring):
     """
 
     kind = "svm"
+
+    @property
+    def precision(self) -> str:
+        return "fp32"  # scikit-learn's float64, never lower
+
+    @precision.setter
+    def precision(self, value: str) -> None:
+        if value != "fp32":
+            raise ConfigError(f"precision {value!r} is for the torch models; an svm model runs at full precision")
 
     def __init__(self, arch: ArchConfig, train: TrainConfig | None = None, C: float = 10.0, max_train: int = 4000):
         from sklearn.svm import SVC

@@ -163,7 +163,8 @@ class Diagnoser:
                         "tensors": tensors}, f)
 
     @classmethod
-    def load(cls, path: str | Path) -> "Diagnoser":
+    def load(cls, path: str | Path, precision: str | None = None) -> "Diagnoser":
+        """The checkpoint at ``path``; ``precision`` ("fp32" / "bf16") replaces the one it was saved with."""
         path = Path(path)
         if not path.is_file():
             raise ModelError("no such model file", path)
@@ -179,6 +180,8 @@ class Diagnoser:
         try:
             meta, tensors = json.loads(blob["meta"]), blob["tensors"]
             classifier = classifier_from_state(meta["model"], tensors)
+            if precision is not None:
+                classifier.precision = precision
             tsne = {}
             for view, d in meta.get("tsne", {}).items():
                 tsne[view] = dict(d)

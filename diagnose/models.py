@@ -10,14 +10,22 @@ convolutions with BN and ReLU, a 1x1 projection shortcut where width or length c
 does not give the widths; ours grow 16 -> 128 and every second block halves the length, which
 keeps a window at 9.6 MFLOP for the 11 input channels (an unstrided stack costs ~104 MFLOP and
 4x the training time here).
+
+Training uses these modules as they are; predictions go through :func:`inference_network`, a
+copy made for the CPU (see there). Its fp32 outputs equal the trained network's to ~1e-6, so the
+trained weights, the checkpoint and the training results stay as they were.
 """
 
 from __future__ import annotations
 
+from contextlib import nullcontext
 from dataclasses import asdict, dataclass, field
 
 import torch
 from torch import nn
+from torch.nn.utils.fusion import fuse_conv_bn_weights
+
+PRECISIONS = ("fp32", "bf16")  # bf16: autocast, for CPUs with native bfloat16 (AVX512-BF16 / AMX)
 
 
 @dataclass
@@ -163,6 +171,72 @@ class MLP(nn.Module):
 
     def forward(self, x):
         return self.features(x)[0]
+
+
+class _FoldedBlock(nn.Module):
+    """A BasicBlock1d with each BN folded into its convolution (inference only)."""
+
+    def __init__(self, block: BasicBlock1d):
+        super().__init__()
+        self.conv1, self.conv2 = _fold(block.conv1, block.bn1), _fold(block.conv2, block.bn2)
+        self.downsample = _fold(*block.downsample) if block.downsample is not None else None
+        self.residual = block.residual
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        out = self.conv2(torch.relu(self.conv1(x)))
+        if self.residual:
+            out = out + (x if self.downsample is None else self.downsample(x))
+        return torch.relu(out)
+
+
+class FoldedConvNet(nn.Module):
+    """A trained ConvNet1d for fast CPU inference: every BN folded into its convolution, and the 1-D
+    convolutions as ``Conv2d`` with 1 x k kernels over channels-last tensors [B, C, 1, L], the layout
+    oneDNN's fast kernels take (Conv1d takes a slower path: 1.6x here at batch 256).
+    ``features`` gives the same views as ConvNet1d's, as [B, C, L]."""
+
+    def __init__(self, net: ConvNet1d):
+        super().__init__()
+        self.stem = _fold(net.stem[0], net.stem[1])
+        self.blocks = nn.ModuleList(_FoldedBlock(b) for b in net.blocks)
+        self.fc = net.fc
+        self.eval().to(memory_format=torch.channels_last)
+
+    def features(self, x: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        feats = {"input": x}
+        h = torch.relu(self.stem(x.unsqueeze(2).contiguous(memory_format=torch.channels_last)))
+        for i, block in enumerate(self.blocks, 1):
+            h = block(h)
+            feats[f"block{i}"] = h.squeeze(2)
+        logits = self.fc(h.mean((2, 3)))
+        feats["output"] = logits
+        return logits, feats
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.features(x)[0]
+
+
+def _fold(conv: nn.Conv1d, bn: nn.BatchNorm1d) -> nn.Conv2d:
+    """conv then BN (with its running statistics) as one Conv2d with a 1 x k kernel and a bias."""
+    w, b = fuse_conv_bn_weights(conv.weight.detach(), None, bn.running_mean, bn.running_var, bn.eps,
+                                bn.weight.detach(), bn.bias.detach())
+    out = nn.Conv2d(conv.in_channels, conv.out_channels, (1, conv.kernel_size[0]), stride=(1, conv.stride[0]),
+                    padding=(0, conv.padding[0]))
+    out.weight = nn.Parameter(w.detach().unsqueeze(2), requires_grad=False)
+    out.bias = nn.Parameter(b.detach(), requires_grad=False)
+    return out
+
+
+def inference_network(net: nn.Module) -> nn.Module:
+    """The copy of a trained network that predictions run on: :class:`FoldedConvNet` for the ResNet
+    and the CNN, the network itself (in eval mode) for the others."""
+    return FoldedConvNet(net.eval()) if isinstance(net, ConvNet1d) else net.eval()
+
+
+def precision_context(precision: str):
+    """Where a forward pass runs in ``precision``: bf16 is CPU autocast (convolutions, matmuls and the
+    LSTM in bfloat16, accumulating in fp32), fp32 changes nothing."""
+    return torch.autocast("cpu", dtype=torch.bfloat16) if precision == "bf16" else nullcontext()
 
 
 NETWORKS = {"resnet": ResNet1D, "cnn": CNN1D, "lstm": LSTM, "mlp": MLP}

@@ -120,3 +120,55 @@ def test_the_classifier_contract(kind, small_windows):
     pred = clf.predict(x)
     assert pred.shape == (len(y),) and np.array_equal(pred, clf.predict_proba(x).argmax(1))
     assert clf.score(x, y) == pytest.approx(float((pred == y).mean()))
+
+
+@pytest.mark.parametrize("kind", ["resnet", "cnn"])
+def test_the_inference_copy_gives_the_trained_networks_outputs(kind):
+    """BN folded into the convolutions, Conv2d 1 x k in channels-last: the same logits and views."""
+    from diagnose.models import FoldedConvNet, build_network, inference_network
+
+    cfg = ArchConfig(kind=kind, in_channels=5, length=100)
+    torch.manual_seed(0)
+    net = build_network(cfg)
+    net.train()
+    with torch.no_grad():  # BN statistics and weights away from their initial 0 / 1
+        for _ in range(3):
+            net(torch.randn(32, 5, 100) * 2 + 1)
+        for m in net.modules():
+            if isinstance(m, torch.nn.BatchNorm1d):
+                m.weight.uniform_(0.5, 1.5)
+                m.bias.uniform_(-0.2, 0.2)
+    fast = inference_network(net)
+    assert isinstance(fast, FoldedConvNet) and not net.training
+    x = torch.randn(7, 5, 100)
+    with torch.no_grad():
+        logits, feats = net.features(x)
+        fast_logits, fast_feats = fast.features(x)
+    assert list(fast_feats) == list(feats)
+    torch.testing.assert_close(fast_logits, logits, atol=1e-4, rtol=1e-4)
+    for k in feats:
+        assert fast_feats[k].shape == feats[k].shape, k
+        torch.testing.assert_close(fast_feats[k], feats[k], atol=1e-4, rtol=1e-4)
+
+
+def test_precision_is_kept_in_the_checkpoint_and_chosen_at_load(small_windows, tmp_path):
+    from replay import ConfigError
+
+    res = fit_on_windows(small_windows, "resnet", "multi", "run", TrainConfig(epochs=4, seed=2), progress=False)
+    diag = res.diagnoser
+    assert diag.classifier.precision == "fp32"
+    x = small_windows.x[res.test_idx]
+    fp32 = diag.predict_proba(x)
+    path = tmp_path / "m.pt"
+    diag.save(path)
+    bf16 = Diagnoser.load(path, precision="bf16")
+    assert bf16.classifier.precision == "bf16" and Diagnoser.load(path).classifier.precision == "fp32"
+    p = bf16.predict_proba(x)
+    assert p.dtype == np.float32 and not np.array_equal(p, fp32)  # it did run in bfloat16
+    assert np.abs(p - fp32).max() < 0.05 and (p.argmax(1) == fp32.argmax(1)).mean() >= 0.99
+    proba, feats = bf16.classifier.features(bf16.preprocess(x))
+    assert {"block1", "block8", "output"} <= set(feats) and np.abs(proba - p).max() < 1e-5
+    bf16.save(path)
+    assert Diagnoser.load(path).classifier.precision == "bf16"  # recorded in the checkpoint
+    with pytest.raises(ConfigError, match="unknown precision 'fp16'"):
+        Diagnoser.load(path, precision="fp16")

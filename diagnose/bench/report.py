@@ -133,12 +133,14 @@ def write_report(out: Path, plan: BenchPlan, r: dict) -> Path:
           _table(inputs, ["input", "test_acc", "seeds"], ["input", "test acc. (%)", "seeds"]), "",
           "## Accuracy against SNR (ResNet, trained and tested at each level)", "",
           _table(snr, ["snr_db", "test_acc", "seeds"], ["SNR (dB)", "test acc. (%)", "seeds"]), "",
-          f"## Inference at batch 256 (fp32, {torch.get_num_threads()} threads; matmul "
+          f"## Inference at batch 256 ({torch.get_num_threads()} threads; fp32 matmul "
           f"{inf['matmul_gflop_per_s']:.0f} GFLOP/s)", "",
           _table([{**m, "windows_per_s": f"{m['windows_per_s']:,.0f}", "mflop_per_window": f"{m['mflop_per_window']:.2f}",
-                   "gflop_per_s": f"{m['gflop_per_s']:.1f}", "model": PAPER_NAMES[m["model"]]} for m in inf["models"]],
-                 ["model", "windows_per_s", "mflop_per_window", "gflop_per_s"],
-                 ["model", "windows/s", "MFLOP/window", "achieved GFLOP/s"]), ""]
+                   "gflop_per_s": f"{m['gflop_per_s']:.1f}", "model": PAPER_NAMES[m["model"]],
+                   "of_matmul": f"{100 * m['of_matmul']:.0f} %"} for m in inf["models"]],
+                 ["model", "path", "precision", "windows_per_s", "mflop_per_window", "gflop_per_s", "of_matmul"],
+                 ["model", "path", "precision", "windows/s", "MFLOP/window", "achieved GFLOP/s",
+                  "of the fp32 matmul"]), ""]
     (out / "bench.md").write_text("\n".join(md))
     (out / "bench.json").write_text(json.dumps(r, indent=1, default=float))
     _plots(out, plan, trials, snr)

@@ -20,7 +20,7 @@ from ..kinds import MODEL_KINDS
 from ..dataset import load_windows
 from ..diagnoser import fit_on_windows
 from ..metrics import evaluate_predictions
-from ..models import ArchConfig, build_network, flops_per_window
+from ..models import ArchConfig, build_network, flops_per_window, inference_network, precision_context
 from ..train import TrainConfig
 
 TARGET = 0.99  # validation accuracy for "time to accuracy"
@@ -75,19 +75,23 @@ def matmul_gflops(n: int = 1024, reps: int = 20) -> float:
     return 2 * n**3 * reps / (time.perf_counter() - t0) / 1e9
 
 
-def inference_speed(kind: str, in_channels: int, length: int, batch: int = 256, reps: int = 10) -> dict:
+def inference_speed(kind: str, in_channels: int, length: int, batch: int = 256, reps: int = 10,
+                    precision: str = "fp32", as_trained: bool = False) -> dict:
+    """Windows/s of one forward pass over ``batch`` windows: on the inference path predictions take
+    (``models.inference_network`` in ``precision``), or ``as_trained`` on the training modules (fp32)."""
     cfg = ArchConfig(kind=kind, in_channels=in_channels, length=length)
     net = build_network(cfg).eval()
+    run = net if as_trained else inference_network(net)
     x = torch.randn(batch, in_channels, length)
-    with torch.no_grad():
-        net(x)
+    with torch.inference_mode(), precision_context(precision):
+        run(x)
         t0 = time.perf_counter()
         for _ in range(reps):
-            net(x)
+            run(x)
         dt = (time.perf_counter() - t0) / reps
     flops = flops_per_window(net, cfg)
-    return {"model": kind, "windows_per_s": batch / dt, "mflop_per_window": flops / 1e6,
-            "gflop_per_s": flops * batch / dt / 1e9}
+    return {"model": kind, "path": "as trained" if as_trained else "inference", "precision": precision,
+            "windows_per_s": batch / dt, "mflop_per_window": flops / 1e6, "gflop_per_s": flops * batch / dt / 1e9}
 
 
 class Trials:
@@ -172,9 +176,14 @@ class Trials:
 
     def _inference(self) -> None:
         in_ch = len(self.windows("train", 10.0, "multi").channels) + 2  # + the two torque residuals
-        self.results["inference"] = {"matmul_gflop_per_s": matmul_gflops(),
-                                     "models": [inference_speed(k, in_ch, self.plan.window)
-                                                for k in self.plan.models if k != "svm"]}
+        kinds = [k for k in self.plan.models if k != "svm"]
+        rows = [inference_speed(k, in_ch, self.plan.window, precision=prec) for k in kinds for prec in ("fp32", "bf16")]
+        if "resnet" in kinds:  # the yardstick: the ResNet's training modules, as predictions ran before
+            rows.insert(0, inference_speed("resnet", in_ch, self.plan.window, as_trained=True))
+        matmul = matmul_gflops()
+        for row in rows:
+            row["of_matmul"] = row["gflop_per_s"] / matmul
+        self.results["inference"] = {"matmul_gflop_per_s": matmul, "models": rows}
 
     def run(self) -> dict:
         p = self.plan
