@@ -157,7 +157,7 @@ def test_precision_is_kept_in_the_checkpoint_and_chosen_at_load(small_windows, t
     res = fit_on_windows(small_windows, "resnet", "multi", "run", TrainConfig(epochs=4, seed=2), progress=False)
     diag = res.diagnoser
     assert diag.classifier.precision == "fp32"
-    x = small_windows.x[res.test_idx]
+    x = res.windows.x[res.test_idx]
     fp32 = diag.predict_proba(x)
     path = tmp_path / "m.pt"
     diag.save(path)
