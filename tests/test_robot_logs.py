@@ -2,6 +2,7 @@
 states in two layouts, true topic counts, bad mappings, and per-arm diagnosis (fixtures: tests/robots.py)."""
 
 import json
+from pathlib import Path
 import shlex
 
 import numpy as np
@@ -215,30 +216,26 @@ def test_injected_reading_fault(logs, tmp_path, kind):
     assert after.topics == before.topics  # every other record copied
 
 
-@pytest.fixture(scope="module")
-def model(tmp_path_factory):
-    root = tmp_path_factory.mktemp("model")
-    simulate_folder(root / "train", [get_fault(f) for f in ("F3", "F8", "F10")], 3, SimulationConfig(duration_s=8.0),
-                    seed=1, progress=False)
-    # The fused input has no torque model of its training arm, so it reads arms of any size uncalibrated.
-    ws = load_windows(root / "train", "fused", window=100, stride=25, progress=False)
-    res = fit_on_windows(ws, "mlp", "fused", "run", TrainConfig(epochs=2), progress=False)
+def _small_model(root, input_name: str, faults, epochs: int) -> Path:
+    simulate_folder(root / "train", [get_fault(f) for f in faults], 3, SimulationConfig(duration_s=8.0), seed=1,
+                    progress=False)
+    res = fit_on_windows(load_windows(root / "train", input_name, window=100, stride=25, progress=False), "mlp",
+                         input_name, "run", TrainConfig(epochs=epochs), progress=False)
     res.attach_maps()
     res.diagnoser.save(root / "m.pt")
     return root / "m.pt"
+
+
+@pytest.fixture(scope="module")
+def model(tmp_path_factory):
+    """The fused input has no torque model of its training arm, so it reads arms of any size uncalibrated."""
+    return _small_model(tmp_path_factory.mktemp("model"), "fused", ("F3", "F8", "F10"), epochs=2)
 
 
 @pytest.fixture(scope="module")
 def multi_model(tmp_path_factory):
     """A multi-input model: it reads the command, and says so when a log has none."""
-    root = tmp_path_factory.mktemp("multi")
-    simulate_folder(root / "train", [get_fault(f) for f in ("F3", "F10")], 3, SimulationConfig(duration_s=6.0),
-                    seed=1, progress=False)
-    res = fit_on_windows(load_windows(root / "train", "multi", window=100, stride=25, progress=False), "mlp",
-                         "multi", "run", TrainConfig(epochs=1), progress=False)
-    res.attach_maps()
-    res.diagnoser.save(root / "m.pt")
-    return root / "m.pt"
+    return _small_model(tmp_path_factory.mktemp("multi"), "multi", ("F3", "F10"), epochs=1)
 
 
 @pytest.fixture(scope="module")
