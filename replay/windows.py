@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import LogError, TooShortError
+from .errors import ConfigError, LogError, TooShortError
 from .joint_log import SIGNALS, JointLog
 from .timing import GAP_PERIODS
 
@@ -33,6 +33,34 @@ INPUTS = {"multi": MULTI_CHANNELS, "fused": FUSED_CHANNELS}
 CHANNEL_SIGNALS = {"tracking_error": ("reference", "position"), "velocity_error": ("reference_velocity", "velocity"),
                    "actuator_residual": ("effort", "command"), "fused": ("reference", "position", "effort")}
 _REFERENCE_SIGNALS = ("reference", "reference_velocity", "command")
+# What ``jointdiag train --signals`` names: the signals a robot logs. ``reference`` is the reference
+# topic's positions and velocities; ``command`` its efforts (the torque the controller asked for).
+ROBOT_SIGNALS = ("position", "velocity", "effort", "reference", "command")
+_SIGNAL_PARTS = {"reference": ("reference", "reference_velocity")}
+
+
+def signal_set(signals) -> tuple[str, ...]:
+    """The log signals (of ``joint_log.SIGNALS``) that robot signal names stand for, checked."""
+    signals = [s.strip() for s in signals if s.strip()]
+    unknown = [s for s in signals if s not in ROBOT_SIGNALS]
+    if unknown:
+        raise ConfigError(f"unknown signal {unknown[0]!r}; use some of {', '.join(ROBOT_SIGNALS)}")
+    if "position" not in signals:
+        raise ConfigError("the signals must include position (the joint's own reading)")
+    return tuple(p for s in ROBOT_SIGNALS if s in signals for p in _SIGNAL_PARTS.get(s, (s,)))
+
+
+def robot_signals(log_signals) -> list[str]:
+    """The robot signal names (for ``--signals``) of a set of log signals: the inverse of :func:`signal_set`."""
+    have = set(log_signals)
+    return [s for s in ROBOT_SIGNALS if set(_SIGNAL_PARTS.get(s, (s,))) <= have]
+
+
+def multi_channels(signals=ROBOT_SIGNALS) -> tuple[str, ...]:
+    """The multi-channel input a model trained on ``signals`` (robot signal names) reads: every channel
+    whose signals are among them."""
+    have = set(signal_set(signals))
+    return tuple(c for c in MULTI_CHANNELS if set(CHANNEL_SIGNALS.get(c, (c,))) <= have)
 
 
 def needed_signals(channels) -> list[str]:
@@ -41,7 +69,8 @@ def needed_signals(channels) -> list[str]:
 
 
 def require_signals(log: JointLog, channels) -> None:
-    """Refuse, naming them, the channels a log cannot give because it lacks their signals."""
+    """Refuse, naming them, the channels a log cannot give because it lacks their signals, and say what
+    would work: the topic flag, or a model trained on the signals the log has."""
     missing = [s for s in needed_signals(channels) if s not in log.signals]
     if not missing:
         return
@@ -49,11 +78,12 @@ def require_signals(log: JointLog, channels) -> None:
     have = f"{log.topic} has {', '.join(log.signals)}"
     if log.reference_topic:
         have += f"; its reference topic {log.reference_topic} gives {', '.join(s for s in _REFERENCE_SIGNALS if s in log.signals) or 'nothing'}"
+    works = f"a model trained with --signals {','.join(robot_signals(log.signals))} would read it"
     if set(missing) <= set(_REFERENCE_SIGNALS) and not log.reference_topic:
         raise LogError(f"input channels {', '.join(chans)} need the reference and command topic, which this log "
-                       f"lacks ({have}); name it with --reference-topic", log.path)
-    raise LogError(f"input channels {', '.join(chans)} need {', '.join(missing)}, which this log lacks ({have})",
-                   log.path)
+                       f"lacks ({have}); name it with --reference-topic, or {works}", log.path)
+    raise LogError(f"input channels {', '.join(chans)} need {', '.join(missing)}, which this log lacks ({have}); "
+                   f"{works}", log.path)
 
 
 def fused_signal(reference: np.ndarray, position: np.ndarray, effort: np.ndarray) -> np.ndarray:
