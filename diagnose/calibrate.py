@@ -3,7 +3,8 @@
 No labels are needed: the logs are taken as normal operation. What depends on the robot is
 refitted, nothing that carries the class, and the network's weights are kept:
 
-- the torque model (the whole arm's inverse dynamics) and so the residual channels;
+- the robot model (the whole arm's inverse dynamics, each joint's tracking of its reference) and
+  so the residual channels;
 - the normalisation of the robot-dependent channels (``preprocess.ROBOT_SCALED``); the
   position channels keep the training statistics (re-standardising them on a few minutes of
   one robot's trajectories would move a sensor stuck at 0.3 rad onto one reading 0);
@@ -13,7 +14,9 @@ refitted, nothing that carries the class, and the network's weights are kept:
 The t-SNE reference maps are of the training windows in the network's feature space and stay
 as they are; the robot's windows are placed into them through its calibrated input.
 
-Each log is split in time: its first 70 % fits, its last 30 % is held out for the threshold.
+Each log is split in time: its first 70 % fits, its last 30 % is held out for the thresholds.
+With several logs, each is checked against the health check fitted on the others: a log that
+looks faulty to them is refused. One arm (one JointState topic) is calibrated at a time.
 """
 
 from __future__ import annotations
@@ -25,16 +28,16 @@ import numpy as np
 
 from replay import CLASS_LABELS, NORMAL_CLASS, ConfigError, Resampled
 
-from .dataset import LogSet, load_windows
+from .dataset import LogSet
 from .diagnoser import Diagnoser
 from .embeddings import network_features
 from .health import HealthModel, health_view
 from .kinds import DEFAULT_FALSE_ALARMS_PER_HOUR
-from .preprocess import Normalizer, Preprocessor, TorqueModel
+from .preprocess import Normalizer, Preprocessor, RobotModel
 
 FIT_SHARE = 0.7  # of each log, in time; the rest is held out
 MIN_HELD_OUT_WINDOWS = 100  # the threshold's tail is fitted on the top 10 % of these: >= 10 points
-FAULTY_SHARE = 0.5  # a log the calibrated network reads as one fault for more than half its windows is refused
+FAULTY_SHARE = 0.5  # a log flagged in more than half its windows by the health check of the other logs is refused
 
 
 def _time_slice(res: Resampled, a: float, b: float) -> Resampled:
@@ -49,6 +52,10 @@ def _part(data: LogSet, a: float, b: float) -> LogSet:
 
 
 def _check_logs(diag: Diagnoser, data: LogSet) -> None:
+    topics = sorted(set(data.topics))
+    if len(topics) > 1:
+        raise ConfigError(f"the calibration logs hold {len(topics)} arms ({', '.join(topics)}); calibrate one arm "
+                          "at a time: choose it with --joint-topic")
     names = {tuple(r.names) for r in data.logs}
     if len(names) > 1:
         raise ConfigError("the calibration logs are of different joint sets ("
@@ -70,32 +77,40 @@ def calibrate(diag: Diagnoser, data: LogSet, false_alarms_per_hour: float = DEFA
     if not false_alarms_per_hour > 0:
         raise ConfigError(f"--false-alarms-per-hour must be > 0, got {false_alarms_per_hour}")
     _check_logs(diag, data)
-    if not Preprocessor.uses_torque(diag.channels):
+    if not Preprocessor.uses_robot_model(diag.channels):
         raise ConfigError(f"a {diag.input_name}-input model has no normal part to calibrate; train a multi-input one")
     fit, held = _part(data, 0.0, FIT_SHARE), _part(data, FIT_SHARE, 1.0)
-    torque = TorqueModel.fit(fit.logs)
-    x_fit = fit.windows(lambda r: torque, labelled_only=False).x
-    x_held = held.windows(lambda r: torque, labelled_only=False).x
+    robot_model = RobotModel.fit(fit.logs, diag.channels)
+    x_fit = fit.windows(lambda r: robot_model, labelled_only=False)
+    x_held = held.windows(lambda r: robot_model, labelled_only=False)
     joints = len(data.logs[0].names)
     need = MIN_HELD_OUT_WINDOWS * joints
-    if len(x_held) < need:
+    if len(x_held.x) < need:
         seconds = (MIN_HELD_OUT_WINDOWS / (1 - FIT_SHARE) * data.stride + diag.window) / diag.rate_hz
         raise ConfigError(f"{data.files[0] if len(data) == 1 else f'{len(data)} logs'}: too little normal operation "
-                          f"to calibrate on: {len(x_held) // joints} held-out windows a joint, at least "
+                          f"to calibrate on: {len(x_held.x) // joints} held-out windows a joint, at least "
                           f"{MIN_HELD_OUT_WINDOWS} are needed (about {seconds / 60:.1f} min of usable normal "
                           "operation), because the false-alarm threshold is fitted on them")
-    robot = Normalizer.fit(x_fit)
-    pre = Preprocessor(diag.channels, torque, diag.preprocess.normalizer.with_robot(robot, diag.preprocess.input_channels))
-    proba_fit, feats_fit = network_features(diag.classifier, pre(x_fit))
-    proba_held, feats_held = network_features(diag.classifier, pre(x_held))
-    health = HealthModel.fit(health_view(feats_fit), health_view(feats_held), diag.rate_hz, diag.replay_stride,
-                             false_alarms_per_hour)
-    _refuse_faulty_logs(diag, data, pre)
+    robot = Normalizer.fit(x_fit.x)
+    pre = Preprocessor(diag.channels, robot_model, diag.preprocess.normalizer.with_robot(robot, diag.preprocess.input_channels))
+    x_fit_in, x_held_in = pre(x_fit.x), pre(x_held.x)
+    proba_fit, feats_fit = network_features(diag.classifier, x_fit_in)
+    proba_held, feats_held = network_features(diag.classifier, x_held_in)
+    f_fit, f_held = health_view(feats_fit), health_view(feats_held)
+
+    def health_of(fit_rows, held_rows):
+        return HealthModel.fit(f_fit[fit_rows], f_held[held_rows], diag.rate_hz, diag.replay_stride,
+                               false_alarms_per_hour, x_held_in[held_rows], pre.residual_indices)
+
+    health = health_of(slice(None), slice(None))
+    if len(data) > 1:
+        _refuse_faulty_logs(data, health_of, (x_fit, x_held), (f_fit, f_held), (x_fit_in, x_held_in))
     report = {"files": [str(f) for f in data.files], "hashes": list(data.hashes), "joints": list(data.logs[0].names),
               "seconds": float(sum(len(r.time_ns) for r in data.logs) / diag.rate_hz),
-              "windows": {"fit": int(len(x_fit)), "held_out": int(len(x_held))},
-              "threshold": health.threshold, "false_alarms_per_hour": false_alarms_per_hour,
-              "held_out_normal_verdicts": float((health.score(health_view(feats_held)) <= health.threshold).mean()),
+              "windows": {"fit": int(len(x_fit.x)), "held_out": int(len(x_held.x))},
+              "feature_threshold": health.feature_threshold, "residual_thresholds": list(health.residual_thresholds),
+              "false_alarms_per_hour": false_alarms_per_hour,
+              "held_out_normal_verdicts": float((health.score(f_held, x_held_in) <= health.threshold).mean()),
               "held_out_network_normal": float((proba_held.argmax(1) == NORMAL_CLASS).mean()),
               "base_model": diag.identity, "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
     calibrated = dataclasses.replace(diag, preprocess=pre, health=health, calibration=report,
@@ -105,18 +120,21 @@ def calibrate(diag: Diagnoser, data: LogSet, false_alarms_per_hour: float = DEFA
 
 def load_calibration(diag: Diagnoser, logs, progress: bool = True, **read_options) -> LogSet:
     """The robot's normal logs at the model's rate, windowed as logs are diagnosed (the replay stride)."""
-    return load_windows(logs, diag.input_name, diag.window, diag.replay_stride, rate_hz=diag.rate_hz,
-                        progress=progress, labelled=False, **read_options)
+    return diag.read_logs(logs, labelled=False, progress=progress, **read_options)
 
 
-def _refuse_faulty_logs(diag: Diagnoser, data: LogSet, pre: Preprocessor) -> None:
-    """A log the calibrated network reads as one fault for much of its length shows a fault: refuse it."""
+def _refuse_faulty_logs(data: LogSet, health_of, windows, features, inputs) -> None:
+    """A log that the health check fitted on the *other* logs flags for much of its length shows a fault
+    (or another robot): refuse it. (The network's own classes are no test: on a robot unlike its
+    training arms they are not to be trusted before calibration.)"""
+    (w_fit, w_held), (f_fit, f_held), (x_fit, x_held) = windows, features, inputs
     for r, f in enumerate(data.files):
-        ws = data.windows(lambda _: pre.torque, runs=[r], labelled_only=False)
-        cls = diag.classifier.predict_proba(pre(ws.x)).argmax(1)
-        faulty = cls[cls != NORMAL_CLASS]
-        if len(faulty) > FAULTY_SHARE * len(cls):
-            top = int(np.bincount(faulty).argmax())
-            joint = data.logs[r].names[int(np.bincount(ws.joint[cls == top]).argmax())]
-            raise ConfigError(f"reads as {CLASS_LABELS[top]} on {joint} in {100 * np.mean(cls == top):.0f} % of its "
-                              "windows; calibrate on logs of normal operation only", f)
+        others = health_of(w_fit.run != r, w_held.run != r)
+        mine = np.concatenate([others.score(f_fit[w_fit.run == r], x_fit[w_fit.run == r]),
+                               others.score(f_held[w_held.run == r], x_held[w_held.run == r])])
+        flagged = mine > others.threshold
+        if flagged.mean() > FAULTY_SHARE:
+            joint_of = np.concatenate([w_fit.joint[w_fit.run == r], w_held.joint[w_held.run == r]])
+            joint = data.logs[r].names[int(np.bincount(joint_of[flagged]).argmax())]
+            raise ConfigError(f"{100 * flagged.mean():.0f} % of its windows are unlike the other logs' normal "
+                              f"operation (most on {joint}); calibrate on logs of normal operation only", f)

@@ -162,7 +162,9 @@ def cmd_train(args) -> int:
 
     if not replay.find_logs(args.data):
         raise ConfigError(f"{' '.join(args.data)}: holds no .mcap logs")
-    ws = load_windows(args.data, args.input, args.window, args.stride, rate_hz=args.rate, **read_options(args))
+    signals = None if args.signals is None else args.signals.split(",")
+    ws = load_windows(args.data, args.input, args.window, args.stride, rate_hz=args.rate, signals=signals,
+                      **read_options(args))
     cfg = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, patience=args.patience,
                       seed=args.seed)
     result = fit_on_windows(ws, args.model, args.input, args.split, cfg)
@@ -176,21 +178,19 @@ def cmd_train(args) -> int:
     print(f"trained {PAPER_NAMES[args.model]} ({args.input} input, split by {args.split}) on "
           f"{len(result.train_idx):,} windows of {len(diag.data['files'])} runs in {result.seconds:.1f} s: "
           f"validation {100 * best['val_acc']:.2f} % at epoch {best['epoch']} of {len(hist)}{test}; "
-          f"saved {args.out} ({diag.identity})")
+          f"reads {','.join(diag.signals)}; saved {args.out} ({diag.identity})")
     return 0
 
 
 def cmd_evaluate(args) -> int:
     import json
 
-    from .dataset import load_windows
     from .diagnoser import Diagnoser
     from .metrics import evaluate_verdicts, format_metrics
 
     diag = Diagnoser.load(args.model)
     diag.check_windows(args.window, args.stride, args.model)
-    data = load_windows(args.data, diag.input_name if diag.input_name in ("multi", "fused") else "multi",
-                        diag.window, diag.stride, rate_hz=diag.rate_hz, **read_options(args))
+    data = diag.read_logs(args.data, diag.stride, **read_options(args))
     ws = diag.windows(data)
     proba, health, verdict, _ = diag.assess(ws.x)
     m = evaluate_verdicts(ws.y, verdict, proba, health, diag.health and diag.health.threshold, ws.run, ws.joint)
@@ -213,7 +213,8 @@ def cmd_calibrate(args) -> int:
     calibrated.save(args.out)
     print(f"calibrated {args.model} ({diag.identity}) to {len(data)} log(s) of {', '.join(rep['joints'])}: "
           f"{rep['seconds'] / 60:.1f} min of normal operation, {rep['windows']['fit']:,} windows fitted, "
-          f"{rep['windows']['held_out']:,} held out; health threshold {rep['threshold']:.3g} for "
+          f"{rep['windows']['held_out']:,} held out; health thresholds (features {rep['feature_threshold']:.3g}, "
+          f"largest residuals {', '.join(f'{t:.3g}' for t in rep['residual_thresholds'])}) for "
           f"{rep['false_alarms_per_hour']:g} false alarms an hour a joint ({100 * rep['held_out_normal_verdicts']:.2f} % "
           f"of held-out windows read normal); saved {args.out} ({calibrated.identity})")
     return 0
@@ -445,12 +446,18 @@ def _train_verb(verbs) -> None:
         examples:
           jointdiag simulate --out recordings/train --runs-per-fault 20
           jointdiag train recordings/train --model resnet --out recordings/resnet.pt
-          jointdiag train recordings/train --model lstm --input fused --split window --out lstm.pt"""))
+          jointdiag train recordings/train --model lstm --input fused --split window --out lstm.pt
+          jointdiag train recordings/any-arm --signals position,velocity,effort,reference --out teleop.pt
+            (a robot that logs a leader arm as reference but no controller command)"""))
     p.add_argument("data", nargs="+", metavar="DATA", help="folders, files or globs of .mcap logs")
     p.add_argument("--model", choices=MODEL_KINDS, default="resnet", help="(default: resnet)")
     p.add_argument("--out", required=True, metavar="MODEL", help="checkpoint file to write")
     p.add_argument("--input", choices=("multi", "fused"), default="multi",
                    help="multi-channel input or the paper's single fused channel (default: multi)")
+    p.add_argument("--signals", metavar="S,S,...", default=None,
+                   help="the signals your robot logs, of position,velocity,effort,reference,command: the model "
+                        "reads only the channels they make, and refuses a log that lacks one (default: all five; "
+                        "reference = the reference topic's positions and velocities, command = its efforts)")
     p.add_argument("--split", choices=("run", "window"), default="run",
                    help="keep each run on one side (default), or split windows at random as the paper")
     p.add_argument("--window", type=int, default=216, metavar="N", help="samples a window (default: 216)")

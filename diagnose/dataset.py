@@ -1,7 +1,7 @@
-"""Training and test data: logs read once, grouped by robot (arm), windowed with that robot's torque residuals.
+"""Training and test data: logs read once, grouped by robot (arm), windowed with that robot's residuals.
 
-The torque residual channels depend on a fitted model of the robot (``preprocess.TorqueModel``),
-and that model needs the whole arm's motion, so windows are cut from the logs held in memory
+The residual channels depend on a fitted model of the robot (``preprocess.RobotModel``), and
+that model needs the whole arm's motion, so windows are cut from the logs held in memory
 (a 40 s run at 100 Hz is ~200 kB a joint) rather than from a cache of raw windows: the data
 set is re-windowed for each robot's model. A run's robot is its ``arm_id`` metadata (written by
 ``jointdiag simulate --randomize``), else its arm's name (from its JointState topic).
@@ -17,9 +17,9 @@ import numpy as np
 from tqdm import tqdm
 
 from replay import (DEFAULT_STRIDE, DEFAULT_WINDOW, INPUTS, NORMAL_CLASS, ConfigError, LogError, Resampled, WindowSet,
-                    file_hash, find_logs, read_arm_logs, require_signals, resample, run_class_of, window_log)
+                    file_hash, find_logs, multi_channels, read_arm_logs, require_signals, resample, run_class_of, window_log)
 
-from .preprocess import RESIDUAL_CHANNELS, Preprocessor, TorqueModel
+from .preprocess import RobotModel, residual_channels
 
 ARM_KEY = "arm_id"  # the run metadata key naming a run's robot
 
@@ -55,18 +55,18 @@ class LogSet:
     def normal_runs(self, runs: np.ndarray) -> np.ndarray:
         return runs[self.run_class[runs] == NORMAL_CLASS]
 
-    def fit_torque(self, runs: np.ndarray) -> TorqueModel:
-        """A torque model from the normal ones among ``runs`` (all of one robot)."""
+    def fit_robot(self, runs: np.ndarray) -> RobotModel:
+        """A robot model from the normal ones among ``runs`` (all of one robot)."""
         normal = self.normal_runs(np.asarray(runs))
         if not len(normal):
             arm = self.arm[runs[0]] if len(runs) else ""
             raise ConfigError(f"no normal runs{f' of arm {arm}' if arm else ''} to fit its normal behaviour on; "
                               "simulate normal (F10) runs too")
-        return TorqueModel.fit([self.logs[i] for i in normal])
+        return RobotModel.fit([self.logs[i] for i in normal], self.channels)
 
-    def windows(self, torque_of_run: Callable[[int], TorqueModel | None], runs=None, labelled_only: bool = True,
+    def windows(self, robot_of_run: Callable[[int], RobotModel | None], runs=None, labelled_only: bool = True,
                 keep_straddling: bool = False) -> WindowSet:
-        """Windows of ``runs`` (all by default) with each run's torque residuals appended.
+        """Windows of ``runs`` (all by default) with each run's residuals (its robot model's) appended.
 
         Windows with unknown labels (``labelled_only``), touching a gap, or straddling a fault
         onset are left out.
@@ -75,9 +75,9 @@ class LogSet:
         parts = []
         for r in runs:
             res = self.logs[r]
-            torque = torque_of_run(r)
+            robot = robot_of_run(r)
             w = window_log(res, self.channels, self.length, self.stride, self.files[r],
-                           extra=None if torque is None else torque.residuals(res))
+                           extra=None if robot is None else robot.residuals(res))
             keep = w.usable & (keep_straddling | ~w.straddle)
             if labelled_only:
                 keep &= w.labels >= 0
@@ -88,7 +88,7 @@ class LogSet:
                            Path(self.files[0]) if self.files else None)
         cat = [np.concatenate([p[i] for p in parts]) for i in range(6)]
         arms = self.arms
-        channels = self.channels + (RESIDUAL_CHANNELS if Preprocessor.uses_torque(self.channels) else ())
+        channels = self.channels + residual_channels(self.channels)
         return WindowSet(cat[0].astype(np.float32), cat[1].astype(np.int64), cat[2].astype(np.int64),
                          cat[3].astype(np.int64), cat[4].astype(bool), cat[5].astype(np.float64), self.files,
                          self.hashes, self.run_class, channels, self.rate_hz, self.length, self.stride,
@@ -98,14 +98,19 @@ class LogSet:
 
 def load_windows(data, input_name: str = "multi", window: int = DEFAULT_WINDOW, stride: int = DEFAULT_STRIDE,
                  rate_hz: float | None = None, progress: bool = True, labelled: bool = True,
-                 **read_options) -> LogSet:
+                 signals=None, channels=None, **read_options) -> LogSet:
     """Read the logs of ``data`` (files, folders, globs) onto one grid for one of the model inputs.
 
-    ``labelled=False`` accepts logs without ground truth (a robot's normal operation for
-    calibration: they are taken as normal).
+    ``signals`` (robot signal names, ``replay.ROBOT_SIGNALS``) narrows the multi input to the
+    channels those signals make (``replay.multi_channels``); ``channels`` names them directly (a
+    trained model's). ``labelled=False`` accepts logs without ground truth (a robot's normal
+    operation for calibration: they are taken as normal).
     """
     if input_name not in INPUTS:
         raise ConfigError(f"unknown input {input_name!r}; use one of {', '.join(INPUTS)}")
+    if signals is not None and input_name != "multi":
+        raise ConfigError(f"--signals chooses the channels of the multi input; the {input_name} input has its own")
+    channels = tuple(channels or (multi_channels(signals) if signals is not None else INPUTS[input_name]))
     if window < 8 or stride < 1:
         raise ConfigError(f"window must be >= 8 samples and stride >= 1, got {window} and {stride}")
     files = find_logs(data)
@@ -114,7 +119,7 @@ def load_windows(data, input_name: str = "multi", window: int = DEFAULT_WINDOW, 
     runs, logs, arms, classes, onsets, rates, topics, rate = [], [], [], [], [], [], [], rate_hz
     for f in tqdm(files, desc="read logs", unit="log", disable=not progress or None, leave=False):
         for log in read_arm_logs(f, **read_options):  # every arm of a log is a run of its own
-            require_signals(log, INPUTS[input_name])
+            require_signals(log, channels)
             res = resample(log, rate)
             rate = rate or res.rate_hz
             if labelled:
@@ -130,4 +135,4 @@ def load_windows(data, input_name: str = "multi", window: int = DEFAULT_WINDOW, 
             topics.append(log.topic)
     hashes = {f: file_hash(f) for f in files}
     return LogSet([str(f) for f in runs], [hashes[f] for f in runs], logs, arms, np.asarray(classes, np.int64),
-                  INPUTS[input_name], input_name, float(rate), window, stride, onsets, rates, topics)
+                  channels, input_name, float(rate), window, stride, onsets, rates, topics)

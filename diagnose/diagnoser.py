@@ -23,10 +23,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from replay import DEFAULT_STRIDE, FAULTS, NORMAL_CLASS, ConfigError, JointDiagError, Resampled, WindowSet, atomic_output, split
+from replay import (DEFAULT_STRIDE, FAULTS, NORMAL_CLASS, ConfigError, JointDiagError, Resampled, WindowSet, atomic_output,
+                    needed_signals, robot_signals, split)
 
 from .classifier import Classifier, classifier_from_state, make_classifier
-from .dataset import LogSet
+from .dataset import LogSet, load_windows
 from .embeddings import network_features
 from .health import HealthModel, KnownFaults, health_view, verdicts
 from .kinds import MODEL_KINDS
@@ -36,7 +37,8 @@ from .preprocess import Normalizer, Preprocessor
 from .train import TrainConfig
 
 FORMAT = "jointdiag-checkpoint"
-FORMAT_VERSION = 2  # 2: the whole-arm torque model, the health check and known-fault reach, calibration
+FORMAT_VERSION = 3  # 2: the whole-arm torque model, the health check and known-fault reach, calibration;
+#                    3: the robot model (torque and tracking), models of fewer signals, the residual detector
 
 
 class ModelError(JointDiagError):
@@ -58,9 +60,9 @@ class Diagnoser:
     """A classifier with everything needed to apply it to new logs."""
 
     classifier: Classifier
-    preprocess: Preprocessor  # raw windows -> network input (torque residuals, standardisation)
+    preprocess: Preprocessor  # raw windows -> network input (robot model residuals, standardisation)
     channels: tuple[str, ...]  # the raw channels the windows are cut from
-    input_name: str  # "multi" | "fused" | "custom"
+    input_name: str  # "multi" | "fused"
     rate_hz: float
     window: int
     stride: int
@@ -87,13 +89,18 @@ class Diagnoser:
         return f"{self.kind}-{hashlib.sha256(key.encode()).hexdigest()[:12]}"
 
     @property
+    def signals(self) -> list[str]:
+        """The robot signals (``jointdiag train --signals``) a log must give this model."""
+        return robot_signals(needed_signals(self.channels))
+
+    @property
     def replay_stride(self) -> int:
         """The stride logs are diagnosed at: the paper's 29 samples, or the training stride when finer
         (a sparser training stride only thins out the training windows)."""
         return replay_stride(self.stride)
 
     def predict_proba(self, x_raw: np.ndarray) -> np.ndarray:
-        """Class probabilities [N, 10] of windows [N, C, L] with the torque channels (not normalised)."""
+        """Class probabilities [N, 10] of windows [N, C, L] with the residual channels (not normalised)."""
         return self.classifier.predict_proba(self.preprocess(x_raw))
 
     def predict(self, x_raw: np.ndarray) -> np.ndarray:
@@ -106,28 +113,36 @@ class Diagnoser:
         The verdict is a class index, ``replay.UNKNOWN_CLASS`` for an unknown fault; views
         are every feature view (for the t-SNE maps) when ``with_views``, else {}.
         """
-        proba, feats = network_features(self.classifier, self.preprocess(x_raw))
+        x_in = self.preprocess(x_raw)
+        proba, feats = network_features(self.classifier, x_in)
         if self.health is None:  # a model without a health check: the network's class alone
             return proba, np.full(len(proba), np.nan), proba.argmax(1), feats if with_views else {}
-        score, verdict = verdicts(proba, health_view(feats), self.health, self.known)
+        score, verdict = verdicts(proba, health_view(feats), self.health, self.known, x_in)
         return proba, score, verdict, feats if with_views else {}
 
     def extra_channels(self, res: Resampled) -> np.ndarray | None:
-        """The channels this model computes on a resampled log before windowing (its torque residuals)."""
+        """The channels this model computes on a resampled log before windowing (its robot model's residuals)."""
         try:
             return self.preprocess.extra(res)
         except ValueError as err:  # a log the model cannot read as it is: one line, as any model error
             raise ModelError(str(err)) from None
 
+    def read_logs(self, data, stride: int | None = None, labelled: bool = True, progress: bool = True,
+                  **read_options) -> LogSet:
+        """The logs of ``data`` as this model reads them: its channels, rate and window, every ``stride``
+        samples (default: the replay stride). ``labelled=False``: a robot's own logs, taken as normal."""
+        return load_windows(data, self.input_name, self.window, stride or self.replay_stride, rate_hz=self.rate_hz,
+                            progress=progress, labelled=labelled, channels=self.channels, **read_options)
+
     def windows(self, data: LogSet) -> WindowSet:
-        """The labelled windows of ``data`` as this model reads them (with its own torque model)."""
+        """The labelled windows of ``data`` as this model reads them (with its own robot model)."""
         if data.channels != self.channels or data.length != self.window:
             raise ModelError(f"the model reads {self.input_name} windows of {self.window} samples; the data was "
                              f"loaded as {data.input_name} windows of {data.length}")
-        if Preprocessor.uses_torque(self.channels) and self.preprocess.torque is None:
-            raise ModelError("the model has no torque model of this robot (it was trained on arms of several "
+        if Preprocessor.uses_robot_model(self.channels) and self.preprocess.robot is None:
+            raise ModelError("the model has no robot model of this robot (it was trained on arms of several "
                              "sizes); calibrate it on the robot's normal logs first (jointdiag calibrate)")
-        return data.windows(lambda r: self.preprocess.torque)
+        return data.windows(lambda r: self.preprocess.robot)
 
     def check_windows(self, window: int | None = None, stride: int | None = None, path=None) -> None:
         for name, mine, asked in (("window", self.window, window), ("stride", self.stride, stride)):
@@ -151,7 +166,7 @@ class Diagnoser:
             _, arrays = self.known.state("known")
             tensors.update({k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in arrays.items()})
         meta = {"model": config, "classes": [{"id": f.id, "name": f.name} for f in FAULTS],
-                "channels": list(self.channels), "input": self.input_name, "rate_hz": self.rate_hz,
+                "channels": list(self.channels), "signals": self.signals, "input": self.input_name, "rate_hz": self.rate_hz,
                 "window": self.window, "stride": self.stride, "preprocess": self.preprocess.to_dict(),
                 "data": self.data, "metrics": self.metrics, "tsne": tsne_meta, "health": health_meta,
                 "calibration": self.calibration, "created": self.created, "versions": self.versions}
@@ -203,7 +218,7 @@ class Diagnoser:
 @dataclass
 class TrainResult:
     diagnoser: Diagnoser
-    windows: WindowSet  # every window, with each arm's torque residuals (not normalised)
+    windows: WindowSet  # every window, with each arm's residuals (not normalised)
     network_input: np.ndarray  # the same windows as the network saw them (each arm's normalisation)
     train_idx: np.ndarray
     val_idx: np.ndarray
@@ -218,12 +233,12 @@ class TrainResult:
 
 
 def _normal_parts(data: LogSet, ws_raw: WindowSet, train: np.ndarray):
-    """Each arm's torque model (from its normal training runs), the windows with their residuals,
+    """Each arm's robot model (from its normal training runs), the windows with their residuals,
     the network input (each arm's normalisation) and the default normal part (all arms pooled)."""
-    uses_torque = Preprocessor.uses_torque(data.channels)
+    uses_robot = Preprocessor.uses_robot_model(data.channels)
     train_runs = np.unique(ws_raw.run[train])
-    torque = {a: data.fit_torque(np.intersect1d(data.runs_of(a), train_runs)) for a in data.arms} if uses_torque else {}
-    ws = data.windows(lambda r: torque.get(data.arm[r]))
+    robots = {a: data.fit_robot(np.intersect1d(data.runs_of(a), train_runs)) for a in data.arms} if uses_robot else {}
+    ws = data.windows(lambda r: robots.get(data.arm[r]))
     channels = ws.channels
     pooled = Normalizer.fit(ws.x[train], ws.y[train])  # what carries the class: every arm's statistics
     x_in = np.empty_like(ws.x)
@@ -234,18 +249,18 @@ def _normal_parts(data: LogSet, ws_raw: WindowSet, train: np.ndarray):
         norm = pooled.with_robot(Normalizer.fit(ws.x[on_arm], ws.y[on_arm]), channels) if len(on_arm) else pooled
         x_in[mine] = norm(ws.x[mine])
     if len(data.arms) == 1:  # one robot: its normal part is the model's
-        default_torque = torque.get(data.arms[0])
+        default_robot = robots.get(data.arms[0])
         default_norm = pooled
     else:  # many: the model's own normal part is of all of them pooled (calibration replaces it)
         joints = {len(data.logs[r].names) for r in train_runs}
-        default_torque = data.fit_torque(train_runs) if uses_torque and len(joints) == 1 else None
+        default_robot = data.fit_robot(train_runs) if uses_robot and len(joints) == 1 else None
         normal_train = data.normal_runs(train_runs)
-        if default_torque is not None:
-            wp = data.windows(lambda r: default_torque, runs=normal_train)
+        if default_robot is not None:
+            wp = data.windows(lambda r: default_robot, runs=normal_train)
             default_norm = pooled.with_robot(Normalizer.fit(wp.x, wp.y), channels)
         else:
             default_norm = pooled
-    return ws, x_in, Preprocessor(data.channels, default_torque, default_norm)
+    return ws, x_in, Preprocessor(data.channels, default_robot, default_norm)
 
 
 def replay_stride(train_stride: int) -> int:
@@ -253,15 +268,16 @@ def replay_stride(train_stride: int) -> int:
 
 
 def fit_health(clf, x_in: np.ndarray, y: np.ndarray, train: np.ndarray, val: np.ndarray, rate_hz: float,
-               stride: int) -> tuple[HealthModel | None, KnownFaults | None]:
-    """The health check on the training arms' normal windows (threshold on the validation ones) and the
+               stride: int, pre: Preprocessor) -> tuple[HealthModel | None, KnownFaults | None]:
+    """The health check on the training arms' normal windows (thresholds on the validation ones) and the
     reach of every known fault, in the network's last feature view."""
     normal_tr, normal_va = train[y[train] == NORMAL_CLASS], val[y[val] == NORMAL_CLASS]
     if not len(normal_tr) or not len(normal_va):
         return None, None
     def view(idx):
         return health_view(network_features(clf, x_in[idx])[1])
-    health = HealthModel.fit(view(normal_tr), view(normal_va), rate_hz, replay_stride(stride))
+    health = HealthModel.fit(view(normal_tr), view(normal_va), rate_hz, replay_stride(stride),
+                             x_held_out=x_in[normal_va], residual_channels=pre.residual_indices)
     tr = train[np.random.default_rng(0).permutation(len(train))[:4000]]
     known = KnownFaults.fit(view(tr), y[tr], view(val), y[val])
     return health, known
@@ -290,7 +306,7 @@ def fit_on_windows(data: LogSet, kind: str, input_name: str | None = None, split
     t0 = time.perf_counter()
     clf.fit(x_in[tr], ws.y[tr], x_in[va], ws.y[va], progress=progress, desc=desc)
     seconds = time.perf_counter() - t0
-    health, known = fit_health(clf, x_in, ws.y, tr, va, ws.rate_hz, ws.stride)
+    health, known = fit_health(clf, x_in, ws.y, tr, va, ws.rate_hz, ws.stride, pre)
     metrics = {"train_seconds": seconds}
     for name, idx in (("train", tr), ("val", va), ("test", te)):
         if len(idx):

@@ -4,12 +4,16 @@ Both live in the network's last feature space (``HEALTH_VIEW``: the last residua
 channel's mean and maximum over the window), where the network has learnt what tells the
 classes apart:
 
-- ``HealthModel``: how far a window is from the robot's *normal* windows: the Mahalanobis
-  distance to their Gaussian (mean and a shrunk covariance), squared and divided by the
-  dimension. The threshold is set on held-out normal windows for a false-alarm rate the
-  user chooses: the tail above their 90th percentile is fitted by an exponential (peaks over
-  a threshold) and extrapolated to the rate. It is fitted at training (on the training arms'
-  normal windows) and again by calibration on the robot's own.
+- ``HealthModel``: how far a window is from the robot's *normal* windows, by two detectors:
+  the Mahalanobis distance to their Gaussian in the feature view (mean and a shrunk
+  covariance; squared and divided by the dimension), and the largest residual of the robot
+  model in the window, per residual channel (``preprocess.residual_channels``, as the network
+  reads them: a frozen or offset reading shows there from its first sample, before it moves
+  the features). The features' threshold is set on held-out normal windows for half the
+  false-alarm rate the user chooses, each residual channel's for its share of the other half: the tail above their 90th percentile is fitted by an exponential (peaks over
+  a threshold) and extrapolated to the rate. The health score is the larger of the two
+  scores over their thresholds, so a window is a fault above 1. It is fitted at training (on
+  the training arms' normal windows) and again by calibration on the robot's own.
 - ``KnownFaults``: one Gaussian per class with a shared covariance, fitted at training; a
   window that the health check calls a fault but that is farther from the fault class the
   network names than that class's own validation windows get (their 99.5th percentile) is an
@@ -87,36 +91,64 @@ def windows_per_hour(rate_hz: float, stride: int) -> float:
     return 3600.0 * rate_hz / stride
 
 
+def largest_residuals(x_in: np.ndarray, channels: tuple[int, ...]) -> np.ndarray:
+    """[N, K]: the largest residual of each network-input window [N, C, L] in each of ``channels``, over time."""
+    return np.abs(x_in[:, list(channels), :]).max(axis=2)
+
+
 @dataclass
 class HealthModel:
-    """The robot's normal windows in the health view, and the threshold of a fault."""
+    """The robot's normal windows in the health view and its residuals, and the thresholds of a fault."""
 
     normal: Gaussian
-    threshold: float
+    feature_threshold: float
     false_alarms_per_hour: float
     report: dict
+    residual_channels: tuple[int, ...] = ()  # the residual channels' indices in the network input
+    residual_thresholds: tuple[float, ...] = ()  # one a residual channel (their tails differ: torque, tracking)
+
+    threshold = 1.0  # of the health score: each detector's score over its own threshold
 
     @classmethod
     def fit(cls, f_fit: np.ndarray, f_held_out: np.ndarray, rate_hz: float, stride: int,
-            false_alarms_per_hour: float = DEFAULT_FALSE_ALARMS_PER_HOUR) -> "HealthModel":
-        """Gaussian on ``f_fit``, threshold on ``f_held_out`` (both normal windows' features)."""
+            false_alarms_per_hour: float = DEFAULT_FALSE_ALARMS_PER_HOUR, x_held_out: np.ndarray | None = None,
+            residual_channels: tuple[int, ...] = ()) -> "HealthModel":
+        """Gaussian on ``f_fit``, thresholds on ``f_held_out`` and ``x_held_out`` (normal windows' features and
+        network input; the residual detector only with ``residual_channels``)."""
         normal = Gaussian.fit(f_fit[_sample(len(f_fit))])
         p = false_alarms_per_hour / windows_per_hour(rate_hz, stride)
-        threshold, report = tail_threshold(normal.score(f_held_out), p)
-        return cls(normal, threshold, false_alarms_per_hour, {**report, "p_window": p})
+        residual_channels = tuple(residual_channels) if x_held_out is not None else ()
+        # The features take half the rate and the residual channels share the other half, so the union of
+        # all the detectors stays within the rate.
+        p_features = p / 2 if residual_channels else p
+        threshold, report = tail_threshold(normal.score(f_held_out), p_features)
+        report = {"features": report, "p_window": p, "residuals": []}
+        r_thresholds = []
+        for k, largest in enumerate(largest_residuals(x_held_out, residual_channels).T if residual_channels else ()):
+            t, rep = tail_threshold(largest, p / 2 / len(residual_channels))
+            r_thresholds.append(float(t))
+            report["residuals"].append(rep)
+        return cls(normal, threshold, false_alarms_per_hour, report, residual_channels, tuple(r_thresholds))
 
-    def score(self, f: np.ndarray) -> np.ndarray:
-        return self.normal.score(f)
+    def score(self, f: np.ndarray, x_in: np.ndarray | None = None) -> np.ndarray:
+        """The health score of windows (features ``f``, network input ``x_in``): a fault above 1."""
+        s = self.normal.score(f) / self.feature_threshold
+        if self.residual_channels and x_in is not None:
+            r = largest_residuals(x_in, self.residual_channels) / np.asarray(self.residual_thresholds)
+            s = np.maximum(s, r.max(axis=1))
+        return s
 
     def state(self, prefix: str) -> tuple[dict, dict[str, np.ndarray]]:
-        return ({"threshold": self.threshold, "false_alarms_per_hour": self.false_alarms_per_hour,
-                 "report": self.report},
+        return ({"feature_threshold": self.feature_threshold, "residual_thresholds": list(self.residual_thresholds),
+                 "residual_channels": list(self.residual_channels),
+                 "false_alarms_per_hour": self.false_alarms_per_hour, "report": self.report},
                 {f"{prefix}.mean": self.normal.mean, f"{prefix}.precision": self.normal.precision})
 
     @classmethod
     def from_state(cls, meta: dict, arrays: dict[str, np.ndarray], prefix: str) -> "HealthModel":
-        return cls(Gaussian(arrays[f"{prefix}.mean"], arrays[f"{prefix}.precision"]), float(meta["threshold"]),
-                   float(meta["false_alarms_per_hour"]), meta.get("report", {}))
+        return cls(Gaussian(arrays[f"{prefix}.mean"], arrays[f"{prefix}.precision"]), float(meta["feature_threshold"]),
+                   float(meta["false_alarms_per_hour"]), meta.get("report", {}), tuple(meta["residual_channels"]),
+                   tuple(meta["residual_thresholds"]))
 
 
 @dataclass
@@ -152,13 +184,14 @@ class KnownFaults:
         return cls(Gaussian(arrays[f"{prefix}.means"], arrays[f"{prefix}.precision"]), arrays[f"{prefix}.reach"])
 
 
-def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: KnownFaults | None):
+def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: KnownFaults | None,
+             x_in: np.ndarray | None = None):
     """Per window: (health score, verdict). Verdicts are class indices, ``N_CLASSES`` for unknown fault.
 
     Normal where the score is at or below the threshold; else the fault class the network
     ranks first (normal left out), or unknown where the window is beyond that class's reach.
     """
-    score = health.score(f)
+    score = health.score(f, x_in)
     fault = score > health.threshold
     ranked = proba.copy()
     ranked[:, NORMAL_CLASS] = -1.0

@@ -33,7 +33,7 @@ class ArchConfig:
     """Hyper-parameters of every network kind (each uses the fields it needs)."""
 
     kind: str = "resnet"
-    in_channels: int = 11  # the multi input's 9 channels + the 2 torque residuals
+    in_channels: int = 12  # the multi input's 9 channels + the 2 torque residuals + the tracking residual
     length: int = 216
     classes: int = 10
     widths: tuple[int, ...] = (16, 16, 32, 32, 64, 64, 128, 128)

@@ -9,6 +9,18 @@ channels are appended to the network's input: ``command_residual = command - mod
 on the sensor or the actuator leaves a clear trace, and the effort residual is free of an
 actuator offset's constant, so a sensor fault on top of one (F5 against F1) still shows.
 
+A model trained on fewer signals (``jointdiag train --signals``) keeps what it can
+(:func:`torque_spec`): without a command the model predicts the delivered effort and only
+``effort_residual`` is appended; without a reference it reads the motion from the measured
+position and velocity (noisier, but a frozen or zeroed reading still breaks the consistency).
+
+``TrackingModel`` is the other half of normal behaviour: each joint's position from its own
+reference (a servo's lag, gain and offset, linear in r, r', r'' and 1), appended as
+``tracking_residual``. A leader-follower pair tracks with a lag that makes the plain tracking
+error as large as a 0.05 rad encoder offset; the residual of the lag model is a few
+milliradians, so a frozen, zeroed or offset reading stands out at once. ``RobotModel`` holds
+both, fitted together on a robot's normal logs.
+
 ``Normalizer`` standardises every channel against normal behaviour. What depends on the robot
 (the torque-scale channels and the tracking errors, ``ROBOT_SCALED``) is fitted per robot: per
 simulated arm at training, by ``jointdiag calibrate`` on a real one. What carries the class
@@ -25,8 +37,10 @@ import numpy as np
 from replay import NORMAL_CLASS, LogError, Resampled
 
 RESIDUAL_CHANNELS = ("command_residual", "effort_residual")
-ROBOT_SCALED = ("tracking_error", "velocity_error", "effort", "command", "actuator_residual", *RESIDUAL_CHANNELS)
-_NEEDS = ("reference", "reference_velocity", "command", "effort")
+TRACKING_CHANNEL = "tracking_residual"
+ROBOT_SCALED = ("tracking_error", "velocity_error", "effort", "command", "actuator_residual", *RESIDUAL_CHANNELS,
+                TRACKING_CHANNEL)
+MOTION_SIGNALS = {"reference": ("reference", "reference_velocity"), "position": ("position", "velocity")}
 COMPRESS = 1.0  # k of the asinh compression: linear within one normal spread, logarithmic beyond
 COULOMB_SMOOTHING = 0.01  # rad/s, as the friction model: tanh(v / eps) instead of sign(v)
 MAX_FIT_ROWS = 60_000  # samples a least-squares fit uses: plenty for <= ~100 weights a joint
@@ -62,61 +76,170 @@ def regressors(r: np.ndarray, rd: np.ndarray, rdd: np.ndarray, joint: int) -> np
     return np.stack(cols, axis=-1)
 
 
-def _motion(signals: dict[str, np.ndarray], rate_hz: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    r, rd = signals["reference"], signals["reference_velocity"]
+def torque_spec(channels) -> tuple[str, str] | None:
+    """(motion, target) of the torque model a model's raw channels allow, or None (no effort, or no motion):
+    the motion from the reference where the model reads one, else from the measured position; the
+    target the command where it reads one, else the delivered effort."""
+    have = set(channels)
+    if "effort" not in have:
+        return None
+    motion = next((m for m, parts in MOTION_SIGNALS.items() if set(parts) <= have), None)
+    return None if motion is None else (motion, "command" if "command" in have else "effort")
+
+
+def tracks(channels) -> bool:
+    """Whether a model's raw channels allow a tracking model (a reference and the position)."""
+    return {"reference", "reference_velocity", "position"} <= set(channels)
+
+
+def residual_channels(channels) -> tuple[str, ...]:
+    """The residual channels a robot model appends to ``channels``: the torque residuals, then the
+    tracking residual (each only where the signals allow it)."""
+    spec = torque_spec(channels)
+    torque = () if spec is None else RESIDUAL_CHANNELS if spec[1] == "command" else ("effort_residual",)
+    return torque + ((TRACKING_CHANNEL,) if tracks(channels) else ())
+
+
+def _motion(signals: dict[str, np.ndarray], rate_hz: float, motion: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    r, rd = (signals[k] for k in MOTION_SIGNALS[motion])
     return r, rd, np.gradient(rd, 1.0 / rate_hz, axis=0)
+
+
+def _fit_rows(res: Resampled, *signals: np.ndarray) -> np.ndarray:
+    """Grid points a fit may use: valid, finite, away from the one-sided differences at the edges."""
+    ok = res.valid.all(1)
+    for v in signals:
+        ok &= np.isfinite(v).all(1)
+    ok[[0, -1]] = False
+    return ok
+
+
+def _ridge_solve(phi: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Least squares of ``y`` on ``phi`` [N, F], the columns standardised and a tiny ridge for conditioning."""
+    scale = np.sqrt((phi ** 2).mean(0)) + 1e-12
+    a = phi / scale
+    gram = a.T @ a
+    return np.linalg.solve(gram + RIDGE * np.trace(gram) / len(gram) * np.eye(len(gram)), a.T @ y) / scale
 
 
 @dataclass
 class TorqueModel:
-    """Least-squares inverse dynamics of one robot: ``weights[i]`` for joint i's regressors."""
+    """Least-squares inverse dynamics of one robot: ``weights[i]`` for joint i's regressors, from the
+    ``motion`` signals (reference or measured position) to the ``target`` (command or effort)."""
 
     weights: list[np.ndarray]
     rate_hz: float
+    motion: str = "reference"
+    target: str = "command"
 
     @property
     def joints(self) -> int:
         return len(self.weights)
 
     @classmethod
-    def fit(cls, logs: list[Resampled]) -> "TorqueModel":
-        """Fit on normal logs of one robot (all at one rate, with reference and command)."""
+    def fit(cls, logs: list[Resampled], motion: str = "reference", target: str = "command") -> "TorqueModel":
+        """Fit on normal logs of one robot (all at one rate, with the motion and target signals)."""
         rate, J = logs[0].rate_hz, len(logs[0].names)
         parts = []
         for res in logs:
-            r, rd, rdd = _motion(res.signals, rate)
-            ok = res.valid.all(1) & np.isfinite(res.signals["command"]).all(1) & np.isfinite(r).all(1)
-            ok[[0, -1]] = False  # one-sided differences at the edges
-            parts.append((r[ok], rd[ok], rdd[ok], res.signals["command"][ok]))
+            r, rd, rdd = _motion(res.signals, rate, motion)
+            y = res.signals[target]
+            ok = _fit_rows(res, y, r, rdd)
+            parts.append((r[ok], rd[ok], rdd[ok], y[ok]))
         r, rd, rdd, cmd = (np.concatenate([p[k] for p in parts]) for k in range(4))
         keep = slice(None, None, max(1, len(r) // MAX_FIT_ROWS))
         r, rd, rdd, cmd = r[keep], rd[keep], rdd[keep], cmd[keep]
-        weights = []
-        for i in range(J):
-            phi = regressors(r, rd, rdd, i)
-            scale = np.sqrt((phi ** 2).mean(0)) + 1e-12
-            a = phi / scale
-            gram = a.T @ a
-            w = np.linalg.solve(gram + RIDGE * np.trace(gram) / len(gram) * np.eye(len(gram)), a.T @ cmd[:, i])
-            weights.append(w / scale)
-        return cls(weights, float(rate))
+        weights = [_ridge_solve(regressors(r, rd, rdd, i), cmd[:, i]) for i in range(J)]
+        return cls(weights, float(rate), motion, target)
 
     def predict(self, signals: dict[str, np.ndarray]) -> np.ndarray:
         """The model's torque [M, J] for the reference motion in ``signals``."""
-        r, rd, rdd = _motion(signals, self.rate_hz)
+        r, rd, rdd = _motion(signals, self.rate_hz, self.motion)
         return np.stack([regressors(r, rd, rdd, i) @ w for i, w in enumerate(self.weights)], axis=-1)
 
     def residuals(self, res: Resampled) -> np.ndarray:
-        """[M, J, 2]: the command and the delivered effort, each minus the model's torque."""
+        """[M, J, K]: the command (when it is the target) and the delivered effort, each minus the model's torque."""
         model = self.predict(res.signals)
-        return np.stack([res.signals["command"] - model, res.signals["effort"] - model], axis=-1)
+        targets = ("command", "effort") if self.target == "command" else ("effort",)
+        return np.stack([res.signals[k] - model for k in targets], axis=-1)
 
     def to_dict(self) -> dict:
-        return {"weights": [w.tolist() for w in self.weights], "rate_hz": self.rate_hz}
+        return {"weights": [w.tolist() for w in self.weights], "rate_hz": self.rate_hz, "motion": self.motion,
+                "target": self.target}
 
     @classmethod
     def from_dict(cls, d: dict) -> "TorqueModel":
-        return cls([np.asarray(w, np.float64) for w in d["weights"]], float(d["rate_hz"]))
+        return cls([np.asarray(w, np.float64) for w in d["weights"]], float(d["rate_hz"]),
+                   d.get("motion", "reference"), d.get("target", "command"))
+
+
+@dataclass
+class TrackingModel:
+    """Each joint's position from its own reference: ``weights[j] . [r, r', r'', 1]`` (lag, gain, offset)."""
+
+    weights: np.ndarray  # [J, 4]
+    rate_hz: float
+
+    @staticmethod
+    def _features(signals: dict[str, np.ndarray], rate_hz: float) -> np.ndarray:
+        r, rd, rdd = _motion(signals, rate_hz, "reference")
+        return np.stack([r, rd, rdd, np.ones_like(r)], axis=-1)  # [M, J, 4]
+
+    @classmethod
+    def fit(cls, logs: list[Resampled]) -> "TrackingModel":
+        rate = logs[0].rate_hz
+        phi, pos = [], []
+        for res in logs:
+            f = cls._features(res.signals, rate)
+            ok = _fit_rows(res, res.signals["position"], f.reshape(len(f), -1))
+            phi.append(f[ok])
+            pos.append(res.signals["position"][ok])
+        phi, pos = np.concatenate(phi), np.concatenate(pos)
+        keep = slice(None, None, max(1, len(phi) // MAX_FIT_ROWS))
+        phi, pos = phi[keep], pos[keep]
+        return cls(np.stack([_ridge_solve(phi[:, j], pos[:, j]) for j in range(phi.shape[1])]), float(rate))
+
+    def residuals(self, res: Resampled) -> np.ndarray:
+        """[M, J, 1]: the position minus what the reference says it should be."""
+        model = np.einsum("mjf,jf->mj", self._features(res.signals, self.rate_hz), self.weights)
+        return (res.signals["position"] - model)[..., None]
+
+    def to_dict(self) -> dict:
+        return {"weights": self.weights.tolist(), "rate_hz": self.rate_hz}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "TrackingModel":
+        return cls(np.asarray(d["weights"], np.float64), float(d["rate_hz"]))
+
+
+@dataclass
+class RobotModel:
+    """A robot's normal motion and torque, fitted on its normal logs (each part None where the signals lack)."""
+
+    torque: TorqueModel | None
+    tracking: TrackingModel | None
+
+    @classmethod
+    def fit(cls, logs: list[Resampled], channels) -> "RobotModel":
+        spec = torque_spec(channels)
+        return cls(None if spec is None else TorqueModel.fit(logs, *spec),
+                   TrackingModel.fit(logs) if tracks(channels) else None)
+
+    @property
+    def joints(self) -> int:
+        return self.torque.joints if self.torque else len(self.tracking.weights)
+
+    def residuals(self, res: Resampled) -> np.ndarray:
+        """[M, J, K]: the torque residuals, then the tracking residual (:func:`residual_channels`)."""
+        return np.concatenate([m.residuals(res) for m in (self.torque, self.tracking) if m is not None], axis=-1)
+
+    def to_dict(self) -> dict:
+        return {"torque": self.torque and self.torque.to_dict(), "tracking": self.tracking and self.tracking.to_dict()}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "RobotModel":
+        return cls(d["torque"] and TorqueModel.from_dict(d["torque"]),
+                   d["tracking"] and TrackingModel.from_dict(d["tracking"]))
 
 
 @dataclass
@@ -163,43 +286,52 @@ class Normalizer:
 
 @dataclass
 class Preprocessor:
-    """A robot's normal part: its torque model (log level) and the normalisation (window level)."""
+    """A robot's normal part: its robot model (log level: the residual channels) and the normalisation
+    (window level)."""
 
     channels: tuple[str, ...]  # the raw channels windows are cut from
-    torque: TorqueModel | None  # None: the input has no torque channels (the fused input)
+    robot: RobotModel | None  # None: no residual channels (the fused input), or not fitted to one robot yet
     normalizer: Normalizer
 
     @staticmethod
-    def uses_torque(channels) -> bool:
-        return all(c in channels for c in _NEEDS)
+    def uses_robot_model(channels) -> bool:
+        return bool(residual_channels(channels))
 
     @property
     def input_channels(self) -> tuple[str, ...]:
-        return self.channels + (RESIDUAL_CHANNELS if self.uses_torque(self.channels) else ())
+        return self.channels + residual_channels(self.channels)
+
+    @property
+    def residual_indices(self) -> tuple[int, ...]:
+        """Where the residual channels are in the network input."""
+        return tuple(range(len(self.channels), len(self.input_channels)))
 
     def extra(self, res: Resampled) -> np.ndarray | None:
-        """The channels computed on the log's grid and appended to the raw ones (the torque residuals)."""
-        if not self.uses_torque(self.channels):
+        """The channels computed on the log's grid and appended to the raw ones (the residuals)."""
+        if not self.uses_robot_model(self.channels):
             return None
-        missing = [k for k in _NEEDS if k not in res.signals]
+        spec = torque_spec(self.channels)
+        needs = (*MOTION_SIGNALS[spec[0]], spec[1], "effort") if spec else ()
+        needs += MOTION_SIGNALS["reference"] + ("position",) if tracks(self.channels) else ()
+        missing = [k for k in dict.fromkeys(needs) if k not in res.signals]
         if missing:
-            raise LogError(f"the model's input channels need the reference and command topic, which this log lacks "
-                           f"({', '.join(missing)}); name the topic with --command-topic")
-        if self.torque is None or self.torque.joints != len(res.names):
-            have = "no torque model" if self.torque is None else f"a torque model of a {self.torque.joints}-joint arm"
+            raise LogError(f"the model's robot model needs {', '.join(missing)}, which this log lacks; name the "
+                           "reference topic with --reference-topic")
+        if self.robot is None or self.robot.joints != len(res.names):
+            have = "no robot model" if self.robot is None else f"a robot model of a {self.robot.joints}-joint arm"
             raise ValueError(f"the model has {have}; this log's arm has {len(res.names)} joint(s): calibrate the "
                              "model on this robot's normal logs first (jointdiag calibrate)")
-        return self.torque.residuals(res)
+        return self.robot.residuals(res)
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         """Windows [N, C', L] with the extra channels -> network input."""
         return self.normalizer(x)
 
     def to_dict(self) -> dict:
-        return {"channels": list(self.channels), "torque": self.torque and self.torque.to_dict(),
+        return {"channels": list(self.channels), "robot": self.robot and self.robot.to_dict(),
                 "normalizer": self.normalizer.to_dict()}
 
     @classmethod
     def from_dict(cls, d: dict) -> "Preprocessor":
-        return cls(tuple(d["channels"]), d["torque"] and TorqueModel.from_dict(d["torque"]),
+        return cls(tuple(d["channels"]), d["robot"] and RobotModel.from_dict(d["robot"]),
                    Normalizer.from_dict(d["normalizer"]))

@@ -34,6 +34,7 @@ FRANKA_JOINTS = tuple(f"fr3_joint{k}" for k in range(1, 8))
 UR_JOINTS = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint",
              "wrist_3_joint")
 EPOCH_NS = 1_717_000_000 * 10**9
+ROBOT_SEED = 7  # what is the robot's own (a follower's calibration offset) is the same in every log of it
 CAMERA_INFO_TYPE = "sensor_msgs/msg/CameraInfo"
 CAMERA_INFO = (
     "std_msgs/Header header\nuint32 height\nuint32 width\nstring distortion_model\nfloat64[] d\nfloat64[9] k\n"
@@ -176,7 +177,8 @@ def write_teleop_log(path, *, duration_s: float = 20.0, rate_hz: float = 50.0, j
         t_follow = sample_times(duration_s, rate_hz, jitter_ms, holes[::-1] if k else holes, rng)
         pos_l, vel_l = motion(t_lead, 7, seed * 10 + k)
         pos_f, vel_f = motion(t_follow - lag_s, 7, seed * 10 + k)
-        pos_f[:, :6] += rng.normal(0, 2e-3, (len(t_follow), 6)) + rng.uniform(-0.02, 0.02, 6)  # calibration offset
+        offset = np.random.default_rng(ROBOT_SEED + k).uniform(-0.02, 0.02, 6)  # the rig's calibration: every log's
+        pos_f[:, :6] += rng.normal(0, 2e-3, (len(t_follow), 6)) + offset
         pos_f[:, 6] *= 0.8  # the follower's gripper is scaled differently
         eff_f = 2.0 * np.cos(pos_f) + 0.3 * vel_f + rng.normal(0, 0.05, pos_f.shape)
         if fault is not None and fault[0] == side:

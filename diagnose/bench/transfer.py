@@ -119,7 +119,7 @@ class Transfer:
                           [arm], seed)
         test = self._sim(f"test-{tag}", FAULTS, p.test_runs_per_fault, self._config(joints), [arm], seed + 1)
         cal, report = calibrate(diag, load_calibration(diag, calib, progress=False))
-        data = load_windows(test, "multi", diag.window, diag.replay_stride, rate_hz=diag.rate_hz, progress=False)
+        data = diag.read_logs(test, progress=False)
         row = {"joints": joints, "arm": arm.arm_id, "calibrated": _window_metrics(cal, data),
                "calibration_s": report["seconds"]}
         try:
@@ -129,7 +129,7 @@ class Transfer:
         normal = self._sim(f"normal-{tag}", [NORMAL], p.normal_test_runs, self._config(joints, p.normal_test_s),
                            [arm], seed + 2)
         runs = _run_verdicts(cal, sorted(normal.glob("*.mcap")))
-        nd = load_windows(normal, "multi", diag.window, diag.replay_stride, rate_hz=diag.rate_hz, progress=False)
+        nd = diag.read_logs(normal, progress=False)
         row["normal_runs"] = {"runs": len(runs), "with_fault_verdict": sum(any(j["verdict"] != NORMAL.id for j in r[
             "per_joint"]) for r in runs), "window_fpr": _window_metrics(cal, nd)["normal_window_fpr"]}
         novel = {}

@@ -21,6 +21,7 @@ from ..dataset import load_windows
 from ..diagnoser import fit_on_windows
 from ..metrics import evaluate_predictions
 from ..models import ArchConfig, build_network, flops_per_window, inference_network, precision_context
+from ..preprocess import residual_channels
 from ..train import TrainConfig
 
 TARGET = 0.99  # validation accuracy for "time to accuracy"
@@ -175,7 +176,8 @@ class Trials:
         return self.results
 
     def _inference(self) -> None:
-        in_ch = len(self.windows("train", 10.0, "multi").channels) + 2  # + the two torque residuals
+        channels = self.windows("train", 10.0, "multi").channels
+        in_ch = len(channels + residual_channels(channels))
         kinds = [k for k in self.plan.models if k != "svm"]
         rows = [inference_speed(k, in_ch, self.plan.window, precision=prec) for k in kinds for prec in ("fp32", "bf16")]
         if "resnet" in kinds:  # the yardstick: the ResNet's training modules, as predictions ran before
