@@ -53,29 +53,30 @@ class RunDiagnosis:
         return self.proba.argmax(-1)
 
     def smoothed(self) -> np.ndarray:
-        """Causal majority over the last ``SMOOTH`` verdicts (ties: the newest window wins)."""
+        """Causal majority over the last ``SMOOTH`` verdicts (ties: the newest window wins, else the lowest class)."""
         c = self.verdict
-        out = c.copy()
-        for w in range(1, len(c)):
-            win = c[max(0, w - SMOOTH + 1):w + 1]
-            for j in range(c.shape[1]):
-                counts = np.bincount(win[:, j], minlength=N_CLASSES + 1)
-                best = np.flatnonzero(counts == counts.max())
-                out[w, j] = c[w, j] if c[w, j] in best else best[0]
-        return out
+        if not len(c):
+            return c.copy()
+        counts = np.cumsum(np.eye(N_CLASSES + 1, dtype=np.int32)[c], axis=0)  # [W, J, K] verdicts so far
+        counts[SMOOTH:] -= counts[:-SMOOTH].copy()  # ... within the last SMOOTH windows
+        best = counts.max(-1)
+        newest_ties = np.take_along_axis(counts, c[..., None], -1)[..., 0] == best
+        return np.where(newest_ties, c, counts.argmax(-1))
 
     def joint_summary(self) -> list[dict]:
         sm = self.smoothed()
         return [self._joint_row(j, name, sm[:, j]) for j, name in enumerate(self.joints)]
 
     def _joint_row(self, j: int, name: str, s: np.ndarray) -> dict:
-        """One joint's verdict (a fault must hold ``SMOOTH`` windows), first alarm, truth and delay."""
+        """One joint's verdict (a fault must hold ``SMOOTH`` windows), first alarm (the first window the health
+        check flags, before smoothing: an alarm is a window's), truth and delay."""
+        alarms = self.verdict[:, j] != NORMAL_CLASS
         faulty = s != NORMAL_CLASS
         runs = np.diff(np.flatnonzero(np.diff(np.concatenate([[0], faulty.astype(int), [0]]))))[::2] if faulty.any() else []
         verdict = NORMAL_CLASS
         if len(runs) and max(runs) >= SMOOTH:
             verdict = int(np.bincount(s[faulty], minlength=N_CLASSES + 1).argmax())
-        first = float(self.end_s[np.argmax(faulty)]) if faulty.any() else None
+        first = float(self.end_s[np.argmax(alarms)]) if alarms.any() else None
         true_class = _true_class(self.truth[:, j])
         onset = self.onset_s.get(name)
         delay = detection_delay(s, self.end_s, true_class, onset)
