@@ -1,0 +1,129 @@
+"""The README's "Your robot" workflow through the CLI, on a teleoperated fixture robot (a leader arm as
+reference, no controller command, 50 Hz with jitter and holes, a gripper): a model of the signals the
+robot logs, calibration on a few normal logs, then replay and batch, with reading faults injected."""
+
+import json
+
+import numpy as np
+import polars as pl
+import pytest
+import torch
+
+from conftest import run_cli
+from diagnose import Diagnoser
+from robots import ARM_JOINTS, Fault, write_jtc_bag, write_teleop_log
+
+LEFT, LEFT_LEAD = "/robot/arm_left_follow/joint_states", "/robot/arm_left_lead/joint_states"
+MAP = ["--joint-topic", LEFT, "--reference-topic", LEFT_LEAD, "--joint-names", ",".join(ARM_JOINTS)]
+SIGNALS = "position,velocity,effort,reference"
+FAULTS = (Fault("frozen", "elbow", 14.0), Fault("zeroed", "wrist_angle", 17.5), Fault("offset", "shoulder", 21.0, 0.05))
+
+
+@pytest.fixture(scope="module")
+def teleop_model(tmp_path_factory):
+    root = tmp_path_factory.mktemp("teleop-model")
+    run_cli("simulate", "--out", root / "sim", "--randomize", "--arms", 3, "--rate", 50, "--duration", 20,
+        "--runs-per-fault", 3, "--faults", "F1,F6,F8,F9,F10", "--seed", 4, check_rc=0)
+    proc = run_cli("train", root / "sim", "--signals", SIGNALS, "--model", "mlp", "--epochs", 4, "--window", 100,
+               "--stride", 25, "--out", root / "teleop.pt", check_rc=0)
+    assert f"reads {SIGNALS};" in proc.stdout
+    return root / "teleop.pt"
+
+
+@pytest.fixture(scope="module")
+def robot(tmp_path_factory):
+    """One rig's logs: 3 of normal operation to calibrate on, 4 more held out, and 3 with a reading fault."""
+    root = tmp_path_factory.mktemp("robot")
+    for d in ("normal", "today"):
+        (root / d).mkdir()
+    for k in range(3):
+        write_teleop_log(root / "normal" / f"cal{k}.mcap", duration_s=80.0, sides=("left",), seed=20 + k)
+    for k in range(4):
+        write_teleop_log(root / "today" / f"normal{k}.mcap", duration_s=30.0, sides=("left",), seed=30 + k)
+    for k, fault in enumerate(FAULTS):
+        write_teleop_log(root / "today" / f"{fault.kind}.mcap", duration_s=30.0, sides=("left",), seed=40 + k,
+                         fault=("left", fault))
+    return root
+
+
+@pytest.fixture(scope="module")
+def calibrated(teleop_model, robot):
+    out = robot / "left-arm.pt"
+    proc = run_cli("calibrate", teleop_model, robot / "normal", "--out", out, *MAP, check_rc=0)
+    assert f"3 log(s) of {', '.join(ARM_JOINTS)}" in proc.stdout
+    return out
+
+
+def test_the_checkpoint_records_the_signals_it_reads(teleop_model, calibrated):
+    meta = json.loads(torch.load(teleop_model, weights_only=True)["meta"])
+    assert meta["signals"] == SIGNALS.split(",") and "command" not in " ".join(meta["channels"])
+    cal = Diagnoser.load(calibrated)
+    assert cal.signals == SIGNALS.split(",") and cal.preprocess.robot.joints == len(ARM_JOINTS)
+    assert "tracking_residual" in cal.preprocess.input_channels
+
+
+def test_batch_no_false_alarm_and_each_fault_on_its_joint_within_a_second(cli, calibrated, robot, tmp_path):
+    out = tmp_path / "report"
+    s = json.loads(cli("batch", robot / "today", "--model", calibrated, "--out", out, "--json", *MAP,
+                       check_rc=0).stdout)
+    assert s["errors"] == 0
+    runs = pl.read_parquet(out / "runs.parquet").with_columns(name=pl.col("file").str.split("/").list.last())
+    normal = runs.filter(pl.col("name").str.starts_with("normal"))
+    assert normal.height == 4 and normal["first_alarm_s"].null_count() == 4, normal
+    windows = pl.read_parquet(out / "windows.parquet")
+    for fault in FAULTS:
+        row = runs.filter(pl.col("name") == f"{fault.kind}.mcap").row(0, named=True)
+        assert row["first_alarm_joint"] == fault.joint, (fault, row)
+        assert fault.onset_s <= row["first_alarm_s"] <= fault.onset_s + 1.0, (fault, row)
+        alarms = windows.filter((pl.col("file") == row["file"]) & (pl.col("verdict") != "F10"))
+        assert set(alarms["joint"]) == {fault.joint}, (fault, alarms)  # the other joints stay normal
+
+
+def test_replay_of_a_faulty_log(cli, calibrated, robot, tmp_path):
+    fault = FAULTS[0]
+    proc = cli("replay", robot / "today" / f"{fault.kind}.mcap", "--model", calibrated, "--save",
+               tmp_path / "r.rrd", "--json", *MAP, check_rc=0)
+    summary = json.loads(proc.stdout.split("\nsaved")[0])["summary"]
+    verdicts = {j["joint"]: j["verdict"] for j in summary["per_joint"]}
+    assert verdicts.pop(fault.joint) != "F10" and set(verdicts.values()) == {"F10"}, summary
+    assert (tmp_path / "r.rrd").stat().st_size > 0
+
+
+def test_a_model_that_needs_a_command_says_which_would_read_the_log(cli, robot, tmp_path, tmp_path_factory):
+    root = tmp_path_factory.mktemp("full")
+    cli("simulate", "--out", root / "sim", "--rate", 50, "--duration", 8, "--runs-per-fault", 3,
+        "--faults", "F3,F10", check_rc=0)
+    cli("train", root / "sim", "--model", "mlp", "--epochs", 1, "--window", 100, "--stride", 25,
+        "--out", root / "full.pt", check_rc=0)
+    proc = cli("replay", robot / "today" / "normal0.mcap", "--model", root / "full.pt", "--save",
+               tmp_path / "x.rrd", *MAP)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
+    assert "need command" in proc.stderr and f"a model trained with --signals {SIGNALS} would read it" in proc.stderr
+    assert not (tmp_path / "x.rrd").exists()
+
+
+@pytest.mark.parametrize("signals, message", [("position,torque", "unknown signal 'torque'"),
+                                              ("velocity,effort", "must include position")])
+def test_bad_signals_are_one_line(cli, robot, tmp_path, signals, message):
+    proc = cli("train", robot / "normal", "--signals", signals, "--out", tmp_path / "m.pt")
+    assert proc.returncode == 2 and message in proc.stderr and proc.stderr.count("\n") == 1, proc.stderr
+    assert not (tmp_path / "m.pt").exists()
+
+
+def test_amperes_for_effort_are_calibrated_away(cli, teleop_model, tmp_path):
+    """A UR arm under a position-commanding JTC: its /joint_states effort is motor current (A), and the
+    controller state has no output effort. Calibrated on three bags, a fourth reads normal throughout."""
+    bags = [write_jtc_bag(tmp_path / "cal" / f"ur{k}", "humble", output_effort=False, duration_s=70.0,
+                          rate_hz=50.0, seed=50 + k).path for k in range(3)]
+    held = write_jtc_bag(tmp_path / "ur-today", "humble", output_effort=False, duration_s=40.0, rate_hz=50.0,
+                         seed=60).path
+    out = tmp_path / "ur.pt"
+    cli("calibrate", teleop_model, *bags, "--out", out, check_rc=0)
+    cal = Diagnoser.load(out)
+    assert cal.preprocess.robot.torque.target == "effort"  # the model of the current, in the robot's unit
+    rep = json.loads(cli("replay", held, "--model", out, "--save", tmp_path / "ur.rrd", "--json", check_rc=0)
+                     .stdout.split("\nsaved")[0])
+    assert {j["verdict"] for j in rep["summary"]["per_joint"]} == {"F10"}
+    health = np.array([w["health"] for w in rep["windows"]], float)
+    # scored, and (but for a stray window the run verdict's vote outweighs) below the threshold
+    assert len(health) and np.isfinite(health).all() and np.mean(health > 1.0) < 0.01
