@@ -21,7 +21,8 @@ import torch
 
 from replay import ConfigError
 
-from .models import PRECISIONS, ArchConfig, build_network, inference_network, precision_context
+from .kinds import PRECISIONS
+from .models import ArchConfig, build_network, inference_network, precision_context
 from .train import TrainConfig, log_loss_and_accuracy, train_network
 
 

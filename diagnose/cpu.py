@@ -15,6 +15,14 @@ def threads_per_worker(workers: int = 1, requested: int = 0) -> int:
     return requested or max(1, cores() // max(1, workers))
 
 
+# A batch worker runs torch on one thread, and a batch uses more cores through more workers. Its
+# forward passes are one log's windows at a time (~50 for a 40-s log): measured here, a second
+# thread made them 1.5x faster on an idle machine, equal at 4 windows (a 5-s log), and up to 80x
+# slower while other work kept the cores busy (OpenMP threads spin, waiting for a descheduled peer;
+# OMP_WAIT_POLICY=PASSIVE instead halved 2-thread inference on the idle machine).
+BATCH_WORKER_THREADS = 1
+
+
 def set_torch_threads(workers: int = 1, requested: int = 0) -> None:
     import torch
 

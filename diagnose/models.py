@@ -25,8 +25,6 @@ import torch
 from torch import nn
 from torch.nn.utils.fusion import fuse_conv_bn_weights
 
-PRECISIONS = ("fp32", "bf16")  # bf16: autocast, for CPUs with native bfloat16 (AVX512-BF16 / AMX)
-
 
 @dataclass
 class ArchConfig:

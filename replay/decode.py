@@ -18,7 +18,7 @@ absent, not NaN. Where some messages carry it and others do not, the others read
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 from mcap_ros2._dynamic import generate_dynamic
@@ -53,7 +53,13 @@ def general_decoder(channel: ChannelInfo):
     if channel.message_encoding != "cdr" or channel.schema_encoding != "ros2msg":
         raise LogError(f"topic {channel.topic} is {channel.message_encoding}/{channel.schema_encoding}, "
                        "not ros2 CDR")
-    return generate_dynamic(channel.schema_name, channel.schema_text)[channel.schema_name]
+    return _decoder(channel.schema_name, channel.schema_text)
+
+
+@lru_cache(maxsize=64)
+def _decoder(schema_name: str, schema_text: str):
+    """mcap_ros2's decoder of one schema, made once: ~0.3 ms each, and a batch reads thousands of logs."""
+    return generate_dynamic(schema_name, schema_text)[schema_name]
 
 
 class _Columns:

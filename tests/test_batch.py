@@ -63,6 +63,18 @@ def test_batch_tables_and_summary(cli, setup, tmp_path):
     total = windows.select(sum(pl.col(f"p_F{i}") for i in range(1, 11)).alias("s"))["s"]
     assert (total - 1).abs().max() < 1e-4
     assert s["run_accuracy"] is not None and len(s["confusion"]) == 10
+    # Chunks, parts and the consolidation add nothing and lose nothing: the tables are the plain
+    # per-log function's rows.
+    from diagnose import Diagnoser, analyse_log
+    from diagnose.batch.parts import RUN_SCHEMA, WINDOW_SCHEMA
+    from replay import file_hash
+
+    diag = Diagnoser.load(model)
+    rows = [analyse_log(p, diag, file_hash(p)) for p in sorted(logs.glob("*.mcap"))]
+    expected_runs = pl.DataFrame([r for log_runs, _ in rows for r in log_runs], schema=RUN_SCHEMA)
+    assert runs.drop("processing_s").sort("file").equals(expected_runs.drop("processing_s").sort("file"))
+    expected_windows = pl.concat([pl.DataFrame(w, schema=WINDOW_SCHEMA) for _, w in rows])
+    assert windows.sort("file", "joint", "end_s").equals(expected_windows.sort("file", "joint", "end_s"))
 
 
 def test_rerun_skips_what_is_done(cli, setup, tmp_path):
@@ -74,6 +86,16 @@ def test_rerun_skips_what_is_done(cli, setup, tmp_path):
     assert "0 processed, 10 skipped (already done)" in proc.stdout
     after = pl.read_parquet(out / "runs.parquet").sort("file")
     assert before.drop("processing_s").equals(after.drop("processing_s"))
+    # Another precision is another result: nothing is skipped, and the verdicts hold.
+    proc = cli("batch", logs, "--model", model, "--out", out, "--precision", "bf16", check_rc=0)
+    assert "10 processed, 0 skipped" in proc.stdout
+    bf16 = pl.read_parquet(out / "runs.parquet").sort("file")
+    assert bf16["verdict"].to_list() == before["verdict"].to_list()
+
+
+def _logs_in_parts(parts) -> int:
+    files = list(parts.glob("*.runs.parquet")) if parts.exists() else []
+    return pl.scan_parquet(files).select(pl.len()).collect().item() if files else 0
 
 
 def test_interrupted_batch_keeps_finished_runs_and_resumes(setup, tmp_path):
@@ -85,11 +107,11 @@ def test_interrupted_batch_keeps_finished_runs_and_resumes(setup, tmp_path):
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     parts = out / "parts"
     deadline = time.time() + 60
-    while time.time() < deadline and len(list(parts.glob("*.run.parquet")) if parts.exists() else []) < 2:
+    while time.time() < deadline and _logs_in_parts(parts) < 2:
         time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
-    done = len(list(parts.glob("*.run.parquet")))
+    done = _logs_in_parts(parts)
     assert 2 <= done
     if done < 12:  # it was still running: the interruption was reported and the tables hold what finished
         assert proc.returncode == 130 and "interrupted" in err
@@ -129,3 +151,20 @@ def test_batch_bad_model(cli, setup, tmp_path):
     _, logs = setup
     proc = cli("batch", logs, "--model", tmp_path / "none.pt", "--out", tmp_path / "r")
     assert proc.returncode == 2 and "no such model file" in proc.stderr and proc.stderr.count("\n") == 1
+
+
+def test_chunks_keep_the_order_and_share_out_the_log_data(tmp_path, monkeypatch):
+    from diagnose.batch import engines
+
+    paths = []
+    for i, size in enumerate([1000] * 95 + [20_000] * 5):
+        p = tmp_path / f"{i:03d}.mcap"
+        p.write_bytes(b"x" * size)
+        paths.append(str(p))
+    chunks = engines.chunks(paths, 2)
+    assert [p for c in chunks for p in c] == paths  # every log once, in order
+    assert engines.CHUNKS_PER_WORKER <= len(chunks) <= 4 * engines.CHUNKS_PER_WORKER
+    monkeypatch.setattr(engines, "CHUNK_BYTES", 3000)  # the cap: a chunk holds at most ~3 kB of logs
+    capped = engines.chunks(paths, 1)
+    assert [len(c) for c in capped[:31]] == [3] * 31 and [len(c) for c in capped[-4:]] == [1] * 4  # a big log alone
+    assert engines.chunks(paths[:3], 4) == [[p] for p in paths[:3]]

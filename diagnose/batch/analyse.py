@@ -1,5 +1,6 @@
 """One log of a batch: :func:`analyse_log` (read -> windows -> diagnose -> rows), a plain function with
-no scheduling framework in it, and :func:`process_one`, which skips a log whose part exists."""
+no scheduling framework in it, and :func:`process_chunk`, which runs it on a chunk of logs, skips the
+logs already done and leaves the chunk's part."""
 
 from __future__ import annotations
 
@@ -7,17 +8,21 @@ import time
 import traceback
 import warnings
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from replay import FAULT_IDS, FAULTS, NORMAL, VERDICT_IDS, JointDiagError, read_arm_logs
 
-from ..diagnoser import Diagnoser
 from .parts import PROB_COLUMNS, RUN_SCHEMA, WINDOW_SCHEMA, content_key, write_part
+
+if TYPE_CHECKING:  # torch is imported by the worker's set-up, not by importing the batch
+    from ..diagnoser import Diagnoser
+
 
 def analyse_log(path: str | Path, diag: Diagnoser, content_hash: str, rrd_dir: str | Path | None = None,
                 read_options: dict | None = None) -> tuple[list[dict], dict]:
-    """One log -> (a run row per arm, the window columns). Each arm is diagnosed on its own; a log that
+    """One log -> (a run row per arm, the window columns: lists, float64 arrays for most numbers). Each arm is diagnosed on its own; a log that
     cannot be read gives one ``error`` row, an arm that cannot be diagnosed an ``error`` row of its own;
     never raises."""
     path = Path(path)
@@ -89,26 +94,42 @@ def _fill(run: dict, windows: dict, result) -> None:
     truth = result.truth.reshape(-1)
     columns = {"run_id": [result.run_id] * (w * j), "file": [str(result.path)] * (w * j),
                "topic": [result.topic] * (w * j), "joint": result.joints * w,
-               "start_s": np.repeat(result.start_s, j).tolist(), "end_s": np.repeat(result.end_s, j).tolist(),
+               "start_s": np.repeat(result.start_s, j).astype(np.float64),  # arrays: 8 bytes a number, not 32
+               "end_s": np.repeat(result.end_s, j).astype(np.float64),
                "verdict": [VERDICT_IDS[v] for v in result.verdict.reshape(-1)],
                "health": [None if not np.isfinite(h) else float(h) for h in result.health.reshape(-1)],
                "health_threshold": [result.threshold] * (w * j),
                "class_id": [FAULT_IDS[c] for c in cls], "class_name": [FAULTS[c].name for c in cls],
-               "confidence": p.max(1).tolist(), **{c: p[:, k].tolist() for k, c in enumerate(PROB_COLUMNS)},
+               "confidence": p.max(1).astype(np.float64),
+               **{c: p[:, k].astype(np.float64) for k, c in enumerate(PROB_COLUMNS)},
                "truth_id": [FAULT_IDS[t] if t >= 0 else None for t in truth]}
     for name, values in columns.items():  # appended: a log with several arms fills them arm after arm
-        windows[name] += values
+        windows[name] = np.concatenate([windows[name], values]) if isinstance(values, np.ndarray) else \
+            windows[name] + values
 
 
-def process_one(path: str, diag: Diagnoser, parts: Path, rrd_dir: str | None, read_options: dict | None = None) -> dict:
-    """Hash one log, skip it when its part (and recording) exist, else analyse it and write its part."""
-    h, key = content_key(path, diag.identity, read_options)
-    if (parts / f"{key}.run.parquet").exists() and not (rrd_dir and not _rrd_exists(rrd_dir, path)):
-        return {"key": key, "status": "skipped", "windows": 0}
-    runs, windows = analyse_log(path, diag, h, rrd_dir, read_options)
-    write_part(parts, key, runs, windows)
-    ok = all(r["status"] == "ok" for r in runs)
-    return {"key": key, "status": "ok" if ok else "error", "windows": sum(r["windows"] or 0 for r in runs)}
+def process_chunk(paths: list[str], diag: Diagnoser, parts: Path, rrd_dir: str | None, done: dict[str, str],
+                  read_options: dict | None = None) -> list[dict]:
+    """Hash each log, skip it when ``done`` (key -> part) has it (and its recording exists), analyse
+    the others and write their rows as one part. One result per log: key, status, windows, part."""
+    results, keys, runs, windows = [], [], [], []
+    for path in paths:
+        h, key = content_key(path, diag.identity, read_options, diag.classifier.precision)
+        if (key in done and not (rrd_dir and not _rrd_exists(rrd_dir, path))) or key in keys:
+            results.append({"key": key, "status": "skipped", "windows": 0, "part": done.get(key)})
+            continue
+        rows, win = analyse_log(path, diag, h, rrd_dir, read_options)
+        keys.append(key)
+        runs.append(rows)
+        windows.append(win)
+        ok = all(r["status"] == "ok" for r in rows)
+        results.append({"key": key, "status": "ok" if ok else "error", "windows": sum(r["windows"] or 0 for r in rows),
+                        "part": None})
+    if keys:
+        name = write_part(parts, keys, runs, windows)
+        for r in results:
+            r["part"] = r["part"] or name
+    return results
 
 
 def _rrd_exists(rrd_dir: str, path: str) -> bool:

@@ -1,14 +1,20 @@
-"""Batch parts and tables: one part per finished log, keyed by its content and the model; the tables
-rebuilt from the parts by streaming, and the summary of a batch.
+"""Batch parts and tables: one part per finished chunk of logs, its rows keyed by each log's content,
+the model, the reading options and the precision; the tables rebuilt from the parts one part at a time,
+and the summary of a batch.
 
-Each finished log leaves ``DIR/parts/<key>.windows.parquet`` then ``<key>.run.parquet`` (written
-atomically, the run file last: its presence marks the log done).
+A chunk leaves ``DIR/parts/<name>.windows.parquet`` then ``<name>.runs.parquet`` (each written
+atomically, the runs file last: its presence marks the chunk's logs done). Both carry a ``key``
+column that the final tables drop. Few parts (a Parquet writer keeps the metadata of every row
+group until it closes: one part, one row group), read one at a time at the end, keep the memory
+of a batch nearly flat, where one part file per log, scanned all at once, grew by ~30 kB a log.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import uuid
+from itertools import chain
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +23,7 @@ import polars as pl
 from replay import FAULT_IDS, N_CLASSES, NORMAL, VERDICT_IDS, VERDICT_LABELS, atomic_path, file_hash
 
 PARTS = "parts"
+RUNS_SUFFIX, WINDOWS_SUFFIX = ".runs.parquet", ".windows.parquet"
 PROB_COLUMNS = [f"p_{f}" for f in FAULT_IDS]
 WINDOW_SCHEMA = {"run_id": pl.String, "file": pl.String, "topic": pl.String, "joint": pl.String, "start_s": pl.Float64,
                  "end_s": pl.Float64, "verdict": pl.String, "health": pl.Float64, "health_threshold": pl.Float64,
@@ -31,69 +38,106 @@ RUN_SCHEMA = {"run_id": pl.String, "file": pl.String, "topic": pl.String, "conte
               "window_accuracy": pl.Float64, "model_id": pl.String, "processing_s": pl.Float64}
 
 
-def part_key(content_hash: str, model_id: str, read_options: dict | None = None) -> str:
-    """The part of a log diagnosed by a model; other read options (other topics or joints) are another part."""
+def part_key(content_hash: str, model_id: str, read_options: dict | None = None, precision: str = "fp32") -> str:
+    """The rows of a log diagnosed by a model; other read options (other topics or joints) and a precision
+    other than fp32 (its numbers differ) are other rows."""
     key = f"{content_hash[:20]}-{model_id}"
     if read_options:
         key += "-" + hashlib.sha256(json.dumps(read_options, sort_keys=True, default=str).encode()).hexdigest()[:8]
-    return key
+    return key + ("" if precision == "fp32" else f"-{precision}")
 
 
-def content_key(path: str, model_id: str, read_options: dict | None = None) -> tuple[str, str]:
+def content_key(path: str, model_id: str, read_options: dict | None = None, precision: str = "fp32") -> tuple[str, str]:
     """(content sha256, part key) of a log; an unreadable file gets a key from its path."""
     try:
         h = file_hash(Path(path))
     except OSError:  # analyse_log reports why in the log's error row
         h = "unreadable-" + hashlib.sha256(path.encode()).hexdigest()
-    return h, part_key(h, model_id, read_options)
+    return h, part_key(h, model_id, read_options, precision)
 
 
-def write_part(parts: Path, key: str, runs: list[dict], windows: dict) -> None:
-    """A log's window rows, then its run rows (one per arm)."""
-    with atomic_path(parts / f"{key}.windows.parquet") as tmp:
-        pl.DataFrame(windows, schema=WINDOW_SCHEMA).write_parquet(tmp)
-    with atomic_path(parts / f"{key}.run.parquet") as tmp:  # last: its presence marks the log done
-        pl.DataFrame(runs, schema=RUN_SCHEMA).write_parquet(tmp)
+def write_part(parts: Path, keys: list[str], runs: list[list[dict]], windows: list[dict]) -> str:
+    """One chunk's rows (per log: its key, its run rows, one per arm, and its window columns) as a part;
+    returns its name."""
+    name = uuid.uuid4().hex
+    columns = [pl.concat([pl.Series(c, w[c], dtype=dtype) for w in windows]) for c, dtype in WINDOW_SCHEMA.items()]
+    columns.append(pl.Series("key", [k for k, w in zip(keys, windows) for _ in range(len(w["run_id"]))], pl.String))
+    with atomic_path(parts / f"{name}{WINDOWS_SUFFIX}") as tmp:
+        pl.DataFrame(columns).write_parquet(tmp)
+    rows = list(chain.from_iterable(runs))
+    row_keys = [k for k, r in zip(keys, runs) for _ in r]
+    with atomic_path(parts / f"{name}{RUNS_SUFFIX}") as tmp:  # last: its presence marks the logs done
+        pl.DataFrame(rows, schema=RUN_SCHEMA).with_columns(key=pl.Series(row_keys, dtype=pl.String)).write_parquet(tmp)
+    return name
 
 
-def consolidate(out: Path, keys: list[str]) -> dict:
-    """Rebuild runs.parquet and windows.parquet from the parts of ``keys`` (streaming) and summarise."""
+def done_keys(parts: Path) -> dict[str, str]:
+    """key -> name of the part that holds it, for every finished part in ``parts``."""
+    done: dict[str, str] = {}
+    for f in sorted(parts.glob(f"*{RUNS_SUFFIX}")):
+        name = f.name[: -len(RUNS_SUFFIX)]
+        for key in pl.read_parquet(f, columns=["key"])["key"]:
+            done.setdefault(key, name)
+    return done
+
+
+def consolidate(out: Path, wanted: dict[str, str]) -> dict:
+    """Write runs.parquet and windows.parquet from the parts: the rows of each key of ``wanted``
+    (key -> part) from its part, part after part (one row group each), then summarise."""
+    import pyarrow.parquet as pq
+
     parts = out / PARTS
-    keys = list(dict.fromkeys(keys))  # the same content twice is one run
-    run_files = [parts / f"{k}.run.parquet" for k in keys if (parts / f"{k}.run.parquet").exists()]
-    win_files = [parts / f"{k}.windows.parquet" for k in keys if (parts / f"{k}.run.parquet").exists()]
-    with atomic_path(out / "runs.parquet") as tmp:
-        (pl.scan_parquet(run_files) if run_files else pl.LazyFrame(schema=RUN_SCHEMA)).sink_parquet(tmp)
-    with atomic_path(out / "windows.parquet") as tmp:
-        (pl.scan_parquet(win_files) if win_files else pl.LazyFrame(schema=WINDOW_SCHEMA)).sink_parquet(tmp)
-    return summarise(pl.read_parquet(out / "runs.parquet"), out / "windows.parquet")
+    by_part: dict[str, list[str]] = {}
+    for key, name in wanted.items():
+        by_part.setdefault(name, []).append(key)
+    with atomic_path(out / "runs.parquet") as runs_tmp, atomic_path(out / "windows.parquet") as win_tmp:
+        tables = ((RUNS_SUFFIX, RUN_SCHEMA, runs_tmp), (WINDOWS_SUFFIX, WINDOW_SCHEMA, win_tmp))
+        writers = [(suffix, pq.ParquetWriter(tmp, pl.DataFrame(schema=schema).to_arrow().schema, compression="zstd"))
+                   for suffix, schema, tmp in tables]
+        try:
+            for name, keys in by_part.items():
+                for suffix, writer in writers:
+                    rows = pl.read_parquet(parts / f"{name}{suffix}").filter(pl.col("key").is_in(keys)).drop("key")
+                    writer.write_table(rows.to_arrow())
+        finally:
+            for _, writer in writers:
+                writer.close()
+    return summarise(out / "runs.parquet", out / "windows.parquet")
 
 
-def summarise(runs: pl.DataFrame, windows_path: Path) -> dict:
+def summarise(runs_path: Path, windows_path: Path) -> dict:
+    """Counts per verdict and, with ground truth, accuracy, confusion, detection delay and localisation
+    (lazy scans: the tables are never held whole)."""
+    runs = pl.scan_parquet(runs_path)
     ok = runs.filter(pl.col("status") == "ok")
-    verdicts = {r["verdict"]: r["len"] for r in ok.group_by("verdict").len().sort("verdict").iter_rows(named=True)}
-    out = {"runs": runs.height, "ok": ok.height, "errors": runs.height - ok.height,
+    counts = runs.select(pl.len().alias("runs"), (pl.col("status") == "ok").sum().alias("ok")).collect().row(0)
+    verdicts = dict(ok.group_by("verdict").len().collect().iter_rows())
+    messages = runs.filter(pl.col("status") != "ok").select("message").head(20).collect()
+    out = {"runs": counts[0], "ok": counts[1], "errors": counts[0] - counts[1],
            "verdicts": {VERDICT_LABELS[VERDICT_IDS.index(v)]: n for v, n in
                         sorted(verdicts.items(), key=lambda kv: VERDICT_IDS.index(kv[0]))},
-           "error_messages": runs.filter(pl.col("status") != "ok")["message"].to_list()[:20]}
+           "error_messages": messages["message"].to_list()}
     labelled = ok.filter(pl.col("truth").is_not_null())
-    if labelled.height:
+    pairs = labelled.group_by("truth", "verdict").len().collect()
+    if pairs.height:
         # rows: the ten true classes; columns: the verdicts, unknown fault last
         cm = np.zeros((N_CLASSES, len(VERDICT_IDS)), int)
-        for t, v in labelled.select("truth", "verdict").iter_rows():
-            cm[FAULT_IDS.index(t), VERDICT_IDS.index(v)] += 1
+        for t, v, n in pairs.iter_rows():
+            cm[FAULT_IDS.index(t), VERDICT_IDS.index(v)] += n
         win = pl.scan_parquet(windows_path).filter(pl.col("truth_id").is_not_null()).select(
             (pl.col("verdict") == pl.col("truth_id")).mean().alias("acc"), pl.len().alias("n")).collect()
-        delays = labelled["detection_delay_s"].drop_nulls()
-        faulty = labelled.filter(pl.col("truth") != NORMAL.id)
+        faulty = pl.col("truth") != NORMAL.id
+        c = labelled.select(
+            pl.col("detection_delay_s").mean().alias("delay"), pl.col("detection_delay_s").is_not_null().sum().alias("detected"),
+            (faulty & pl.col("detection_delay_s").is_null()).sum().alias("missed"),
+            (faulty & (pl.col("fault_joint") == pl.col("truth_joint"))).sum().alias("localised"),
+            faulty.sum().alias("faulty"), (~faulty & (pl.col("verdict") != NORMAL.id)).sum().alias("false_alarms"),
+        ).collect().row(0, named=True)
         out.update(run_accuracy=float(np.trace(cm[:, :N_CLASSES]) / cm.sum()), confusion=cm.tolist(),
                    classes=list(FAULT_IDS), verdict_classes=list(VERDICT_IDS),
                    window_accuracy=float(win["acc"][0]) if win["n"][0] else None,
-                   mean_detection_delay_s=float(delays.mean()) if len(delays) else None,
-                   detected_runs=len(delays),
-                   missed_faults=int(faulty.filter(pl.col("detection_delay_s").is_null()).height),
-                   localised_runs=int(faulty.filter(pl.col("fault_joint") == pl.col("truth_joint")).height),
-                   faulty_runs=faulty.height,
-                   false_alarm_runs=int(labelled.filter((pl.col("truth") == NORMAL.id)
-                                                        & (pl.col("verdict") != NORMAL.id)).height))
+                   mean_detection_delay_s=float(c["delay"]) if c["detected"] else None,
+                   detected_runs=int(c["detected"]), missed_faults=int(c["missed"]),
+                   localised_runs=int(c["localised"]), faulty_runs=int(c["faulty"]),
+                   false_alarm_runs=int(c["false_alarms"]))
     return out

@@ -1,9 +1,9 @@
 """``jointdiag batch``: diagnose many logs into Parquet tables, resumable, on a process pool or Ray.
 
-An interrupted batch (Ctrl-C, a killed worker) keeps the parts of the logs it finished, and the
-same command run again processes only the logs without a part. ``DIR/runs.parquet`` and
-``DIR/windows.parquet`` are rebuilt from the parts at the end, streaming, so memory does not
-grow with the number of logs.
+An interrupted batch (Ctrl-C, a killed worker) keeps the parts of the chunks it finished, and the
+same command run again processes only the logs no part holds. ``DIR/runs.parquet`` and
+``DIR/windows.parquet`` are rebuilt from the parts at the end, one part at a time, so memory
+grows little with the number of logs.
 """
 
 from __future__ import annotations
@@ -11,12 +11,15 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from replay import JointDiagError, find_logs, prepare_out_dir
 
-from ..diagnoser import Diagnoser
-from .engines import run_local, run_ray
-from .parts import PARTS, consolidate, content_key
+from .engines import Job, LocalWorkers, WorkerDied, chunks, run_ray
+from .parts import PARTS, consolidate, content_key, done_keys
+
+if TYPE_CHECKING:
+    from ..diagnoser import Diagnoser
 
 
 @dataclass
@@ -32,57 +35,55 @@ class BatchResult:
 
 
 class _Tally:
-    """Counts finished logs for the progress bar and the summary."""
+    """Counts finished logs for the progress bar and the summary, and where each log's rows are."""
 
     def __init__(self, total: int, progress: bool):
         from tqdm import tqdm
 
         self.done = self.errors = self.windows = self.skipped = 0
-        self.keys: list[str] = []
+        self.wanted: dict[str, str] = {}  # key -> part, the first log of each content in the order they finished
         self.t0 = time.perf_counter()
         self.bar = tqdm(total=total, desc="batch", unit="log", disable=not progress or None, leave=False)
 
-    def __call__(self, r: dict) -> None:
-        self.keys.append(r["key"])
-        if r["status"] == "skipped":
-            self.skipped += 1
-        else:
-            self.done += 1
-            self.errors += r["status"] != "ok"
-            self.windows += r["windows"] or 0
-            rate = self.done / max(time.perf_counter() - self.t0, 1e-9)
-            self.bar.set_postfix(errors=self.errors, rate=f"{rate:.1f} log/s")
-        self.bar.update()
+    def __call__(self, results: list[dict]) -> None:
+        for r in results:
+            self.wanted.setdefault(r["key"], r["part"])
+            if r["status"] == "skipped":
+                self.skipped += 1
+            else:
+                self.done += 1
+                self.errors += r["status"] != "ok"
+                self.windows += r["windows"] or 0
+        rate = self.done / max(time.perf_counter() - self.t0, 1e-9)
+        self.bar.set_postfix(errors=self.errors, rate=f"{rate:.1f} log/s")
+        self.bar.update(len(results))
 
 
-def _run_engine(engine: str, todo, model_path, parts, rrd_dir, workers, on_done, ray_address,
-                read_options) -> str | None:
-    """Run the logs on the engine; returns why it stopped early (None when it finished)."""
+def _run_engine(todo: list[list[str]], job: Job, diag: Diagnoser, on_done, local: LocalWorkers | None,
+                ray_address: str | None) -> str | None:
+    """Run the chunks on the local workers or Ray; returns why it stopped early (None when it finished)."""
     try:
-        if engine == "ray":
-            run_ray(todo, str(model_path), parts, rrd_dir, workers, on_done, ray_address, read_options)
-        elif engine == "local":
-            run_local(todo, str(model_path), parts, rrd_dir, workers, on_done, read_options)
+        if local:
+            local.run(todo, diag, on_done)
         else:
-            raise JointDiagError(f"unknown engine {engine!r}; use local or ray")
+            run_ray(todo, job, on_done, ray_address)
     except KeyboardInterrupt:
         return "interrupted"
-    except Exception as err:  # noqa: BLE001 - e.g. BrokenProcessPool: a worker was killed
-        from concurrent.futures.process import BrokenProcessPool
-
-        if not isinstance(err, BrokenProcessPool):
-            raise
-        return "a worker died"
+    except WorkerDied as err:
+        return str(err)
     return None
 
 
 def run_batch(inputs, model_path: str | Path, out: str | Path, *, rrd: bool = False, workers: int = 1,
-              engine: str = "local", ray_address: str | None = None, progress: bool = True,
-              read_options: dict | None = None) -> BatchResult:
+              engine: str = "local", ray_address: str | None = None, precision: str | None = None,
+              progress: bool = True, read_options: dict | None = None) -> BatchResult:
     """Diagnose every log of ``inputs`` with the model into ``out``'s tables; see the module docstring.
 
     ``read_options`` (as ``replay.read_arm_logs`` takes them) map each log's topics; each arm is
-    diagnosed on its own and gets its own run row (``topic`` column)."""
+    diagnosed on its own and gets its own run row (``topic`` column). ``precision`` ("fp32" / "bf16")
+    replaces the checkpoint's."""
+    if engine not in ("local", "ray"):
+        raise JointDiagError(f"unknown engine {engine!r}; use local or ray")
     out = prepare_out_dir(out)
     parts = out / PARTS
     parts.mkdir(exist_ok=True)
@@ -90,23 +91,32 @@ def run_batch(inputs, model_path: str | Path, out: str | Path, *, rrd: bool = Fa
     if rrd:
         rrd_dir = str(out / "rrd")
         Path(rrd_dir).mkdir(exist_ok=True)
-    diag = Diagnoser.load(model_path)  # fail early, in one line, on a bad model
-    logs = find_logs(inputs)
-    if not logs:
+    todo = [str(p) for p in find_logs(inputs)]  # strings: a Path a log would cost ~0.5 kB more
+    if not todo:
         raise JointDiagError(f"{' '.join(map(str, inputs))}: no .mcap logs found")
-    todo = [str(p) for p in logs]
-    tally = _Tally(len(todo), progress)
+    job = Job(str(model_path), precision, str(parts), rrd_dir, done_keys(parts), workers, read_options)
+    local = LocalWorkers(job) if engine == "local" else None  # the helpers start before torch is imported here
     try:
-        interrupted = _run_engine(engine, todo, model_path, parts, rrd_dir, workers, tally, ray_address,
-                                  read_options)
+        from ..diagnoser import Diagnoser
+
+        diag = Diagnoser.load(model_path, precision)  # fail early, in one line, on a bad model
+        tally = _Tally(len(todo), progress)
+        try:
+            interrupted = _run_engine(chunks(todo, workers), job, diag, tally, local, ray_address)
+        finally:
+            tally.bar.close()
     finally:
-        tally.bar.close()
+        if local:
+            local.close()
     seconds = time.perf_counter() - tally.t0
-    keys = tally.keys
-    if interrupted:  # logs never reached still have their finished parts from earlier runs
-        known = set(keys)
-        keys += [k for p in todo for k in [content_key(p, diag.identity, read_options)[1]] if k not in known]
-    summary = consolidate(out, keys)
+    wanted = tally.wanted
+    if interrupted:  # logs not reported may have parts: finished just now, or in earlier runs
+        done = done_keys(parts)
+        for p in todo:
+            key = content_key(p, diag.identity, read_options, diag.classifier.precision)[1]
+            if key not in wanted and key in done:
+                wanted[key] = done[key]
+    summary = consolidate(out, wanted)
     summary.update(windows_per_s=tally.windows / seconds if seconds > 0 and tally.windows else None,
                    runs_per_s=tally.done / seconds if seconds > 0 and tally.done else None)
     return BatchResult(out, len(todo), tally.done, tally.skipped, tally.errors, seconds, interrupted, summary)
