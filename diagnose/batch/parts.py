@@ -83,7 +83,8 @@ def done_keys(parts: Path) -> dict[str, str]:
 
 def consolidate(out: Path, wanted: dict[str, str]) -> dict:
     """Write runs.parquet and windows.parquet from the parts: the rows of each key of ``wanted``
-    (key -> part) from its part, part after part (one row group each), then summarise."""
+    (key -> part) from its part, part after part (one row group each), then summarise. The windows
+    with ground truth are counted on the way, so the summary never reads the windows table back."""
     import pyarrow.parquet as pq
 
     parts = out / PARTS
@@ -94,18 +95,23 @@ def consolidate(out: Path, wanted: dict[str, str]) -> dict:
         tables = ((RUNS_SUFFIX, RUN_SCHEMA, runs_tmp), (WINDOWS_SUFFIX, WINDOW_SCHEMA, win_tmp))
         writers = [(suffix, pq.ParquetWriter(tmp, pl.DataFrame(schema=schema).to_arrow().schema, compression="zstd"))
                    for suffix, schema, tmp in tables]
+        labelled = right = 0
         try:
             for name, keys in by_part.items():
                 for suffix, writer in writers:
                     rows = pl.read_parquet(parts / f"{name}{suffix}").filter(pl.col("key").is_in(keys)).drop("key")
                     writer.write_table(rows.to_arrow())
+                    if suffix == WINDOWS_SUFFIX:
+                        known = rows.filter(pl.col("truth_id").is_not_null())
+                        labelled += known.height
+                        right += int((known["verdict"] == known["truth_id"]).sum())
         finally:
             for _, writer in writers:
                 writer.close()
-    return summarise(out / "runs.parquet", out / "windows.parquet")
+    return summarise(out / "runs.parquet", right / labelled if labelled else None)
 
 
-def summarise(runs_path: Path, windows_path: Path) -> dict:
+def summarise(runs_path: Path, window_accuracy: float | None) -> dict:
     """Counts per verdict and, with ground truth, accuracy, confusion, detection delay and localisation
     (lazy scans: the tables are never held whole)."""
     runs = pl.scan_parquet(runs_path)
@@ -124,8 +130,6 @@ def summarise(runs_path: Path, windows_path: Path) -> dict:
         cm = np.zeros((N_CLASSES, len(VERDICT_IDS)), int)
         for t, v, n in pairs.iter_rows():
             cm[FAULT_IDS.index(t), VERDICT_IDS.index(v)] += n
-        win = pl.scan_parquet(windows_path).filter(pl.col("truth_id").is_not_null()).select(
-            (pl.col("verdict") == pl.col("truth_id")).mean().alias("acc"), pl.len().alias("n")).collect()
         faulty = pl.col("truth") != NORMAL.id
         c = labelled.select(
             pl.col("detection_delay_s").mean().alias("delay"), pl.col("detection_delay_s").is_not_null().sum().alias("detected"),
@@ -135,7 +139,7 @@ def summarise(runs_path: Path, windows_path: Path) -> dict:
         ).collect().row(0, named=True)
         out.update(run_accuracy=float(np.trace(cm[:, :N_CLASSES]) / cm.sum()), confusion=cm.tolist(),
                    classes=list(FAULT_IDS), verdict_classes=list(VERDICT_IDS),
-                   window_accuracy=float(win["acc"][0]) if win["n"][0] else None,
+                   window_accuracy=window_accuracy,
                    mean_detection_delay_s=float(c["delay"]) if c["detected"] else None,
                    detected_runs=int(c["detected"]), missed_faults=int(c["missed"]),
                    localised_runs=int(c["localised"]), faulty_runs=int(c["faulty"]),

@@ -1,67 +1,144 @@
-"""Benchmark: `jointdiag batch` over 1,000 simulated runs of 40 s with 1 and with 2 workers.
+"""Benchmark: `jointdiag batch` with 1 and 2 workers, and its peak memory against the number of logs.
 
-Reports logs/s, windows/s, the speed-up from 1 to 2 workers, and the peak memory of the
-batch process and its workers at 250 and at 1,000 logs (it must not grow with the count).
+1. Throughput: 1,000 simulated runs of 40 s (50,000 windows), the whole CLI (Python start-up,
+   imports, the batch, the tables), with 1 and with 2 workers in pairs (1, 2, 1, 2, ...) so that
+   each ratio compares runs made moments apart on a machine whose speed drifts. With
+   ``--baseline TREE`` (a checkout of another commit, e.g. ``git worktree add TREE main``) that
+   code runs in the same pairs, on the same logs.
+2. Memory: the peak RSS of the batch process (the largest process) at 1,000 and 10,000 runs of
+   5 s: the count of logs is what could make it grow, short logs keep it cheap. With
+   ``--baseline`` that code is measured too, right after this tree's, on the same logs.
+
 Needs a model: ``jointdiag demo`` leaves one in recordings/demo/resnet.pt.
-Run: ``python tests/bench/bench_batch.py [--model PATH] [--runs 1000] [--data DIR]``.
+Run: ``python tests/bench/bench_batch.py [--model PATH] [--runs 1000] [--pairs 2] [--baseline TREE]
+[--memory 1000,10000] [--memory-workers 1,2] [--precision bf16] [--data DIR]``.
 """
 
 from __future__ import annotations
 
 import argparse
-import shutil
+import json
+import os
+import statistics
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-import polars as pl
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
 
-from replay import FAULTS
-from replay import simulate_folder
-from replay import SimulationConfig
+from replay import FAULTS, SimulationConfig, simulate_folder  # noqa: E402
+
+# A fresh wrapper process per run, so the peak RSS of its children is this batch's alone.
+WRAPPER = ("import json, resource, subprocess, sys; p = subprocess.run(sys.argv[1:], check=True, "
+           "capture_output=True, text=True); u = resource.getrusage(resource.RUSAGE_CHILDREN); "
+           "print(json.dumps({'rss_mb': u.ru_maxrss / 1024, 'cpu_s': u.ru_utime + u.ru_stime, "
+           "'summary': json.loads(p.stdout)}))")
 
 
-def batch(inputs: list[str], model: str, out: Path, workers: int) -> tuple[float, float]:
-    """Wall seconds and peak RSS (MB) of the largest process of one batch run."""
+def batch(tree: Path, logs: Path, model: str, out: Path, workers: int, precision: str | None = None) -> dict:
+    """One `jointdiag batch --json` of the code in ``tree``: wall seconds, the batch's own seconds, the CPU
+    seconds of all its processes, peak RSS."""
+    import shutil
+
     shutil.rmtree(out, ignore_errors=True)
-    # A fresh wrapper process per run, so its children's peak RSS is this batch's alone.
-    wrapper = ("import resource, subprocess, sys; subprocess.run(sys.argv[1:], check=True, "
-               "stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL); "
-               "print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)")
+    cmd = [sys.executable, "-c", WRAPPER, sys.executable, "-m", "diagnose.cli", "batch", str(logs), "--model", model,
+           "--out", str(out), "--workers", str(workers), "--json"] + (["--precision", precision] if precision else [])
+    env = dict(os.environ, PYTHONPATH=str(tree))
     t0 = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-c", wrapper, sys.executable, "-m", "diagnose.cli", "batch", *inputs,
-                           "--model", model, "--out", str(out), "--workers", str(workers)],
-                          check=True, capture_output=True, text=True)
-    return time.perf_counter() - t0, int(proc.stdout.strip()) / 1024
+    proc = subprocess.run(cmd, check=True, capture_output=True, text=True, cwd=tree, env=env)
+    wall = time.perf_counter() - t0
+    r = json.loads(proc.stdout)
+    return {"wall_s": wall, "batch_s": r["summary"]["seconds"], "cpu_s": r["cpu_s"], "rss_mb": r["rss_mb"],
+            "runs": r["summary"]["runs"]}
+
+
+def simulated(folder: Path, runs: int, duration_s: float) -> Path:
+    if len(list(folder.glob("*.mcap"))) < runs:
+        t0 = time.perf_counter()
+        simulate_folder(folder, list(FAULTS), runs // len(FAULTS), SimulationConfig(duration_s=duration_s), seed=9,
+                        progress=False)
+        print(f"simulated {runs} runs of {duration_s:g} s in {time.perf_counter() - t0:.0f} s", flush=True)
+    return folder
+
+
+def _nested(folder: Path, counts: list[int]) -> dict[int, Path]:
+    """Folders of the first ``c`` logs of ``folder`` (links), for each count ``c``."""
+    logs = sorted(folder.glob("*.mcap"))
+    out = {}
+    for c in counts:
+        sub = folder.parent / f"{folder.name}-first-{c}"
+        if not sub.exists():
+            sub.mkdir()
+            for f in logs[:c]:
+                (sub / f.name).symlink_to(f)
+        out[c] = sub
+    return out
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--model", default="recordings/demo/resnet.pt")
-    ap.add_argument("--runs", type=int, default=1000)
+    ap.add_argument("--runs", type=int, default=1000, help="40-s runs for the throughput (0: skip it)")
+    ap.add_argument("--pairs", type=int, default=2, help="pairs of 1- and 2-worker runs")
+    ap.add_argument("--baseline", type=Path, help="a checkout of other code to run in the same pairs")
+    ap.add_argument("--memory", default="1000,10000", help="counts of 5-s runs for the memory ('': skip it)")
+    ap.add_argument("--memory-workers", default="1,2", help="the workers of each memory row")
+    ap.add_argument("--precision", choices=("fp32", "bf16"), help="passed on to this tree's batch")
     ap.add_argument("--data", default=None, help="keep the simulated logs here (default: a temporary folder)")
     args = ap.parse_args()
+    model = str(Path(args.model).resolve())
     with tempfile.TemporaryDirectory() as tmp:
-        data = Path(args.data or Path(tmp) / "logs")
-        if len(list(data.glob("*.mcap"))) < args.runs:
-            t0 = time.perf_counter()
-            simulate_folder(data, list(FAULTS), args.runs // 10, SimulationConfig(), seed=9, progress=False)
-            print(f"simulated {args.runs} runs of 40 s in {time.perf_counter() - t0:.0f} s")
-        logs = sorted(str(p) for p in data.glob("*.mcap"))[: args.runs]
-        quarter = logs[: len(logs) // 4]
+        data = Path(args.data or tmp)
         out = Path(tmp) / "out"
-        _, rss_quarter = batch(quarter, args.model, out, 1)
-        t1, rss1 = batch(logs, args.model, out, 1)
-        windows = pl.read_parquet(out / "windows.parquet").height
-        t2, rss2 = batch(logs, args.model, out, 2)
-    n = len(logs)
-    print(f"{n} logs, {windows:,} windows")
-    print(f"1 worker : {t1:6.1f} s  {n / t1:6.2f} logs/s  {windows / t1:8,.0f} windows/s")
-    print(f"2 workers: {t2:6.1f} s  {n / t2:6.2f} logs/s  {windows / t2:8,.0f} windows/s  speed-up {t1 / t2:.2f}x")
-    print(f"peak memory, 1 worker (the batch process itself): {rss_quarter:.0f} MB at {len(quarter)} logs, "
-          f"{rss1:.0f} MB at {n} logs; 2 workers, largest process: {rss2:.0f} MB")
+        if args.runs:
+            logs = simulated(data / f"runs-40s-{args.runs}", args.runs, 40.0)
+            trees = {"this tree" + (f" ({args.precision})" if args.precision else ""): (ROOT, args.precision)}
+            if args.baseline:
+                trees["baseline"] = (args.baseline.resolve(), None)
+            times: dict = {(name, w): [] for name in trees for w in (1, 2)}
+            for _ in range(args.pairs):
+                for name, (tree, precision) in trees.items():
+                    for w in (1, 2):
+                        times[name, w].append(batch(tree, logs, model, out, w, precision))
+            print(f"\n{args.runs} runs of 40 s, whole CLI, {args.pairs} pairs (median; batch = the batch's own time "
+                  "without start-up and tables; CPU = user + system seconds of all its processes)")
+            print("| code | workers | wall (s) | logs/s | batch (s) | CPU (s) | speed-up 1 -> 2 workers (pairs) |")
+            print("|---|---|---|---|---|---|---|")
+            for name in trees:
+                ratios = [a["wall_s"] / b["wall_s"] for a, b in zip(times[name, 1], times[name, 2])]
+                for w in (1, 2):
+                    wall = statistics.median(r["wall_s"] for r in times[name, w])
+                    inner = statistics.median(r["batch_s"] for r in times[name, w])
+                    cpu = statistics.median(r["cpu_s"] for r in times[name, w])
+                    ratio = " ".join(f"{x:.2f}" for x in ratios) if w == 2 else ""
+                    print(f"| {name} | {w} | {wall:.1f} | {args.runs / wall:.1f} | {inner:.1f} | {cpu:.1f} | {ratio} |")
+            if args.baseline:
+                for w in (1, 2):
+                    this = next(iter(trees))
+                    gains = [b["wall_s"] / a["wall_s"] for a, b in zip(times[this, w], times["baseline", w])]
+                    print(f"throughput against the baseline, {w} worker(s), pair by pair: "
+                          + " ".join(f"{g:.2f}x" for g in gains))
+        counts = [int(c) for c in args.memory.split(",") if c]
+        if counts:
+            print(f"\npeak memory, runs of 5 s (largest process; {', '.join(map(str, counts))} logs)")
+            print("| code | workers | " + " | ".join(f"{c:,} logs: MB (wall)" for c in counts) + " | growth (MB) |")
+            print("|---|---|" + "---|" * len(counts) + "---|")
+            folders = _nested(simulated(data / f"runs-5s-{max(counts)}", max(counts), 5.0), counts)
+            trees = {"this tree": (ROOT, args.precision)}
+            if args.baseline:
+                trees["baseline"] = (args.baseline.resolve(), None)
+            for w in (int(x) for x in args.memory_workers.split(",")):
+                for name, (tree, precision) in trees.items():
+                    print(f"| {name} | {w} |", end="", flush=True)
+                    rss = []
+                    for c in counts:
+                        r = batch(tree, folders[c], model, out, w, precision)
+                        rss.append(r["rss_mb"])
+                        print(f" {r['rss_mb']:.1f} ({r['wall_s']:.0f} s) |", end="", flush=True)
+                    print(f" {rss[-1] - rss[0]:+.1f} |", flush=True)
 
 
 if __name__ == "__main__":
