@@ -571,7 +571,8 @@ def _batch_verb(verbs) -> None:
         OUT/windows.parquet (one row per window) and OUT/runs.parquet (one row per log: status,
         verdict per joint, first detection, ground truth and detection delay when known). A bad
         log becomes an error row; an interrupted batch keeps what finished, and the same
-        command again only does what is missing (keyed on each log's content and the model)."""),
+        command again only does what is missing (keyed on each log's content, the model, the
+        reading options and the precision)."""),
                          epilog=textwrap.dedent("""\
         examples:
           jointdiag batch recordings/fleet --model m.pt --out recordings/report --workers 2

@@ -102,7 +102,9 @@ def main() -> None:
             for _ in range(args.pairs):
                 for name, (tree, precision) in trees.items():
                     for w in (1, 2):
-                        times[name, w].append(batch(tree, logs, model, out, w, precision))
+                        r = batch(tree, logs, model, out, w, precision)
+                        times[name, w].append(r)
+                        print(f"{name}, {w} worker(s): {r['wall_s']:.1f} s, CPU {r['cpu_s']:.1f} s", flush=True)
             print(f"\n{args.runs} runs of 40 s, whole CLI, {args.pairs} pairs (median; batch = the batch's own time "
                   "without start-up and tables; CPU = user + system seconds of all its processes)")
             print("| code | workers | wall (s) | logs/s | batch (s) | CPU (s) | speed-up 1 -> 2 workers (pairs) |")
