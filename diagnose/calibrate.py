@@ -14,7 +14,8 @@ refitted, nothing that carries the class, and the network's weights are kept:
 The t-SNE reference maps are of the training windows in the network's feature space and stay
 as they are; the robot's windows are placed into them through its calibrated input.
 
-Each log is split in time: its first 70 % fits, its last 30 % is held out for the thresholds.
+Each log is split in time: its first 70 % fits, its last 30 % is held out for the thresholds;
+with several logs the features' threshold is set on each log scored against the others.
 With several logs, each is checked against the health check fitted on the others: a log that
 looks faulty to them is refused. One arm (one JointState topic) is calibrated at a time.
 """
@@ -31,7 +32,7 @@ from replay import CLASS_LABELS, NORMAL_CLASS, ConfigError, Resampled
 from .dataset import LogSet
 from .diagnoser import Diagnoser
 from .embeddings import network_features
-from .health import HealthModel, health_view
+from .health import HealthModel, health_view, out_of_group_scores
 from .kinds import DEFAULT_FALSE_ALARMS_PER_HOUR
 from .preprocess import Normalizer, Preprocessor, RobotModel
 
@@ -98,13 +99,18 @@ def calibrate(diag: Diagnoser, data: LogSet, false_alarms_per_hour: float = DEFA
     proba_held, feats_held = network_features(diag.classifier, x_held_in)
     f_fit, f_held = health_view(feats_fit), health_view(feats_held)
 
-    def health_of(fit_rows, held_rows):
+    def health_of(fit_rows, held_rows, feature_scores=None):
         return HealthModel.fit(f_fit[fit_rows], f_held[held_rows], diag.rate_hz, diag.replay_stride,
-                               false_alarms_per_hour, x_held_in[held_rows], pre.residual_indices)
+                               false_alarms_per_hour, x_held_in[held_rows], pre.residual_indices, feature_scores)
 
-    health = health_of(slice(None), slice(None))
     if len(data) > 1:
         _refuse_faulty_logs(data, health_of, (x_fit, x_held), (f_fit, f_held), (x_fit_in, x_held_in))
+        # The features' threshold from each log scored by the other logs' Gaussian: another day's
+        # trajectories move the features more than the rest of the same log does.
+        health = health_of(slice(None), slice(None), out_of_group_scores(np.concatenate([f_fit, f_held]),
+                                                                         np.concatenate([x_fit.run, x_held.run])))
+    else:
+        health = health_of(slice(None), slice(None))
     report = {"files": [str(f) for f in data.files], "hashes": list(data.hashes), "joints": list(data.logs[0].names),
               "seconds": float(sum(len(r.time_ns) for r in data.logs) / diag.rate_hz),
               "windows": {"fit": int(len(x_fit.x)), "held_out": int(len(x_held.x))},

@@ -75,6 +75,17 @@ def _sample(n: int, k: int = MAX_FIT_WINDOWS, seed: int = 0) -> np.ndarray:
     return np.sort(np.random.default_rng(seed).choice(n, k, replace=False)) if n > k else np.arange(n)
 
 
+def out_of_group_scores(f: np.ndarray, groups: np.ndarray) -> np.ndarray:
+    """Each window's score under the normal Gaussian of the *other* groups' windows (logs): how far a
+    new log's normal windows fall, which a time split of the same logs underestimates."""
+    scores = np.empty(len(f), np.float32)
+    for g in np.unique(groups):
+        mine = groups == g
+        others = np.flatnonzero(~mine)
+        scores[mine] = Gaussian.fit(f[others[_sample(len(others))]]).score(f[mine])
+    return scores
+
+
 def tail_threshold(scores: np.ndarray, p_window: float) -> tuple[float, dict]:
     """The score exceeded by a normal window with probability ``p_window`` (exponential tail fit)."""
     scores = np.sort(np.asarray(scores, np.float64))
@@ -112,16 +123,18 @@ class HealthModel:
     @classmethod
     def fit(cls, f_fit: np.ndarray, f_held_out: np.ndarray, rate_hz: float, stride: int,
             false_alarms_per_hour: float = DEFAULT_FALSE_ALARMS_PER_HOUR, x_held_out: np.ndarray | None = None,
-            residual_channels: tuple[int, ...] = ()) -> "HealthModel":
+            residual_channels: tuple[int, ...] = (), feature_scores: np.ndarray | None = None) -> "HealthModel":
         """Gaussian on ``f_fit``, thresholds on ``f_held_out`` and ``x_held_out`` (normal windows' features and
-        network input; the residual detector only with ``residual_channels``)."""
+        network input; the residual detector only with ``residual_channels``). ``feature_scores``: held-out
+        feature scores to set the features' threshold on instead (:func:`out_of_group_scores`)."""
         normal = Gaussian.fit(f_fit[_sample(len(f_fit))])
         p = false_alarms_per_hour / windows_per_hour(rate_hz, stride)
         residual_channels = tuple(residual_channels) if x_held_out is not None else ()
         # The features take half the rate and the residual channels share the other half, so the union of
         # all the detectors stays within the rate.
         p_features = p / 2 if residual_channels else p
-        threshold, report = tail_threshold(normal.score(f_held_out), p_features)
+        held = normal.score(f_held_out) if feature_scores is None else feature_scores
+        threshold, report = tail_threshold(held, p_features)
         report = {"features": report, "p_window": p, "residuals": []}
         r_thresholds = []
         for k, largest in enumerate(largest_residuals(x_held_out, residual_channels).T if residual_channels else ()):

@@ -140,6 +140,7 @@ class _Log:
 
     def write(self, path: Path, chunk_size: int = 256 * 1024) -> dict[str, int]:
         counts: dict[str, int] = {}
+        path.parent.mkdir(parents=True, exist_ok=True)
         with open(path, "wb") as f:
             w = Ros2Writer(f, chunk_size=chunk_size)
             schemas = {msgdefs.JOINT_STATE_TYPE: w.register_msgdef(msgdefs.JOINT_STATE_TYPE, msgdefs.JOINT_STATE),

@@ -34,8 +34,6 @@ def teleop_model(tmp_path_factory):
 def robot(tmp_path_factory):
     """One rig's logs: 3 of normal operation to calibrate on, 4 more held out, and 3 with a reading fault."""
     root = tmp_path_factory.mktemp("robot")
-    for d in ("normal", "today"):
-        (root / d).mkdir()
     for k in range(3):
         write_teleop_log(root / "normal" / f"cal{k}.mcap", duration_s=80.0, sides=("left",), seed=20 + k)
     for k in range(4):

@@ -38,18 +38,20 @@ def run(*args) -> None:
     subprocess.run([*JD, *map(str, args)], check=True, stdout=subprocess.DEVNULL)
 
 
-def write_logs(root: Path) -> list[tuple[Path, Fault]]:
-    rng = np.random.default_rng(2026)
+def write_logs(root: Path, seed: int) -> list[tuple[Path, Fault]]:
+    rng = np.random.default_rng(2026 + seed)
+    base = 900 + 100 * seed
     for k in range(3):
-        write_teleop_log(root / "calib" / f"cal{k}.mcap", duration_s=120.0, sides=("left",), cameras=(), seed=900 + k)
+        write_teleop_log(root / "calib" / f"cal{k}.mcap", duration_s=120.0, sides=("left",), cameras=(), seed=base + k)
     for k in range(10):
-        write_teleop_log(root / "normal" / f"n{k}.mcap", duration_s=60.0, sides=("left",), cameras=(), seed=910 + k)
+        write_teleop_log(root / "normal" / f"n{k}.mcap", duration_s=60.0, sides=("left",), cameras=(),
+                         seed=base + 10 + k)
     faulty = []
     for k in range(30):
         fault = Fault(("frozen", "zeroed", "offset")[k % 3], ARM_JOINTS[rng.integers(6)], float(rng.uniform(20, 40)),
                       0.05)
         path = root / "faulty" / f"f{k:02d}.mcap"
-        write_teleop_log(path, duration_s=60.0, sides=("left",), cameras=(), seed=950 + k, fault=("left", fault))
+        write_teleop_log(path, duration_s=60.0, sides=("left",), cameras=(), seed=base + 50 + k, fault=("left", fault))
         faulty.append((path, fault))
     return faulty
 
@@ -57,6 +59,7 @@ def write_logs(root: Path) -> list[tuple[Path, Fault]]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--model", type=Path, help="a model trained with --signals " + SIGNALS + " at 50 Hz")
+    ap.add_argument("--seed", type=int, default=0, help="draws another set of logs (default: 0)")
     ap.add_argument("--work", type=Path, default=None, help="folder for the logs and reports (default: a temp dir)")
     args = ap.parse_args()
     root = args.work or Path(tempfile.mkdtemp(prefix="bench-your-robot-"))
@@ -65,7 +68,7 @@ def main() -> None:
         run("simulate", "--out", root / "sim", "--randomize", "--rate", 50, "--runs-per-fault", 8, "--seed", 11)
         model = root / "teleop.pt"
         run("train", root / "sim", "--signals", SIGNALS, "--epochs", 15, "--out", model)
-    faulty = write_logs(root)
+    faulty = write_logs(root, args.seed)
     cal = root / "robot.pt"
     run("calibrate", model, root / "calib", "--out", cal, *MAP)
     for name in ("normal", "faulty"):
@@ -90,7 +93,7 @@ def main() -> None:
 
     from diagnose import Diagnoser, diagnose_log
 
-    long_log = write_teleop_log(root / "ten-minutes.mcap", duration_s=600.0, sides=("left",), seed=990).path
+    long_log = write_teleop_log(root / "ten-minutes.mcap", duration_s=600.0, sides=("left",), seed=990 + args.seed).path
     diag = Diagnoser.load(cal)
     times = []
     for _ in range(3):
