@@ -107,17 +107,18 @@ class Diagnoser:
         """Class index (0..9, ``replay.FAULTS[i]``) of windows [N, C, L] (see :meth:`predict_proba`)."""
         return self.predict_proba(x_raw).argmax(1)
 
-    def assess(self, x_raw: np.ndarray, with_views: bool = False):
+    def assess(self, x_raw: np.ndarray, with_views: bool = False, groups: np.ndarray | None = None):
         """(probabilities [N, 10], health score [N], verdict [N], views) of windows [N, C, L].
 
         The verdict is a class index, ``replay.UNKNOWN_CLASS`` for an unknown fault; views
-        are every feature view (for the t-SNE maps) when ``with_views``, else {}.
+        are every feature view (for the t-SNE maps) when ``with_views``, else {}. ``groups`` [N]
+        names the windows of one arm at one time (its joints), for the fault's isolation.
         """
         x_in = self.preprocess(x_raw)
         proba, feats = network_features(self.classifier, x_in)
         if self.health is None:  # a model without a health check: the network's class alone
             return proba, np.full(len(proba), np.nan), proba.argmax(1), feats if with_views else {}
-        score, verdict = verdicts(proba, health_view(feats), self.health, self.known, x_in)
+        score, verdict = verdicts(proba, health_view(feats), self.health, self.known, x_in, groups)
         return proba, score, verdict, feats if with_views else {}
 
     def extra_channels(self, res: Resampled) -> np.ndarray | None:
@@ -133,6 +134,11 @@ class Diagnoser:
         samples (default: the replay stride). ``labelled=False``: a robot's own logs, taken as normal."""
         return load_windows(data, self.input_name, self.window, stride or self.replay_stride, rate_hz=self.rate_hz,
                             progress=progress, labelled=labelled, channels=self.channels, **read_options)
+
+    def assess_windows(self, ws: WindowSet):
+        """:meth:`assess` of a window set, the joints of each run at each time isolated together."""
+        groups = np.unique(np.stack([ws.run.astype(np.float64), ws.end_s]), axis=1, return_inverse=True)[1]
+        return self.assess(ws.x, groups=np.asarray(groups).reshape(-1))
 
     def windows(self, data: LogSet) -> WindowSet:
         """The labelled windows of ``data`` as this model reads them (with its own robot model)."""
@@ -243,10 +249,13 @@ def _normal_parts(data: LogSet, ws_raw: WindowSet, train: np.ndarray):
     pooled = Normalizer.fit(ws.x[train], ws.y[train])  # what carries the class: every arm's statistics
     x_in = np.empty_like(ws.x)
     arm_of = ws.run_arm[ws.run]
+    # Each arm's scale from its normal *runs*, as calibration sees a robot: the healthy joints of a faulty
+    # run feel the fault through the coupling, and would widen the scale the network learns on.
+    normal_run = data.run_class[ws.run] == NORMAL_CLASS
     for k, a in enumerate(ws.arms):
         mine = arm_of == k
-        on_arm = train[mine[train]]
-        norm = pooled.with_robot(Normalizer.fit(ws.x[on_arm], ws.y[on_arm]), channels) if len(on_arm) else pooled
+        on_arm = train[(mine & normal_run)[train]]
+        norm = pooled.with_robot(Normalizer.fit(ws.x[on_arm]), channels) if len(on_arm) else pooled
         x_in[mine] = norm(ws.x[mine])
     if len(data.arms) == 1:  # one robot: its normal part is the model's
         default_robot = robots.get(data.arms[0])
