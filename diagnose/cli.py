@@ -192,7 +192,7 @@ def cmd_evaluate(args) -> int:
     diag.check_windows(args.window, args.stride, args.model)
     data = diag.read_logs(args.data, diag.stride, **read_options(args))
     ws = diag.windows(data)
-    proba, health, verdict, _ = diag.assess(ws.x)
+    proba, health, verdict, _ = diag.assess_windows(ws)
     m = evaluate_verdicts(ws.y, verdict, proba, health, diag.health and diag.health.threshold, ws.run, ws.joint)
     m.update(model=str(args.model), identity=diag.identity, runs=len(ws.files))
     if args.json:

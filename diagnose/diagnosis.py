@@ -175,7 +175,7 @@ def diagnose_log(path, diag: Diagnoser, *, sink=None, speed: float | None = None
     def run(batch) -> None:
         x = np.concatenate([s.x for s in batch])  # [K * J, C, L]
         maps = bool(rec and diag.tsne)  # the maps only matter to a recording
-        proba, score, verdict, views = diag.assess(x, with_views=maps)
+        proba, score, verdict, views = diag.assess(x, with_views=maps, groups=np.repeat(np.arange(len(batch)), J))
         pos = place(diag.tsne, views) if maps else {}
         proba, score, verdict = proba.reshape(len(batch), J, -1), score.reshape(-1, J), verdict.reshape(-1, J)
         pos = {v: p.reshape(len(batch), J, 2) for v, p in pos.items()}

@@ -35,6 +35,7 @@ HEALTH_VIEW_ORDER = ("block8", "lstm", "hidden", "input")  # the last feature vi
 TAIL_QUANTILE = 0.90  # the exponential tail is fitted above this quantile of held-out normal scores
 KNOWN_QUANTILE = 0.995  # a class's own windows are within this quantile of their distance to it
 MAX_FIT_WINDOWS = 4000  # windows a Gaussian is fitted on
+ISOLATION = 0.5  # a flagged joint scoring below this share of its arm's worst joint at that time is coupling
 SHRINKAGE = 0.1  # covariance shrinkage towards its mean variance: ~300 dimensions from a few thousand windows
 
 
@@ -197,12 +198,27 @@ class KnownFaults:
         return cls(Gaussian(arrays[f"{prefix}.means"], arrays[f"{prefix}.precision"]), arrays[f"{prefix}.reach"])
 
 
+def isolate(score: np.ndarray, verdict: np.ndarray, groups: np.ndarray) -> np.ndarray:
+    """Single-fault isolation: among the windows of one group (the joints of one arm at one time), a
+    flagged window stays a fault only where its score is at least ``ISOLATION`` of the group's largest.
+    A fault on one joint disturbs the others through the coupling (their motion, their torques), but
+    less than its own; where two joints are as abnormal, both stay flagged."""
+    if not len(score):
+        return verdict
+    _, inv = np.unique(groups, return_inverse=True)
+    top = np.zeros(inv.max() + 1)
+    np.maximum.at(top, inv, np.nan_to_num(score, nan=0.0))
+    coupled = (verdict != NORMAL_CLASS) & (score < ISOLATION * top[inv])
+    return np.where(coupled, NORMAL_CLASS, verdict)
+
+
 def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: KnownFaults | None,
-             x_in: np.ndarray | None = None):
+             x_in: np.ndarray | None = None, groups: np.ndarray | None = None):
     """Per window: (health score, verdict). Verdicts are class indices, ``N_CLASSES`` for unknown fault.
 
-    Normal where the score is at or below the threshold; else the fault class the network
-    ranks first (normal left out), or unknown where the window is beyond that class's reach.
+    Normal where the score is at or below the threshold, or where :func:`isolate` (with
+    ``groups``) puts the fault on another joint; else the fault class the network ranks first
+    (normal left out), or unknown where the window is beyond that class's reach.
     """
     score = health.score(f, x_in)
     fault = score > health.threshold
@@ -212,4 +228,6 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
     out = np.where(fault, named, NORMAL_CLASS)
     if known is not None and fault.any():
         out[fault & ~known.is_known(f, named)] = N_CLASSES
+    if groups is not None:
+        out = isolate(score, out, groups)
     return score, out

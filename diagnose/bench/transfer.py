@@ -65,7 +65,7 @@ QUICK_TRANSFER = TransferPlan(joints=(1, 3), train_arms=3, runs_per_fault=3, nor
 def _window_metrics(diag: Diagnoser, data) -> dict:
     """Ten-class verdict accuracy, per-class recall, localisation and normal-window false alarms."""
     ws = diag.windows(data)
-    proba, health, verdict, _ = diag.assess(ws.x)
+    proba, health, verdict, _ = diag.assess_windows(ws)
     m = evaluate_verdicts(ws.y, verdict, proba, health, diag.health and diag.health.threshold, ws.run, ws.joint)
     return {"windows": m["windows"], "accuracy": m["accuracy"], "network_accuracy": m["network_accuracy"],
             "recall": {k: c["recall"] for k, c in m["per_class"].items() if c["support"]},
