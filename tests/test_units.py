@@ -5,6 +5,7 @@ import pytest
 
 from diagnose.diagnosis import detection_delay
 from diagnose.embeddings import _affinities, place
+from diagnose.health import ISOLATION, isolate
 from diagnose.preprocess import TorqueModel
 from replay import NORMAL_CLASS, ArmParams, PlanarArm, Resampled
 
@@ -91,3 +92,14 @@ def test_detection_delay_counts_from_the_onset_to_the_first_right_verdict():
     assert detection_delay(verdicts, end_s, 7, 3.5) is None  # never named
     assert detection_delay(verdicts, end_s, NORMAL_CLASS, 3.5) is None  # nothing to detect
     assert detection_delay(verdicts, end_s, 5, None) is None  # onset unknown
+
+
+def test_isolation_keeps_the_faulty_joint_and_clears_the_coupled_ones():
+    # two arms' windows at two times: groups 0 and 1 are one arm, 2 another
+    score = np.array([9.0, 2.0, 0.5, 4.0, 3.5, 1.5, 0.2])
+    verdict = np.array([3, 3, NORMAL_CLASS, 6, 6, 10, NORMAL_CLASS])
+    groups = np.array([0, 0, 0, 1, 1, 2, 2])
+    out = isolate(score, verdict, groups)
+    assert 2.0 < ISOLATION * 9.0  # joint 2 of time 0 is coupling ...
+    assert out.tolist() == [3, NORMAL_CLASS, NORMAL_CLASS, 6, 6, 10, NORMAL_CLASS]  # ... two as abnormal stay
+    assert isolate(score[:0], verdict[:0], groups[:0]).size == 0
