@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import textwrap
 
@@ -653,6 +654,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"jointdiag {args.verb}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # `jointdiag inspect LOG --json | head`: the reader has what it wanted
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error at exit
+        return 141  # as a process ended by SIGPIPE
 
 
 if __name__ == "__main__":

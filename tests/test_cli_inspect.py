@@ -40,3 +40,17 @@ def test_inspect_bad_input(cli, tmp_path):
         proc = cli("inspect", path)
         assert proc.returncode == 2 and message in proc.stderr and proc.stderr.count("\n") == 1
         assert "Traceback" not in proc.stderr
+
+
+def test_a_reader_that_stops_early_gets_no_traceback(cli, tmp_path):
+    """`jointdiag inspect LOG --json | head -1`: the pipe closes before the output is written."""
+    import subprocess
+    import sys
+
+    cli("simulate", "--out", tmp_path, "--faults", "F10", "--runs-per-fault", 1, "--duration", 5, check_rc=0)
+    log = next(tmp_path.glob("*.mcap"))
+    proc = subprocess.Popen([sys.executable, "-m", "diagnose.cli", "inspect", str(log), "--json"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()  # the reader is gone before jointdiag prints
+    err = proc.stderr.read().decode()
+    assert proc.wait() == 141 and "Traceback" not in err and "BrokenPipe" not in err, err
