@@ -641,6 +641,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    # numpy's BLAS on one thread: its calls here are small (the health check, the robot model), and its
+    # idle threads spin beside torch's on the same cores: the health check doubled replay time with them.
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

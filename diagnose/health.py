@@ -69,7 +69,7 @@ class Gaussian:
     def score(self, f: np.ndarray, mean: np.ndarray | None = None) -> np.ndarray:
         """Squared Mahalanobis distance over the dimension, to ``mean`` (default: the one mean)."""
         d = f.astype(np.float32) - (self.mean if mean is None else mean)
-        return np.einsum("nd,de,ne->n", d, self.precision, d) / d.shape[-1]
+        return ((d @ self.precision) * d).sum(-1) / d.shape[-1]
 
 
 def _sample(n: int, k: int = MAX_FIT_WINDOWS, seed: int = 0) -> np.ndarray:
@@ -186,7 +186,7 @@ class KnownFaults:
     def is_known(self, f: np.ndarray, cls_idx: np.ndarray) -> np.ndarray:
         """Whether each window lies within the reach of the class named for it."""
         d = f.astype(np.float32) - self.classes.mean[cls_idx]
-        score = np.einsum("nd,de,ne->n", d, self.classes.precision, d) / d.shape[-1]
+        score = ((d @ self.classes.precision) * d).sum(-1) / d.shape[-1]
         return np.nan_to_num(score, nan=np.inf) <= self.reach[cls_idx]
 
     def state(self, prefix: str) -> tuple[dict, dict[str, np.ndarray]]:
