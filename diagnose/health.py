@@ -198,18 +198,27 @@ class KnownFaults:
         return cls(Gaussian(arrays[f"{prefix}.means"], arrays[f"{prefix}.precision"]), arrays[f"{prefix}.reach"])
 
 
-def isolate(score: np.ndarray, verdict: np.ndarray, groups: np.ndarray) -> np.ndarray:
-    """Single-fault isolation: among the windows of one group (the joints of one arm at one time), a
-    flagged window stays a fault only where its score is at least ``ISOLATION`` of the group's largest.
+def isolate(score: np.ndarray, verdict: np.ndarray, groups: np.ndarray,
+            network_class: np.ndarray | None = None) -> np.ndarray:
+    """Single-fault isolation among the windows of one group (the joints of one arm at one time).
+
     A fault on one joint disturbs the others through the coupling (their motion, their torques), but
-    less than its own; where two joints are as abnormal, both stay flagged."""
+    less than its own. A flagged window is coupling, and normal, where its score is below
+    ``ISOLATION`` of the group's largest, or where the network calls it normal while it names a
+    fault on another joint of the group (the network was trained on the healthy joints of faulty
+    runs as normal). Two joints as abnormal, or none named by the network, stay flagged.
+    """
     if not len(score):
         return verdict
     _, inv = np.unique(groups, return_inverse=True)
     top = np.zeros(inv.max() + 1)
     np.maximum.at(top, inv, np.nan_to_num(score, nan=0.0))
-    coupled = (verdict != NORMAL_CLASS) & (score < ISOLATION * top[inv])
-    return np.where(coupled, NORMAL_CLASS, verdict)
+    coupled = score < ISOLATION * top[inv]
+    if network_class is not None:
+        named = np.zeros(inv.max() + 1, bool)
+        np.logical_or.at(named, inv, network_class != NORMAL_CLASS)
+        coupled |= named[inv] & (network_class == NORMAL_CLASS)
+    return np.where((verdict != NORMAL_CLASS) & coupled, NORMAL_CLASS, verdict)
 
 
 def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: KnownFaults | None,
@@ -229,5 +238,5 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
     if known is not None and fault.any():
         out[fault & ~known.is_known(f, named)] = N_CLASSES
     if groups is not None:
-        out = isolate(score, out, groups)
+        out = isolate(score, out, groups, proba.argmax(1))
     return score, out

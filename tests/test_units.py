@@ -103,3 +103,12 @@ def test_isolation_keeps_the_faulty_joint_and_clears_the_coupled_ones():
     assert 2.0 < ISOLATION * 9.0  # joint 2 of time 0 is coupling ...
     assert out.tolist() == [3, NORMAL_CLASS, NORMAL_CLASS, 6, 6, 10, NORMAL_CLASS]  # ... two as abnormal stay
     assert isolate(score[:0], verdict[:0], groups[:0]).size == 0
+
+
+def test_isolation_trusts_the_network_naming_another_joint():
+    score = np.array([3.0, 2.5, 2.0, 2.0])
+    verdict = np.array([2, 5, 5, 6])
+    network = np.array([2, NORMAL_CLASS, NORMAL_CLASS, NORMAL_CLASS])  # it names a fault on joint 0 of time 0
+    groups = np.array([0, 0, 1, 1])
+    out = isolate(score, verdict, groups, network)
+    assert out.tolist() == [2, NORMAL_CLASS, 5, 6]  # time 1: the network names none, the health check decides
