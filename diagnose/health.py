@@ -205,8 +205,8 @@ def isolate(score: np.ndarray, verdict: np.ndarray, groups: np.ndarray,
     A fault on one joint disturbs the others through the coupling (their motion, their torques), but
     less than its own. A flagged window is coupling, and normal, where its score is below
     ``ISOLATION`` of the group's largest, or where the network calls it normal while it names a
-    fault on another joint of the group (the network was trained on the healthy joints of faulty
-    runs as normal). Two joints as abnormal, or none named by the network, stay flagged.
+    fault on another flagged joint of the group (the network was trained on the healthy joints of
+    faulty runs as normal). Two joints as abnormal, or none flagged and named, stay flagged.
     """
     if not len(score):
         return verdict
@@ -216,7 +216,7 @@ def isolate(score: np.ndarray, verdict: np.ndarray, groups: np.ndarray,
     coupled = score < ISOLATION * top[inv]
     if network_class is not None:
         named = np.zeros(inv.max() + 1, bool)
-        np.logical_or.at(named, inv, network_class != NORMAL_CLASS)
+        np.logical_or.at(named, inv, (network_class != NORMAL_CLASS) & (verdict != NORMAL_CLASS))
         coupled |= named[inv] & (network_class == NORMAL_CLASS)
     return np.where((verdict != NORMAL_CLASS) & coupled, NORMAL_CLASS, verdict)
 
