@@ -82,20 +82,20 @@ def calibrate(diag: Diagnoser, data: LogSet, false_alarms_per_hour: float = DEFA
         raise ConfigError(f"a {diag.input_name}-input model has no normal part to calibrate; train a multi-input one")
     fit, held = _part(data, 0.0, FIT_SHARE), _part(data, FIT_SHARE, 1.0)
     robot_model = RobotModel.fit(fit.logs, diag.channels)
-    x_fit = fit.windows(lambda r: robot_model, labelled_only=False)
-    x_held = held.windows(lambda r: robot_model, labelled_only=False)
+    w_fit = fit.windows(lambda r: robot_model, labelled_only=False)
+    w_held = held.windows(lambda r: robot_model, labelled_only=False)
     joints = len(data.logs[0].names)
     need = MIN_HELD_OUT_WINDOWS * joints
-    if len(x_held.x) < need:
+    if len(w_held.x) < need:
         seconds = (MIN_HELD_OUT_WINDOWS / (1 - FIT_SHARE) * data.stride + diag.window) / diag.rate_hz
         raise ConfigError(f"{data.files[0] if len(data) == 1 else f'{len(data)} logs'}: too little normal operation "
-                          f"to calibrate on: {len(x_held.x) // joints} held-out windows a joint, at least "
+                          f"to calibrate on: {len(w_held.x) // joints} held-out windows a joint, at least "
                           f"{MIN_HELD_OUT_WINDOWS} are needed (about {seconds / 60:.1f} min of usable normal "
                           "operation), because the false-alarm threshold is fitted on them")
-    robot = Normalizer.fit(x_fit.x)
+    robot = Normalizer.fit(w_fit.x)
     pre = Preprocessor(diag.channels, robot_model, diag.preprocess.normalizer.with_robot(robot, diag.preprocess.input_channels))
-    x_fit_in, x_held_in = pre(x_fit.x), pre(x_held.x)
-    proba_fit, feats_fit = network_features(diag.classifier, x_fit_in)
+    x_fit_in, x_held_in = pre(w_fit.x), pre(w_held.x)
+    _, feats_fit = network_features(diag.classifier, x_fit_in)
     proba_held, feats_held = network_features(diag.classifier, x_held_in)
     f_fit, f_held = health_view(feats_fit), health_view(feats_held)
 
@@ -104,16 +104,16 @@ def calibrate(diag: Diagnoser, data: LogSet, false_alarms_per_hour: float = DEFA
                                false_alarms_per_hour, x_held_in[held_rows], pre.residual_indices, feature_scores)
 
     if len(data) > 1:
-        _refuse_faulty_logs(data, health_of, (x_fit, x_held), (f_fit, f_held), (x_fit_in, x_held_in))
+        _refuse_faulty_logs(data, health_of, (w_fit, w_held), (f_fit, f_held), (x_fit_in, x_held_in))
         # The features' threshold from each log scored by the other logs' Gaussian: another day's
         # trajectories move the features more than the rest of the same log does.
         health = health_of(slice(None), slice(None), out_of_group_scores(np.concatenate([f_fit, f_held]),
-                                                                         np.concatenate([x_fit.run, x_held.run])))
+                                                                         np.concatenate([w_fit.run, w_held.run])))
     else:
         health = health_of(slice(None), slice(None))
     report = {"files": [str(f) for f in data.files], "hashes": list(data.hashes), "joints": list(data.logs[0].names),
               "seconds": float(sum(len(r.time_ns) for r in data.logs) / diag.rate_hz),
-              "windows": {"fit": int(len(x_fit.x)), "held_out": int(len(x_held.x))},
+              "windows": {"fit": int(len(w_fit.x)), "held_out": int(len(w_held.x))},
               "feature_threshold": health.feature_threshold, "residual_thresholds": list(health.residual_thresholds),
               "false_alarms_per_hour": false_alarms_per_hour,
               "held_out_normal_verdicts": float((health.score(f_held, x_held_in) <= health.threshold).mean()),

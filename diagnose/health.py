@@ -10,8 +10,9 @@ classes apart:
   model in the window, per residual channel (``preprocess.residual_channels``, as the network
   reads them: a frozen or offset reading shows there from its first sample, before it moves
   the features). The features' threshold is set on held-out normal windows for half the
-  false-alarm rate the user chooses, each residual channel's for its share of the other half: the tail above their 90th percentile is fitted by an exponential (peaks over
-  a threshold) and extrapolated to the rate. The health score is the larger of the two
+  false-alarm rate the user chooses, each residual channel's for its share of the other half:
+  the tail above their 90th percentile is fitted by an exponential (peaks over a threshold)
+  and extrapolated to the rate. The health score is the larger of the two
   scores over their thresholds, so a window is a fault above 1. It is fitted at training (on
   the training arms' normal windows) and again by calibration on the robot's own.
 - ``KnownFaults``: one Gaussian per class with a shared covariance, fitted at training; a
@@ -138,7 +139,7 @@ class HealthModel:
         threshold, report = tail_threshold(held, p_features)
         report = {"features": report, "p_window": p, "residuals": []}
         r_thresholds = []
-        for k, largest in enumerate(largest_residuals(x_held_out, residual_channels).T if residual_channels else ()):
+        for largest in largest_residuals(x_held_out, residual_channels).T if residual_channels else ():
             t, rep = tail_threshold(largest, p / 2 / len(residual_channels))
             r_thresholds.append(float(t))
             report["residuals"].append(rep)
