@@ -125,3 +125,13 @@ def test_amperes_for_effort_are_calibrated_away(cli, teleop_model, tmp_path):
     health = np.array([w["health"] for w in rep["windows"]], float)
     # scored, and (but for a stray window the run verdict's vote outweighs) below the threshold
     assert len(health) and np.isfinite(health).all() and np.mean(health > 1.0) < 0.01
+
+
+def test_calibrating_two_arms_at_once_is_one_line(cli, teleop_model, tmp_path):
+    logs = [write_teleop_log(tmp_path / "rig" / f"dual{k}.mcap", duration_s=20.0, seed=70 + k).path for k in range(2)]
+    out = tmp_path / "both.pt"
+    proc = cli("calibrate", teleop_model, *logs, "--out", out, "--joint-topic", "/robot/*_follow/joint_states",
+               "--reference-topic", "/robot/*_lead/joint_states", "--joint-names", ",".join(ARM_JOINTS))
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1, proc.stderr
+    assert "calibrate one arm at a time: choose it with --joint-topic" in proc.stderr and "Traceback" not in proc.stderr
+    assert not out.exists() and not list(tmp_path.glob("*.part"))
