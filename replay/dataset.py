@@ -140,7 +140,8 @@ def split_by_run(ws: WindowSet, ratios=DEFAULT_SPLIT, seed: int = 0) -> tuple[np
     """Window indices of train, validation and test, with every run wholly on one side.
 
     Runs are shuffled (seeded) within each class and dealt out in the given ratios, so
-    overlapping windows of one run never land on two sides.
+    overlapping windows of one run never land on two sides. With several arms, each arm keeps a
+    normal run on the training side: its normal behaviour is fitted there.
     """
     rng = np.random.default_rng(seed)
     ratios = np.asarray(ratios, float) / np.sum(ratios)
@@ -156,6 +157,11 @@ def split_by_run(ws: WindowSet, ratios=DEFAULT_SPLIT, seed: int = 0) -> tuple[np
         n_val = min(n_val, n - n_train)
         side[runs[n_train:n_train + n_val]] = 1
         side[runs[n_train + n_val:]] = 2
+    if ws.run_arm is not None and len(ws.arms) > 1:
+        for a in range(len(ws.arms)):
+            normal = np.flatnonzero((ws.run_arm == a) & (ws.run_class == NORMAL_CLASS))
+            if len(normal) and not (side[normal] == 0).any():
+                side[normal[0]] = 0
     s = side[ws.run]
     return np.flatnonzero(s == 0), np.flatnonzero(s == 1), np.flatnonzero(s == 2)
 

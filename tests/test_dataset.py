@@ -87,3 +87,22 @@ def test_stream_paces_at_k_times_real_time(folder):
         steps.append(s)
     span = (steps[-1].end_s - steps[0].end_s) / 20.0
     assert time.perf_counter() - t0 >= span
+
+
+def test_split_by_run_keeps_a_normal_run_of_every_arm_for_training(tmp_path):
+    """Each arm's normal behaviour is fitted on its normal training runs: with one normal run an arm,
+    the split must not deal any of them out to validation or test."""
+    from diagnose import load_windows
+    from replay import NORMAL, draw_arms
+
+    arms = draw_arms(6, 1, seed=5)
+    simulate_folder(tmp_path / "logs", [NORMAL, FAULTS[0]], 6, SimulationConfig(duration_s=5.0), seed=2, arms=arms,
+                    progress=False)
+    ws = load_windows(tmp_path / "logs", "multi", window=100, stride=50, progress=False).windows(lambda run: None)
+    assert len(ws.arms) == 6
+    normal_runs = np.flatnonzero(ws.run_class == 9)
+    for seed in range(10):
+        train, val, test = split_by_run(ws, seed=seed)
+        train_runs = set(ws.run[train].tolist())
+        assert {int(ws.run_arm[r]) for r in normal_runs if r in train_runs} == set(range(6))
+        assert len(val) and len(test)  # the other runs are still dealt out
