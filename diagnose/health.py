@@ -9,8 +9,8 @@ classes apart:
   covariance; squared and divided by the dimension), and the largest residual of the robot
   model in the window, per residual channel (``preprocess.residual_channels``, as the network
   reads them: a frozen or offset reading shows there from its first sample, before it moves
-  the features). The features' threshold is set on held-out normal windows for half the
-  false-alarm rate the user chooses, each residual channel's for its share of the other half:
+  the features). The features' threshold is set on held-out normal windows for a tenth of the
+  false-alarm rate the user chooses (``FEATURE_SHARE``), each residual channel's for its share of the rest:
   the tail above their 90th percentile is fitted by an exponential (peaks over a threshold)
   and extrapolated to the rate. The health score is the larger of the two
   scores over their thresholds, so a window is a fault above 1. It is fitted at training (on
@@ -37,6 +37,10 @@ TAIL_QUANTILE = 0.90  # the exponential tail is fitted above this quantile of he
 KNOWN_QUANTILE = 0.995  # a class's own windows are within this quantile of their distance to it
 MAX_FIT_WINDOWS = 4000  # windows a Gaussian is fitted on
 ISOLATION = 0.5  # a flagged joint scoring below this share of its arm's worst joint at that time is coupling
+# The features' share of the false-alarm rate; the residual channels share the rest. The features move
+# with the trajectory (another day's motion reads as less normal), the residuals are fitted physics, and
+# on the teleop rig they flagged every fault of the reading no later than the features did.
+FEATURE_SHARE = 0.1
 SHRINKAGE = 0.1  # covariance shrinkage towards its mean variance: ~300 dimensions from a few thousand windows
 
 
@@ -132,15 +136,15 @@ class HealthModel:
         normal = Gaussian.fit(f_fit[_sample(len(f_fit))])
         p = false_alarms_per_hour / windows_per_hour(rate_hz, stride)
         residual_channels = tuple(residual_channels) if x_held_out is not None else ()
-        # The features take half the rate and the residual channels share the other half, so the union of
-        # all the detectors stays within the rate.
-        p_features = p / 2 if residual_channels else p
+        # The features take their share of the rate and the residual channels share the rest, so the union
+        # of all the detectors stays within the rate.
+        p_features = p * FEATURE_SHARE if residual_channels else p
         held = normal.score(f_held_out) if feature_scores is None else feature_scores
         threshold, report = tail_threshold(held, p_features)
         report = {"features": report, "p_window": p, "residuals": []}
         r_thresholds = []
         for largest in largest_residuals(x_held_out, residual_channels).T if residual_channels else ():
-            t, rep = tail_threshold(largest, p / 2 / len(residual_channels))
+            t, rep = tail_threshold(largest, p * (1 - FEATURE_SHARE) / len(residual_channels))
             r_thresholds.append(float(t))
             report["residuals"].append(rep)
         return cls(normal, threshold, false_alarms_per_hour, report, residual_channels, tuple(r_thresholds))
