@@ -2,8 +2,14 @@
 
 A fault acts inside the control loop (paper Eq. 5):
 
-    D(q) q'' + C(q, q') q' + G(q) = rho * tau + f_a      (actuator: gain rho, offset f_a)
-    y = lambda * x + f_b                                 (sensor:   gain lambda, offset f_b)
+    D(q) q'' + C(q, q') q' + G(q) = rho * dz(tau) + f_a  (actuator: gain rho, offset f_a)
+    y = lambda * x + f_b (+ bursts)                      (sensor:   gain lambda, offset f_b)
+
+Two more parameters make faults outside the paper's ten (``custom_fault``): ``dead_zone``, an
+actuator that delivers nothing below that torque magnitude and that much less above it
+(dz(tau) = sign(tau) max(|tau| - dead_zone, 0)), and ``burst_std``, a position sensor that reads
+with bursts of white noise of that standard deviation (``BURST_S`` long, ``BURST_GAP_S`` apart
+on average) inside the control loop.
 
 ``f_b`` is added to the position reading only: the velocity is what an encoder-derived
 velocity would read, ``lambda * q'`` (a constant offset has no derivative, a stuck or dead
@@ -18,6 +24,10 @@ from dataclasses import asdict, dataclass
 from .errors import ConfigError
 
 
+BURST_S = 0.2  # a noise burst of the position sensor (burst_std) lasts this long ...
+BURST_GAP_S = 1.0  # ... and the bursts start this far apart on average (a Poisson process)
+
+
 @dataclass(frozen=True)
 class Fault:
     """One health state: stable id, short name, description and its parameters."""
@@ -29,6 +39,8 @@ class Fault:
     f_a: float = 0.0
     lam: float = 1.0
     f_b: float = 0.0
+    dead_zone: float = 0.0  # N m
+    burst_std: float = 0.0  # rad
 
     @property
     def slug(self) -> str:
@@ -42,7 +54,8 @@ class Fault:
 
     @property
     def is_normal(self) -> bool:
-        return self.rho == 1.0 and self.f_a == 0.0 and self.lam == 1.0 and self.f_b == 0.0
+        return (self.rho == 1.0 and self.f_a == 0.0 and self.lam == 1.0 and self.f_b == 0.0
+                and self.dead_zone == 0.0 and self.burst_std == 0.0)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -116,10 +129,16 @@ def parse_faults(spec: str) -> list[Fault]:
     return out
 
 
-def custom_fault(rho: float = 1.0, f_a: float = 0.0, lam: float = 1.0, f_b: float = 0.0) -> Fault:
+def custom_fault(rho: float = 1.0, f_a: float = 0.0, lam: float = 1.0, f_b: float = 0.0,
+                 dead_zone: float = 0.0, burst_std: float = 0.0) -> Fault:
     """A fault with user-given parameters (id ``custom``)."""
-    for name, value in (("rho", rho), ("f_a", f_a), ("lambda", lam), ("f_b", f_b)):
+    params = (("rho", rho), ("f_a", f_a), ("lambda", lam), ("f_b", f_b), ("dead_zone", dead_zone),
+              ("burst_std", burst_std))
+    for name, value in params:
         if not math.isfinite(value):
             raise ConfigError(f"custom fault parameter {name} must be a finite number, got {value}")
-    return Fault("custom", "custom", f"rho={rho:g}, f_a={f_a:g}, lambda={lam:g}, f_b={f_b:g}",
-                 rho=rho, f_a=f_a, lam=lam, f_b=f_b)
+    for name, value in params[4:]:
+        if value < 0:
+            raise ConfigError(f"custom fault parameter {name} must be >= 0, got {value}")
+    shown = params[:4] + tuple((n, v) for n, v in params[4:] if v)  # the extra two only when set
+    return Fault("custom", "custom", ", ".join(f"{n}={v:g}" for n, v in shown), rho=rho, f_a=f_a, lam=lam, f_b=f_b, dead_zone=dead_zone, burst_std=burst_std)

@@ -125,3 +125,34 @@ def test_per_joint_torque_limits_and_reference_band():
     fast = simulate_runs(SimulationConfig(duration_s=20.0, joints=2, snr_db=math.inf), [RunSpec(seed=4)])
     # the same seed in a far lower band: a far slower reference
     assert np.abs(r.reference_velocity).max() < 0.1 * np.abs(fast.reference_velocity).max()
+
+
+def test_faults_outside_the_ten_dead_zone_and_noise_bursts(tmp_path):
+    """A dead zone delivers nothing below its torque and that much less above it; noise bursts read the
+    true position plus noise inside bursts only, from the onset; both survive the log's metadata."""
+    from replay import BURST_S, config_from_metadata, custom_fault, read_joint_log, run_metadata, write_run_log
+
+    dead = custom_fault(dead_zone=3.0)
+    r = simulate_runs(CLEAN, [RunSpec(dead, seed=3, onset_s=2.0)])
+    after, cmd = r.time_s >= 2.0, r.command[0, :, 0]
+    want = np.where(np.abs(cmd) > 3.0, cmd - 3.0 * np.sign(cmd), 0.0)
+    np.testing.assert_allclose(r.effort[0, after, 0], want[after])
+    np.testing.assert_array_equal(r.effort[0, ~after, 0], cmd[~after])
+
+    bursts = custom_fault(burst_std=0.2)
+    r = simulate_runs(CLEAN, [RunSpec(bursts, seed=3, onset_s=2.0)])
+    noise = r.position[0, :, 0] - r.true_position[0, :, 0]
+    assert np.all(noise[r.time_s < 2.0] == 0.0)
+    noisy = noise != 0.0
+    assert 0.1 < noisy[r.time_s >= 2.0].mean() < 0.35  # 0.2 s bursts about 1 s apart
+    assert 0.1 < noise[noisy].std() < 0.3
+    edges = np.flatnonzero(np.diff(noisy.astype(int)) == 1)
+    assert len(edges) >= 2 and np.diff(edges).min() > 0  # separate bursts
+    assert noisy.sum() / len(edges) <= BURST_S * r.config.rate_hz * 2 + 1  # each about BURST_S long (or two merged)
+
+    config, spec = config_from_metadata(run_metadata(r.config, r.specs[0]))
+    assert (spec.fault.burst_std, spec.fault.dead_zone, spec.fault.id) == (0.2, 0.0, "custom")
+    write_run_log(tmp_path / "bursts.mcap", r, 0)
+    assert read_joint_log(tmp_path / "bursts.mcap").run["fault_id"] == "custom"
+    with pytest.raises(ConfigError, match="dead_zone must be >= 0"):
+        custom_fault(dead_zone=-1.0)

@@ -50,6 +50,8 @@ def run_metadata(config: SimulationConfig, spec: RunSpec) -> dict[str, str]:
         "fault_id": f.id, "fault_name": f.name, "fault_joint": config.joint_names[spec.fault_joint],
         "onset_s": repr(float(spec.onset_s)),
         "rho": repr(f.rho), "f_a": repr(f.f_a), "lambda": repr(f.lam), "f_b": repr(f.f_b),
+        **({"dead_zone": repr(f.dead_zone)} if f.dead_zone else {}),
+        **({"burst_std": repr(f.burst_std)} if f.burst_std else {}),
         "snr_db": repr(float(config.snr_db)), "rate_hz": repr(float(config.rate_hz)),
         "duration_s": repr(float(config.duration_s)), "integration_hz": repr(float(config.integration_hz)),
         "joints": str(config.joints), "joint_names": ",".join(config.joint_names),
@@ -92,7 +94,8 @@ def config_from_metadata(meta: dict[str, str]) -> tuple[SimulationConfig, RunSpe
         reference_band_hz=tuple(json.loads(band)), arm_id=meta.get("arm_id", ""))
     if meta["fault_id"] == "custom":
         fault = Fault("custom", "custom", "custom parameters", rho=float(meta["rho"]), f_a=float(meta["f_a"]),
-                      lam=float(meta["lambda"]), f_b=float(meta["f_b"]))
+                      lam=float(meta["lambda"]), f_b=float(meta["f_b"]), dead_zone=float(meta.get("dead_zone", 0)),
+                      burst_std=float(meta.get("burst_std", 0)))
     else:
         fault = get_fault(meta["fault_id"])
     spec = RunSpec(fault=fault, fault_joint=config.joint_names.index(meta["fault_joint"]),

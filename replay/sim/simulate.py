@@ -23,7 +23,7 @@ import numpy as np
 
 from .dynamics import ArmParams, PlanarArm
 from ..errors import ConfigError
-from ..faults import NORMAL, Fault
+from ..faults import BURST_GAP_S, BURST_S, NORMAL, Fault
 
 MULTISINE_COMPONENTS = 4
 MULTISINE_FREQ_HZ = (0.05, 0.5)  # the default reference band
@@ -128,7 +128,7 @@ class SimulatedRuns:
     time_s: np.ndarray
     position: np.ndarray  # sensor reading y_q (+ noise)
     velocity: np.ndarray  # sensor reading y_qd (+ noise)
-    effort: np.ndarray  # delivered torque rho*tau + f_a (+ noise)
+    effort: np.ndarray  # delivered torque rho*dz(tau) + f_a (+ noise)
     command: np.ndarray  # controller output tau after saturation (no noise: it is digital)
     reference: np.ndarray
     reference_velocity: np.ndarray
@@ -160,14 +160,31 @@ def _reference(t: np.ndarray, centre, amplitude, freq, phase):
 
 
 def _fault_arrays(specs: list[RunSpec], joints: int, active: np.ndarray):
-    """rho, f_a, lambda, f_b per run and joint, [B, J], with the fault where ``active``."""
+    """rho, f_a, lambda, f_b, dead zone, burst std per run and joint, [B, J], with the fault where ``active``."""
     arrays = {name: np.full((len(specs), joints), base) for name, base in
-              (("rho", 1.0), ("f_a", 0.0), ("lam", 1.0), ("f_b", 0.0))}
+              (("rho", 1.0), ("f_a", 0.0), ("lam", 1.0), ("f_b", 0.0), ("dead_zone", 0.0), ("burst_std", 0.0))}
     for b, spec in enumerate(specs):
         if active[b]:
             for name in arrays:
                 arrays[name][b, spec.fault_joint] = getattr(spec.fault, name)
-    return arrays["rho"], arrays["f_a"], arrays["lam"], arrays["f_b"]
+    return tuple(arrays.values())
+
+
+def _bursts(specs: list[RunSpec], rngs: list[np.random.Generator], samples: int, rate_hz: float,
+            joints: int) -> np.ndarray | None:
+    """[N, B, J] unit white noise inside each noise-burst run's bursts (zero elsewhere); None without one."""
+    if not any(s.fault.burst_std for s in specs):
+        return None
+    out = np.zeros((samples, len(specs), joints))
+    t = np.arange(samples) / rate_hz
+    for b, (spec, rng) in enumerate(zip(specs, rngs)):
+        if spec.fault.burst_std:
+            starts = np.cumsum(rng.exponential(BURST_GAP_S, int(t[-1] / BURST_GAP_S * 2) + 10))
+            inside = np.zeros(samples, bool)
+            for s in starts[starts < t[-1]]:
+                inside |= (t >= s) & (t < s + BURST_S)
+            out[inside, b, spec.fault_joint] = rng.standard_normal(int(inside.sum()))
+    return out
 
 
 def _check_specs(config: SimulationConfig, specs: list[RunSpec]) -> None:
@@ -216,6 +233,8 @@ def simulate_runs(config: SimulationConfig, specs: list[RunSpec]) -> SimulatedRu
     block = 100  # samples per block of precomputed reference
     step = 0
     params = _fault_arrays(specs, J, onset_step <= 0)
+    bursts = _bursts(specs, rngs, N, config.rate_hz, J)  # held over the substeps of a sample
+    dead_zones = any(s.fault.dead_zone for s in specs)
     for j0 in range(0, N, block):
         j1 = min(N, j0 + block)
         t = np.arange(j0 * sub, j1 * sub) * dt
@@ -223,13 +242,19 @@ def simulate_runs(config: SimulationConfig, specs: list[RunSpec]) -> SimulatedRu
         for i in range(len(t)):
             if step in change_steps:
                 params = _fault_arrays(specs, J, onset_step <= step)
-            rho, f_a, lam, f_b = params
+            rho, f_a, lam, f_b, dead_zone, burst_std = params
             yq = lam * q + f_b
+            if bursts is not None:
+                yq = yq + burst_std * bursts[j0 + i // sub]
             yqd = lam * qd
             r, rd = r_blk[i], rd_blk[i]
             tau = kp * (r - yq) + kd * (rd - yqd) + arm.gravity(yq)
             np.clip(tau, -tau_max, tau_max, out=tau)
-            delivered = rho * tau + f_a
+            if dead_zones:
+                tau_out = np.sign(tau) * np.maximum(np.abs(tau) - dead_zone, 0.0)
+            else:
+                tau_out = tau
+            delivered = rho * tau_out + f_a
             if i % sub == 0:
                 k = j0 + i // sub
                 out["position"][k] = yq
