@@ -6,8 +6,8 @@ then draw target arms inside the ranges and outside them (up to 1.5x beyond), ne
 (their own seeds), and for each: 10 normal runs to calibrate on, and test runs of every fault on
 a random joint. The model is measured on the test runs twice: as it is (its pooled normal part)
 and calibrated to the target. Normal runs of 120 s give the false alarms; faults outside the
-ten (a sensor gain of 0.5, an actuator gain of 0.5) give "fault" and "unknown" rates; runs
-with a mid-run onset give the detection delay.
+ten (gains of 0.5, noise bursts on the position sensor, an actuator dead zone) give "fault" and
+"unknown" rates; runs with a mid-run onset give the detection delay.
 """
 
 from __future__ import annotations
@@ -28,20 +28,27 @@ from ..diagnosis import SMOOTH, diagnose_log
 from ..metrics import evaluate_verdicts
 from ..train import TrainConfig
 
-NOVEL_FAULTS = {"sensor gain 0.5": custom_fault(lam=0.5), "actuator gain 0.5": custom_fault(rho=0.5)}
+# Faults outside the ten (the ten have gains of 0.8); the bursts are 2-4x the position noise at 10 dB.
+NOVEL_FAULTS = {"sensor gain 0.5": custom_fault(lam=0.5), "actuator gain 0.5": custom_fault(rho=0.5),
+                "sensor noise bursts 0.5 rad": custom_fault(burst_std=0.5),
+                "actuator dead zone 2 N m": custom_fault(dead_zone=2.0)}
 
 
 @dataclass
 class TransferPlan:
     joints: tuple[int, ...] = (1, 3, 6)
-    train_arms: int = 8
-    runs_per_fault: int = 8  # training, one run a fault on each arm
+    # 24 arms with a run of every fault each: on development arms (seed 80,000, not the targets') the
+    # calibrated 1-joint accuracy was 94.7 % with 8 arms (one run a fault each), 95.0 % with 24 arms
+    # and 8 runs a fault, 98.9 % with 8 arms and 24 runs a fault or 24 arms (outside the ranges 63,
+    # 59, 71 and 76 %); 20 epochs instead of 10 changed nothing on 8 arms.
+    train_arms: int = 24
+    runs_per_fault: int = 24  # training, spread over the arms: one run a fault on each
     normal_runs: int = 3  # per training arm, for its normal part
     duration_s: float = 40.0
     window: int = 216
     stride: int = 76
-    epochs: int = 10
-    patience: int = 3
+    epochs: int = 20
+    patience: int = 5
     targets_inside: int = 1
     targets_outside: int = 1
     calibration_runs: int = 10  # normal runs of each target arm
@@ -168,7 +175,7 @@ class Transfer:
         if journal.exists():
             for line in journal.read_text().splitlines():
                 row = json.loads(line)
-                if row.get("plan") == asdict(p):
+                if row.get("plan") == asdict(p) and set(row["novel"]) == set(NOVEL_FAULTS):
                     done[(row["joints"], row["arm"])] = row
         rows = []
         for joints in p.joints:
