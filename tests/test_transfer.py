@@ -17,6 +17,8 @@ def test_transfer_quick_writes_a_table_per_condition(cli, tmp_path):
         assert 0 <= c["accuracy"] <= 1 and 0 <= c["network_accuracy"] <= 1 and c["windows"] > 0
         assert set(c["recall"]) <= {f"F{i}" for i in range(1, 11)} and c["localised"] is not None
         assert r["normal_runs"]["runs"] >= 1 and 0 <= r["normal_runs"]["window_fpr"] <= 1
-        assert set(r["novel"]) == {"sensor gain 0.5", "actuator gain 0.5"}
+        assert set(r["novel"]) == {"sensor gain 0.5", "actuator gain 0.5", "sensor noise bursts 0.5 rad",
+                                   "actuator dead zone 2 N m"}
+        assert all(0 <= v["unknown"] <= v["fault"] <= v["runs"] == 1 for v in r["novel"].values())
         assert len(r["onset"]["delays_s"]) + r["onset"]["missed"] == 9  # one run of each fault
         assert r["calibration_s"] >= 120  # 5 normal runs of 30 s
