@@ -156,3 +156,13 @@ def test_faults_outside_the_ten_dead_zone_and_noise_bursts(tmp_path):
     assert read_joint_log(tmp_path / "bursts.mcap").run["fault_id"] == "custom"
     with pytest.raises(ConfigError, match="dead_zone must be >= 0"):
         custom_fault(dead_zone=-1.0)
+
+
+def test_a_log_opens_in_the_loops_steady_state():
+    """The loop runs before the log starts: the first samples lag the reference as the later ones do (a loop
+    started on the reference tracked it perfectly at first, a transient that flagged every log's first window)."""
+    r, b = _one("F10")
+    lag = np.abs(r.reference[b, :, 0] - r.true_position[b, :, 0])
+    assert lag[0] > 0.3 * np.median(lag[:100])
+    cmd_step = np.abs(np.diff(r.command[b, :30, 0]))
+    assert cmd_step[:5].max() < 3 * np.median(np.abs(np.diff(r.command[b, :, 0]))) + 1e-9

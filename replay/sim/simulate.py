@@ -159,6 +159,9 @@ def _reference(t: np.ndarray, centre, amplitude, freq, phase):
     return r, rd
 
 
+WARMUP_S = 0.5  # of the closed loop before a log starts: 6 time constants at 12.5 rad/s, half the slowest range
+
+
 def _fault_arrays(specs: list[RunSpec], joints: int, active: np.ndarray):
     """rho, f_a, lambda, f_b, dead zone, burst std per run and joint, [B, J], with the fault where ``active``."""
     arrays = {name: np.full((len(specs), joints), base) for name, base in
@@ -228,8 +231,21 @@ def simulate_runs(config: SimulationConfig, specs: list[RunSpec]) -> SimulatedRu
 
     out = {name: np.empty((N, B, J)) for name in
            ("position", "velocity", "effort", "command", "reference", "reference_velocity", "true_position")}
-    r0, rd0 = _reference(np.zeros(1), centre, amplitude, freq, phase)
-    q, qd = r0[0].copy(), rd0[0].copy()
+
+    def control(yq, yqd, r, rd):  # PD + gravity compensation on the reading, within the torque limits
+        return np.clip(kp * (r - yq) + kd * (rd - yqd) + arm.gravity(yq), -tau_max, tau_max)
+
+    def integrate(q, qd, delivered):
+        qd = qd + dt * arm.forward_dynamics(q, qd, delivered)
+        return _hard_stops(q + dt * qd, qd, limit)
+
+    # The loop runs WARMUP_S before the log starts, healthy, so that a log opens in its steady state
+    # (started on the reference, the first 0.15 s of every log were a transient no torque model knows).
+    warm = int(round(WARMUP_S / dt))
+    r_w, rd_w = _reference((np.arange(warm) - warm) * dt, centre, amplitude, freq, phase)
+    q, qd = r_w[0].copy(), rd_w[0].copy()
+    for i in range(warm):
+        q, qd = integrate(q, qd, control(q, qd, r_w[i], rd_w[i]))
     block = 100  # samples per block of precomputed reference
     step = 0
     params = _fault_arrays(specs, J, onset_step <= 0)
@@ -248,8 +264,7 @@ def simulate_runs(config: SimulationConfig, specs: list[RunSpec]) -> SimulatedRu
                 yq = yq + burst_std * bursts[j0 + i // sub]
             yqd = lam * qd
             r, rd = r_blk[i], rd_blk[i]
-            tau = kp * (r - yq) + kd * (rd - yqd) + arm.gravity(yq)
-            np.clip(tau, -tau_max, tau_max, out=tau)
+            tau = control(yq, yqd, r, rd)
             if dead_zones:
                 tau_out = np.sign(tau) * np.maximum(np.abs(tau) - dead_zone, 0.0)
             else:
@@ -264,9 +279,7 @@ def simulate_runs(config: SimulationConfig, specs: list[RunSpec]) -> SimulatedRu
                 out["reference"][k] = r
                 out["reference_velocity"][k] = rd
                 out["true_position"][k] = q
-            qdd = arm.forward_dynamics(q, qd, delivered)
-            qd = qd + dt * qdd
-            q, qd = _hard_stops(q + dt * qd, qd, limit)
+            q, qd = integrate(q, qd, delivered)
             step += 1
 
     arrays = {name: np.ascontiguousarray(a.transpose(1, 0, 2)) for name, a in out.items()}
