@@ -87,6 +87,7 @@ class Transfer:
     def __init__(self, out: Path, plan: TransferPlan, progress: bool = True):
         self.out, self.plan, self.progress = Path(out), plan, progress
         self.data = self.out / "data"
+        self.reused: list[str] = []  # models of an earlier run in the folder: its time is not in this one's
 
     def log(self, msg: str) -> None:
         if self.progress:
@@ -107,6 +108,7 @@ class Transfer:
         p = self.plan
         path = self.out / f"model-j{joints}.pt"
         if path.exists():
+            self.reused.append(path.name)
             return Diagnoser.load(path)
         folder = self._sim(f"train-j{joints}", FAULTS, p.runs_per_fault, self._config(joints),
                            draw_arms(p.train_arms, joints, p.seed), p.seed, normal_runs=p.normal_runs)
@@ -196,7 +198,7 @@ class Transfer:
 
     def _results(self, rows: list[dict], t0: float, partial: bool) -> dict:
         return {"plan": asdict(self.plan), "rows": rows, "seconds": time.perf_counter() - t0, "smooth": SMOOTH,
-                "partial": partial}
+                "partial": partial, "reused_models": self.reused}
 
 
 def _pct(v) -> str:
@@ -208,7 +210,9 @@ def write_transfer_report(out: Path, results: dict) -> Path:
     rows = results["rows"]
     md = ["# jointdiag bench --transfer", "",
           f"Plan: {json.dumps(results['plan'])}", "", f"Total {results['seconds'] / 60:.1f} min"
-          + (" so far (partial: the conditions finished until now)." if results.get("partial") else "."), ""]
+          + (" so far (partial: the conditions finished until now)" if results.get("partial") else "")
+          + (f" (with {', '.join(results['reused_models'])} of an earlier run in this folder)"
+             if results.get("reused_models") else "") + ".", ""]
     for joints in sorted({r["joints"] for r in rows}):
         for where in ("inside", "outside"):
             sel = [r for r in rows if r["joints"] == joints and r["where"] == where]
