@@ -208,11 +208,12 @@ def _pct(v) -> str:
 def write_transfer_report(out: Path, results: dict) -> Path:
     """transfer.md (one table per condition) and transfer.json."""
     rows = results["rows"]
-    md = ["# jointdiag bench --transfer", "",
-          f"Plan: {json.dumps(results['plan'])}", "", f"Total {results['seconds'] / 60:.1f} min"
-          + (" so far (partial: the conditions finished until now)" if results.get("partial") else "")
-          + (f" (with {', '.join(results['reused_models'])} of an earlier run in this folder)"
-             if results.get("reused_models") else "") + ".", ""]
+    total = f"Total {results['seconds'] / 60:.1f} min"
+    if results.get("partial"):
+        total += " so far (partial: the conditions finished until now)"
+    if results.get("reused_models"):
+        total += f" (with {', '.join(results['reused_models'])} of an earlier run in this folder)"
+    md = ["# jointdiag bench --transfer", "", f"Plan: {json.dumps(results['plan'])}", "", total + ".", ""]
     for joints in sorted({r["joints"] for r in rows}):
         for where in ("inside", "outside"):
             sel = [r for r in rows if r["joints"] == joints and r["where"] == where]

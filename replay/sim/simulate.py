@@ -26,6 +26,7 @@ from ..errors import ConfigError
 from ..faults import BURST_GAP_S, BURST_S, NORMAL, Fault
 
 MULTISINE_COMPONENTS = 4
+WARMUP_S = 0.5  # of the closed loop before a log starts: 6 time constants at 12.5 rad/s, half the slowest range
 MULTISINE_FREQ_HZ = (0.05, 0.5)  # the default reference band
 REFERENCE_SPAN = 0.8  # the reference never comes closer than 20 % of the range to a joint limit
 
@@ -157,9 +158,6 @@ def _reference(t: np.ndarray, centre, amplitude, freq, phase):
     r = centre[None] + (amplitude[None] * np.sin(arg)).sum(-1)
     rd = (amplitude[None] * w[None] * np.cos(arg)).sum(-1)
     return r, rd
-
-
-WARMUP_S = 0.5  # of the closed loop before a log starts: 6 time constants at 12.5 rad/s, half the slowest range
 
 
 def _fault_arrays(specs: list[RunSpec], joints: int, active: np.ndarray):
