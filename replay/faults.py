@@ -141,4 +141,5 @@ def custom_fault(rho: float = 1.0, f_a: float = 0.0, lam: float = 1.0, f_b: floa
         if value < 0:
             raise ConfigError(f"custom fault parameter {name} must be >= 0, got {value}")
     shown = params[:4] + tuple((n, v) for n, v in params[4:] if v)  # the extra two only when set
-    return Fault("custom", "custom", ", ".join(f"{n}={v:g}" for n, v in shown), rho=rho, f_a=f_a, lam=lam, f_b=f_b, dead_zone=dead_zone, burst_std=burst_std)
+    return Fault("custom", "custom", ", ".join(f"{n}={v:g}" for n, v in shown), rho=rho, f_a=f_a, lam=lam, f_b=f_b,
+                 dead_zone=dead_zone, burst_std=burst_std)

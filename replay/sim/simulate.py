@@ -181,9 +181,8 @@ def _bursts(specs: list[RunSpec], rngs: list[np.random.Generator], samples: int,
     for b, (spec, rng) in enumerate(zip(specs, rngs)):
         if spec.fault.burst_std:
             starts = np.cumsum(rng.exponential(BURST_GAP_S, int(t[-1] / BURST_GAP_S * 2) + 10))
-            inside = np.zeros(samples, bool)
-            for s in starts[starts < t[-1]]:
-                inside |= (t >= s) & (t < s + BURST_S)
+            last = np.searchsorted(starts, t, side="right") - 1  # the latest burst started by each sample
+            inside = (last >= 0) & (t - starts[np.maximum(last, 0)] < BURST_S)
             out[inside, b, spec.fault_joint] = rng.standard_normal(int(inside.sum()))
     return out
 
