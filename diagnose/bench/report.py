@@ -114,7 +114,7 @@ def write_report(out: Path, plan: BenchPlan, r: dict) -> Path:
           f"Training pool: {p.runs_per_fault} runs a class × {p.duration_s:g} s (seed {p.train_seed}), split 7:2:1 "
           f"by run, windows of {p.window} every {p.stride} samples; test: {p.test_runs_per_fault} runs a class "
           f"simulated with seed {p.test_seed}+ (never trained on), windows every 29 samples. "
-          f"{p.seeds} training seeds; at most {p.epochs} epochs ({p.lstm_epochs} for the LSTM), early stopping "
+          f"{p.seeds} training seeds; at most {p.epochs} epochs for every model, early stopping "
           f"after {p.patience} without a better validation accuracy. "
           f"Total {r['seconds'] / 60:.1f} min{' of training' if r.get('partial') else ''}.", "",
           "## Table 3: accuracy (%), mean ± std over seeds, SNR 10 dB, multi-channel input", "",

@@ -35,19 +35,17 @@ class BenchPlan:
     window: int = 216
     stride: int = 76  # 14 training runs a class x 50 windows = 7,000 training windows, the paper's size
     seeds: int = 5  # Table 3 and 4
-    compare_seeds: int = 2  # split by window, fused input
+    compare_seeds: int = 5  # split by window, fused input: the same seeds as Table 3
     epochs: int = 40
-    lstm_epochs: int = 20  # the LSTM costs ~13 s an epoch here; capped so the bench ends within the hour
     patience: int = 5
     models: tuple[str, ...] = MODEL_KINDS
     snr_levels: tuple[float, ...] = (-5.0, 0.0, 5.0, 10.0, 15.0, 20.0)
-    snr_seeds: int = 1
+    snr_seeds: int = 2
     train_seed: int = 0
     test_seed: int = 1_000_000
 
 
 QUICK = BenchPlan(runs_per_fault=4, test_runs_per_fault=2, duration_s=12.0, stride=58, seeds=2, compare_seeds=1, epochs=3,
-                  lstm_epochs=3,
                   patience=3, snr_levels=(0.0, 10.0), snr_seeds=1)
 
 
@@ -150,7 +148,7 @@ class Trials:
         train = self.windows("train", snr, input_name)
         # The test set keeps the paper's dense stride: more windows, same runs.
         test = self.windows("test", snr, input_name, stride=29)
-        cfg = TrainConfig(epochs=p.lstm_epochs if kind == "lstm" else p.epochs, patience=p.patience, seed=seed)
+        cfg = TrainConfig(epochs=p.epochs, patience=p.patience, seed=seed)
         res = fit_on_windows(train, kind, input_name, split_how, cfg, progress=self.progress,
                              desc=f"{kind} seed {seed} {input_name}/{split_how} {snr:g} dB")
         diag = res.diagnoser
