@@ -1,15 +1,17 @@
+import atexit
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
 
-import tempfile
-
 os.environ.setdefault("RERUN_ANALYTICS", "0")  # keep the rerun CLI from printing its first-run banner
 # The window cache of CLI runs under test goes to a throw-away folder, not the user's ~/.cache.
 os.environ["JOINTDIAG_CACHE"] = tempfile.mkdtemp(prefix="jointdiag-test-cache-")
+atexit.register(shutil.rmtree, os.environ["JOINTDIAG_CACHE"], ignore_errors=True)  # not left behind in /tmp
 VENV_BIN = Path(sys.executable).parent
 
 
