@@ -189,17 +189,17 @@ def cmd_evaluate(args) -> int:
     from .diagnoser import Diagnoser
     from .metrics import evaluate_verdicts, format_metrics
 
-    diag = Diagnoser.load(args.model)
+    diag = Diagnoser.load(args.model, args.precision)
     diag.check_windows(args.window, args.stride, args.model)
     data = diag.read_logs(args.data, diag.stride, **read_options(args))
     ws = diag.windows(data)
     proba, health, verdict, _ = diag.assess_windows(ws)
     m = evaluate_verdicts(ws.y, verdict, proba, health, diag.health and diag.health.threshold, ws.run, ws.joint)
-    m.update(model=str(args.model), identity=diag.identity, runs=len(ws.files))
+    m.update(model=str(args.model), identity=diag.identity, runs=len(ws.files), precision=diag.classifier.precision)
     if args.json:
         print(json.dumps(m, indent=2))
     else:
-        print(f"{args.model} ({diag.identity}) on {len(ws.files)} logs")
+        print(f"{args.model} ({diag.identity}, {diag.classifier.precision}) on {len(ws.files)} logs")
         print(format_metrics(m))
     return 0
 
@@ -478,12 +478,16 @@ def _evaluate_verb(verbs) -> None:
     p = verbs.add_parser("evaluate", help="measure a model on labelled logs", formatter_class=_formatter,
                          description="Accuracy, per-class precision and recall and the confusion matrix of "
                                      "MODEL on the windows of DATA (windows straddling a fault onset are left out).",
-                         epilog="example:\n  jointdiag evaluate recordings/resnet.pt recordings/test --json")
+                         epilog="examples:\n  jointdiag evaluate recordings/resnet.pt recordings/test --json\n"
+                                "  jointdiag evaluate recordings/resnet.pt recordings/test --precision bf16")
     p.add_argument("model", metavar="MODEL")
     p.add_argument("data", nargs="+", metavar="DATA")
     p.add_argument("--json", action="store_true", help="print one JSON object for scripts")
     p.add_argument("--window", type=int, default=None, metavar="N", help="must match the model's, if given")
     p.add_argument("--stride", type=int, default=None, metavar="N", help="must match the model's, if given")
+    p.add_argument("--precision", choices=PRECISIONS,
+                   help="of the forward passes, to check a precision on your data before a batch uses it "
+                        "(default: the model's)")
     add_read_options(p)
     p.set_defaults(func=cmd_evaluate)
 

@@ -31,6 +31,9 @@ def test_train_then_evaluate_on_other_seeds(cli, data, tmp_path):
     assert out["accuracy"] > 0.6
     text = cli("evaluate", model, data / "test", check_rc=0).stdout
     assert "confusion (rows: true class" in text and "F4 actuator broken" in text
+    bf16 = json.loads(cli("evaluate", model, data / "test", "--precision", "bf16", "--json", check_rc=0).stdout)
+    assert (out["precision"], bf16["precision"]) == ("fp32", "bf16") and bf16["windows"] == out["windows"]
+    assert abs(bf16["accuracy"] - out["accuracy"]) <= 2 / out["windows"]  # bf16 names the same classes
     proc = cli("evaluate", model, data / "test", "--window", 64)
     assert proc.returncode == 2 and "trained on a window of 100 samples, not 64" in proc.stderr
 
