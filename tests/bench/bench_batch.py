@@ -11,7 +11,8 @@
 
 Needs a model: ``jointdiag demo`` leaves one in recordings/demo/resnet.pt.
 Run: ``python tests/bench/bench_batch.py [--model PATH] [--runs 1000] [--pairs 2] [--baseline TREE]
-[--memory 1000,10000] [--memory-workers 1,2] [--precision bf16] [--data DIR]``.
+[--baseline-model PATH] [--memory 1000,10000] [--memory-workers 1,2] [--precision bf16] [--data DIR]``.
+An older tree may not read this tree's checkpoints: ``--baseline-model`` is one trained by that tree.
 """
 
 from __future__ import annotations
@@ -84,25 +85,27 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=1000, help="40-s runs for the throughput (0: skip it)")
     ap.add_argument("--pairs", type=int, default=2, help="pairs of 1- and 2-worker runs")
     ap.add_argument("--baseline", type=Path, help="a checkout of other code to run in the same pairs")
+    ap.add_argument("--baseline-model", help="the model the baseline reads (default: --model)")
     ap.add_argument("--memory", default="1000,10000", help="counts of 5-s runs for the memory ('': skip it)")
     ap.add_argument("--memory-workers", default="1,2", help="the workers of each memory row")
     ap.add_argument("--precision", choices=("fp32", "bf16"), help="passed on to this tree's batch")
     ap.add_argument("--data", default=None, help="keep the simulated logs here (default: a temporary folder)")
     args = ap.parse_args()
     model = str(Path(args.model).resolve())
+    baseline_model = str(Path(args.baseline_model).resolve()) if args.baseline_model else model
     with tempfile.TemporaryDirectory() as tmp:
         data = Path(args.data or tmp)
         out = Path(tmp) / "out"
         if args.runs:
             logs = simulated(data / f"runs-40s-{args.runs}", args.runs, 40.0)
-            trees = {"this tree" + (f" ({args.precision})" if args.precision else ""): (ROOT, args.precision)}
+            trees = {"this tree" + (f" ({args.precision})" if args.precision else ""): (ROOT, args.precision, model)}
             if args.baseline:
-                trees["baseline"] = (args.baseline.resolve(), None)
+                trees["baseline"] = (args.baseline.resolve(), None, baseline_model)
             times: dict = {(name, w): [] for name in trees for w in (1, 2)}
             for _ in range(args.pairs):
-                for name, (tree, precision) in trees.items():
+                for name, (tree, precision, tree_model) in trees.items():
                     for w in (1, 2):
-                        r = batch(tree, logs, model, out, w, precision)
+                        r = batch(tree, logs, tree_model, out, w, precision)
                         times[name, w].append(r)
                         print(f"{name}, {w} worker(s): {r['wall_s']:.1f} s, CPU {r['cpu_s']:.1f} s", flush=True)
             print(f"\n{args.runs} runs of 40 s, whole CLI, {args.pairs} pairs (median; batch = the batch's own time "
@@ -129,15 +132,15 @@ def main() -> None:
             print("| code | workers | " + " | ".join(f"{c:,} logs: MB (wall)" for c in counts) + " | growth (MB) |")
             print("|---|---|" + "---|" * len(counts) + "---|")
             folders = _nested(simulated(data / f"runs-5s-{max(counts)}", max(counts), 5.0), counts)
-            trees = {"this tree": (ROOT, args.precision)}
+            trees = {"this tree": (ROOT, args.precision, model)}
             if args.baseline:
-                trees["baseline"] = (args.baseline.resolve(), None)
+                trees["baseline"] = (args.baseline.resolve(), None, baseline_model)
             for w in (int(x) for x in args.memory_workers.split(",")):
-                for name, (tree, precision) in trees.items():
+                for name, (tree, precision, tree_model) in trees.items():
                     print(f"| {name} | {w} |", end="", flush=True)
                     rss = []
                     for c in counts:
-                        r = batch(tree, folders[c], model, out, w, precision)
+                        r = batch(tree, folders[c], tree_model, out, w, precision)
                         rss.append(r["rss_mb"])
                         print(f" {r['rss_mb']:.1f} ({r['wall_s']:.0f} s) |", end="", flush=True)
                     print(f" {rss[-1] - rss[0]:+.1f} |", flush=True)
