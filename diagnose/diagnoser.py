@@ -29,7 +29,7 @@ from replay import (DEFAULT_STRIDE, FAULTS, NORMAL_CLASS, ConfigError, JointDiag
 from .classifier import Classifier, classifier_from_state, make_classifier
 from .dataset import LogSet, load_windows
 from .embeddings import network_features
-from .health import HealthModel, KnownFaults, health_view, verdicts
+from .health import HEALTH_VIEW_ORDER, HealthModel, KnownFaults, health_view, verdicts
 from .kinds import MODEL_KINDS
 from .metrics import evaluate_predictions
 from .models import ArchConfig
@@ -115,7 +115,7 @@ class Diagnoser:
         names the windows of one arm at one time (its joints), for the fault's isolation.
         """
         x_in = self.preprocess(x_raw)
-        proba, feats = network_features(self.classifier, x_in)
+        proba, feats = network_features(self.classifier, x_in, views=None if with_views else HEALTH_VIEW_ORDER)
         if self.health is None:  # a model without a health check: the network's class alone
             return proba, np.full(len(proba), np.nan), proba.argmax(1), feats if with_views else {}
         score, verdict = verdicts(proba, health_view(feats), self.health, self.known, x_in, groups)

@@ -19,7 +19,9 @@ from .diagnoser import Diagnoser, ModelError
 from .embeddings import place
 
 SMOOTH = 3  # windows in the causal majority vote behind run verdicts
-BATCH = 64  # windows a forward pass when replaying as fast as possible
+# Windows a forward pass when replaying as fast as possible: a 40-s log in one or two passes; on one
+# thread 256 took a batch of 40-s logs 11 % less time than 64.
+BATCH = 256
 
 
 @dataclass

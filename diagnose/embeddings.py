@@ -80,10 +80,12 @@ def place(maps: dict[str, dict], features: dict[str, np.ndarray]) -> dict[str, n
     return out
 
 
-def network_features(classifier, x: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """Probabilities and per-view features of network input ``x`` (a model without views: its input)."""
+def network_features(classifier, x: np.ndarray,
+                     views: tuple[str, ...] | None = None) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Probabilities and per-view features of network input ``x`` (all views, or those named in ``views``;
+    a model without views: its input)."""
     if hasattr(classifier, "features"):
-        return classifier.features(x)
+        return classifier.features(x, views=views)
     proba = classifier.predict_proba(x)
     return proba, {"input": np.concatenate([x.mean(-1), x.max(-1)], 1), "output": proba}
 
