@@ -1,19 +1,24 @@
 """Batch parts and tables: one part per finished chunk of logs, its rows keyed by each log's content,
-the model, the reading options and the precision; the tables rebuilt from the parts one part at a time,
+the model, the reading options and the precision; the tables written from the parts as they come in,
 and the summary of a batch.
 
 A chunk leaves ``DIR/parts/<name>.windows.parquet`` then ``<name>.runs.parquet`` (each written
 atomically, the runs file last: its presence marks the chunk's logs done). Both carry a ``key``
-column that the final tables drop. Few parts (a Parquet writer keeps the metadata of every row
-group until it closes: one part, one row group), read one at a time at the end, keep the memory
-of a batch nearly flat, where one part file per log, scanned all at once, grew by ~30 kB a log.
+column that the final tables drop. The tables are written while the batch runs, a part as it
+comes in, so the main process does it between its own chunks instead of after the last one. Few
+parts (a Parquet writer keeps the metadata of every row group until it closes: one part, one row
+group), read one at a time, keep the memory of a batch nearly flat, where one part file per log,
+scanned all at once, grew by ~30 kB a log.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import signal
+import threading
 import uuid
+from contextlib import contextmanager
 from itertools import chain
 from pathlib import Path
 
@@ -81,34 +86,56 @@ def done_keys(parts: Path) -> dict[str, str]:
     return done
 
 
-def consolidate(out: Path, wanted: dict[str, str]) -> dict:
-    """Write runs.parquet and windows.parquet from the parts: the rows of each key of ``wanted``
-    (key -> part) from its part, part after part (one row group each), then summarise. The windows
-    with ground truth are counted on the way, so the summary never reads the windows table back."""
-    import pyarrow.parquet as pq
+@contextmanager
+def _sigint_held():
+    """SIGINT held back for the block (where the platform can), delivered after it."""
+    hold = hasattr(signal, "pthread_sigmask") and threading.current_thread() is threading.main_thread()
+    if hold:
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        if hold:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
-    parts = out / PARTS
-    by_part: dict[str, list[str]] = {}
-    for key, name in wanted.items():
-        by_part.setdefault(name, []).append(key)
-    with atomic_path(out / "runs.parquet") as runs_tmp, atomic_path(out / "windows.parquet") as win_tmp:
-        tables = ((RUNS_SUFFIX, RUN_SCHEMA, runs_tmp), (WINDOWS_SUFFIX, WINDOW_SCHEMA, win_tmp))
-        writers = [(suffix, pq.ParquetWriter(tmp, pl.DataFrame(schema=schema).to_arrow().schema, compression="zstd"))
-                   for suffix, schema, tmp in tables]
-        labelled = right = 0
-        try:
-            for name, keys in by_part.items():
-                for suffix, writer in writers:
-                    rows = pl.read_parquet(parts / f"{name}{suffix}").filter(pl.col("key").is_in(keys)).drop("key")
-                    writer.write_table(rows.to_arrow())
-                    if suffix == WINDOWS_SUFFIX:
-                        known = rows.filter(pl.col("truth_id").is_not_null())
-                        labelled += known.height
-                        right += int((known["verdict"] == known["truth_id"]).sum())
-        finally:
-            for _, writer in writers:
-                writer.close()
-    return summarise(out / "runs.parquet", right / labelled if labelled else None)
+
+class Tables:
+    """runs.parquet and windows.parquet (at the temporary paths given), written while the batch runs:
+    each part's rows as it comes in, only the first part of each log content, one row group a part.
+    The windows with ground truth are counted on the way, so the summary never reads the windows
+    table back."""
+
+    def __init__(self, parts: Path, runs_path: Path, windows_path: Path):
+        import pyarrow.parquet as pq
+
+        self.parts = parts
+        self.written: dict[str, str] = {}  # key -> the part its rows came from
+        self.labelled = self.right = 0
+        self._writers = {suffix: pq.ParquetWriter(path, pl.DataFrame(schema=schema).to_arrow().schema,
+                                                  compression="zstd")
+                         for suffix, schema, path in ((RUNS_SUFFIX, RUN_SCHEMA, runs_path),
+                                                      (WINDOWS_SUFFIX, WINDOW_SCHEMA, windows_path))}
+
+    def add(self, name: str, keys: list[str]) -> None:
+        """The rows of ``keys`` from part ``name``, leaving out the keys whose rows are in already."""
+        keys = list(dict.fromkeys(k for k in keys if k not in self.written))
+        if not keys:
+            return
+        rows = {suffix: pl.read_parquet(self.parts / f"{name}{suffix}").filter(pl.col("key").is_in(keys)).drop("key")
+                for suffix in self._writers}
+        known = rows[WINDOWS_SUFFIX].filter(pl.col("truth_id").is_not_null())
+        with _sigint_held():  # Ctrl-C (the way to stop a batch) lands after both tables have the rows
+            for suffix, writer in self._writers.items():
+                writer.write_table(rows[suffix].to_arrow())
+            self.written.update(dict.fromkeys(keys, name))
+            self.labelled += known.height
+            self.right += int((known["verdict"] == known["truth_id"]).sum())
+
+    def close(self) -> float | None:
+        """Finish both files; returns the window accuracy against ground truth (None without any)."""
+        for writer in self._writers.values():
+            writer.close()
+        return self.right / self.labelled if self.labelled else None
 
 
 def summarise(runs_path: Path, window_accuracy: float | None) -> dict:

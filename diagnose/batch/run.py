@@ -2,8 +2,9 @@
 
 An interrupted batch (Ctrl-C, a killed worker) keeps the parts of the chunks it finished, and the
 same command run again processes only the logs no part holds. ``DIR/runs.parquet`` and
-``DIR/windows.parquet`` are rebuilt from the parts at the end, one part at a time, so memory
-grows little with the number of logs.
+``DIR/windows.parquet`` are written from the parts while the batch runs, one part at a time (the
+parts of logs done earlier at the end), so memory grows little with the number of logs, and they
+appear, complete, when the batch ends.
 """
 
 from __future__ import annotations
@@ -13,10 +14,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from replay import JointDiagError, find_logs, prepare_out_dir
+from replay import JointDiagError, atomic_path, find_logs, prepare_out_dir
 
 from .engines import Job, LocalWorkers, WorkerDied, chunks, run_ray
-from .parts import PARTS, consolidate, content_key, done_keys
+from .parts import PARTS, Tables, content_key, done_keys, summarise
 
 if TYPE_CHECKING:
     from ..diagnoser import Diagnoser
@@ -35,25 +36,32 @@ class BatchResult:
 
 
 class _Tally:
-    """Counts finished logs for the progress bar and the summary, and where each log's rows are."""
+    """Counts finished logs for the progress bar and the summary, and hands each chunk's rows to the tables:
+    a new part's at once, those of logs done in earlier runs (``deferred``, part -> keys) at the end, one
+    read of each old part."""
 
-    def __init__(self, total: int, progress: bool):
+    def __init__(self, total: int, progress: bool, tables: Tables):
         from tqdm import tqdm
 
+        self.tables = tables
         self.done = self.errors = self.windows = self.skipped = 0
-        self.wanted: dict[str, str] = {}  # key -> part, the first log of each content in the order they finished
+        self.deferred: dict[str, list[str]] = {}
         self.t0 = time.perf_counter()
         self.bar = tqdm(total=total, desc="batch", unit="log", disable=not progress or None, leave=False)
 
     def __call__(self, results: list[dict]) -> None:
+        fresh: dict[str, list[str]] = {}
         for r in results:
-            self.wanted.setdefault(r["key"], r["part"])
             if r["status"] == "skipped":
                 self.skipped += 1
+                self.deferred.setdefault(r["part"], []).append(r["key"])
             else:
+                fresh.setdefault(r["part"], []).append(r["key"])
                 self.done += 1
                 self.errors += r["status"] != "ok"
                 self.windows += r["windows"] or 0
+        for name, keys in fresh.items():
+            self.tables.add(name, keys)
         rate = self.done / max(time.perf_counter() - self.t0, 1e-9)
         self.bar.set_postfix(errors=self.errors, rate=f"{rate:.1f} log/s")
         self.bar.update(len(results))
@@ -96,27 +104,35 @@ def run_batch(inputs, model_path: str | Path, out: str | Path, *, rrd: bool = Fa
         raise JointDiagError(f"{' '.join(map(str, inputs))}: no .mcap logs found")
     job = Job(str(model_path), precision, str(parts), rrd_dir, done_keys(parts), workers, read_options)
     local = LocalWorkers(job) if engine == "local" else None  # the helpers start before torch is imported here
-    try:
-        from ..diagnoser import Diagnoser
-
-        diag = Diagnoser.load(model_path, precision)  # fail early, in one line, on a bad model
-        tally = _Tally(len(todo), progress)
+    # The tables appear only when complete: a batch that fails leaves its parts, not half a table.
+    with atomic_path(out / "runs.parquet") as runs_tmp, atomic_path(out / "windows.parquet") as windows_tmp:
+        tables = Tables(parts, runs_tmp, windows_tmp)
         try:
-            interrupted = _run_engine(chunks(todo, workers), job, diag, tally, local, ray_address)
+            try:
+                from ..diagnoser import Diagnoser
+
+                diag = Diagnoser.load(model_path, precision)  # fail early, in one line, on a bad model
+                tally = _Tally(len(todo), progress, tables)
+                try:
+                    interrupted = _run_engine(chunks(todo, workers), job, diag, tally, local, ray_address)
+                finally:
+                    tally.bar.close()
+            finally:
+                if local:
+                    local.close()
+            seconds = time.perf_counter() - tally.t0
+            later = tally.deferred
+            if interrupted:  # logs not reported may have parts: finished just now, or in earlier runs
+                done = done_keys(parts)
+                for p in todo:
+                    key = content_key(p, diag.identity, read_options, diag.classifier.precision)[1]
+                    if key not in tables.written and key in done:
+                        later.setdefault(done[key], []).append(key)
+            for name, keys in later.items():
+                tables.add(name, keys)
         finally:
-            tally.bar.close()
-    finally:
-        if local:
-            local.close()
-    seconds = time.perf_counter() - tally.t0
-    wanted = tally.wanted
-    if interrupted:  # logs not reported may have parts: finished just now, or in earlier runs
-        done = done_keys(parts)
-        for p in todo:
-            key = content_key(p, diag.identity, read_options, diag.classifier.precision)[1]
-            if key not in wanted and key in done:
-                wanted[key] = done[key]
-    summary = consolidate(out, wanted)
+            window_accuracy = tables.close()
+    summary = summarise(out / "runs.parquet", window_accuracy)
     summary.update(windows_per_s=tally.windows / seconds if seconds > 0 and tally.windows else None,
                    runs_per_s=tally.done / seconds if seconds > 0 and tally.done else None)
     return BatchResult(out, len(todo), tally.done, tally.skipped, tally.errors, seconds, interrupted, summary)
