@@ -200,8 +200,9 @@ def run_ray(todo: list[list[str]], job: Job, on_done, address: str | None) -> No
                                  override_num_blocks=max(1, min(len(todo), 4 * job.workers)))
         out = ds.map_batches(_Analyser, batch_size=1, compute=ray.data.ActorPoolStrategy(size=max(1, job.workers)),
                              fn_constructor_kwargs={"job": job}, num_cpus=1)
-        for row in out.iter_rows():
-            on_done([{k: row[k] for k in RESULT_FIELDS}])
+        # Whole blocks (a chunk's results each), not rows: the tables read a part once for its chunk.
+        for block in out.iter_batches(batch_size=None, batch_format="pyarrow"):
+            on_done(block.select(list(RESULT_FIELDS)).to_pylist())
     finally:
         if started:
             ray.shutdown()
