@@ -15,10 +15,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-import signal
-import threading
 import uuid
-from contextlib import contextmanager
 from itertools import chain
 from pathlib import Path
 
@@ -86,19 +83,6 @@ def done_keys(parts: Path) -> dict[str, str]:
     return done
 
 
-@contextmanager
-def _sigint_held():
-    """SIGINT held back for the block (where the platform can), delivered after it."""
-    hold = hasattr(signal, "pthread_sigmask") and threading.current_thread() is threading.main_thread()
-    if hold:
-        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-    try:
-        yield
-    finally:
-        if hold:
-            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
-
-
 class Tables:
     """runs.parquet and windows.parquet (at the temporary paths given), written while the batch runs:
     each part's rows as it comes in, only the first part of each log content, one row group a part.
@@ -109,7 +93,7 @@ class Tables:
         import pyarrow.parquet as pq
 
         self.parts = parts
-        self.written: dict[str, str] = {}  # key -> the part its rows came from
+        self.written: set[str] = set()  # keys whose rows are in the tables
         self.labelled = self.right = 0
         self._writers = {suffix: pq.ParquetWriter(path, pl.DataFrame(schema=schema).to_arrow().schema,
                                                   compression="zstd")
@@ -124,12 +108,11 @@ class Tables:
         rows = {suffix: pl.read_parquet(self.parts / f"{name}{suffix}").filter(pl.col("key").is_in(keys)).drop("key")
                 for suffix in self._writers}
         known = rows[WINDOWS_SUFFIX].filter(pl.col("truth_id").is_not_null())
-        with _sigint_held():  # Ctrl-C (the way to stop a batch) lands after both tables have the rows
-            for suffix, writer in self._writers.items():
-                writer.write_table(rows[suffix].to_arrow())
-            self.written.update(dict.fromkeys(keys, name))
-            self.labelled += known.height
-            self.right += int((known["verdict"] == known["truth_id"]).sum())
+        for suffix, writer in self._writers.items():
+            writer.write_table(rows[suffix].to_arrow())
+        self.written.update(keys)
+        self.labelled += known.height
+        self.right += int((known["verdict"] == known["truth_id"]).sum())
 
     def close(self) -> float | None:
         """Finish both files; returns the window accuracy against ground truth (None without any)."""

@@ -1,7 +1,9 @@
 """``jointdiag batch``: diagnose many logs into Parquet tables, resumable, on a process pool or Ray.
 
 An interrupted batch (Ctrl-C, a killed worker) keeps the parts of the chunks it finished, and the
-same command run again processes only the logs no part holds. ``DIR/runs.parquet`` and
+same command run again processes only the logs no part holds. The first Ctrl-C stops the batch after
+the chunks in hand and writes the tables of what finished; a second stops it at once (the parts are
+kept, no table is written). ``DIR/runs.parquet`` and
 ``DIR/windows.parquet`` are written from the parts while the batch runs, one part at a time (the
 parts of logs done earlier at the end), so memory grows little with the number of logs, and they
 appear, complete, when the batch ends.
@@ -9,7 +11,10 @@ appear, complete, when the batch ends.
 
 from __future__ import annotations
 
+import signal
+import threading
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -35,6 +40,31 @@ class BatchResult:
     summary: dict
 
 
+class _Stop(Exception):
+    """Ctrl-C asked the batch to stop: raised between chunks, once the last chunk's rows are in the tables."""
+
+
+@contextmanager
+def _stop_on_sigint(tally: _Tally):
+    """The first Ctrl-C asks the batch to stop after the chunks in hand (their rows reach the tables whole,
+    never half); a second stops it at once, keeping the parts and writing no table. Only the main thread
+    takes signals: elsewhere Ctrl-C works as usual."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.getsignal(signal.SIGINT)
+
+    def ask(signum, frame):
+        tally.stop = True
+        signal.signal(signal.SIGINT, previous)
+
+    signal.signal(signal.SIGINT, ask)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 class _Tally:
     """Counts finished logs for the progress bar and the summary, and hands each chunk's rows to the tables:
     a new part's at once, those of logs done in earlier runs (``deferred``, part -> keys) at the end, one
@@ -46,6 +76,7 @@ class _Tally:
         self.tables = tables
         self.done = self.errors = self.windows = self.skipped = 0
         self.deferred: dict[str, list[str]] = {}
+        self.stop = False  # set by Ctrl-C (_stop_on_sigint)
         self.t0 = time.perf_counter()
         self.bar = tqdm(total=total, desc="batch", unit="log", disable=not progress or None, leave=False)
 
@@ -65,6 +96,8 @@ class _Tally:
         rate = self.done / max(time.perf_counter() - self.t0, 1e-9)
         self.bar.set_postfix(errors=self.errors, rate=f"{rate:.1f} log/s")
         self.bar.update(len(results))
+        if self.stop:
+            raise _Stop
 
 
 def _run_engine(todo: list[list[str]], job: Job, diag: Diagnoser, on_done, local: LocalWorkers | None,
@@ -75,7 +108,7 @@ def _run_engine(todo: list[list[str]], job: Job, diag: Diagnoser, on_done, local
             local.run(todo, diag, on_done)
         else:
             run_ray(todo, job, on_done, ray_address)
-    except KeyboardInterrupt:
+    except _Stop:
         return "interrupted"
     except WorkerDied as err:
         return str(err)
@@ -114,7 +147,8 @@ def run_batch(inputs, model_path: str | Path, out: str | Path, *, rrd: bool = Fa
                 diag = Diagnoser.load(model_path, precision)  # fail early, in one line, on a bad model
                 tally = _Tally(len(todo), progress, tables)
                 try:
-                    interrupted = _run_engine(chunks(todo, workers), job, diag, tally, local, ray_address)
+                    with _stop_on_sigint(tally):
+                        interrupted = _run_engine(chunks(todo, workers), job, diag, tally, local, ray_address)
                 finally:
                     tally.bar.close()
             finally:
