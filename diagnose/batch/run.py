@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from replay import JointDiagError, atomic_path, find_logs, prepare_out_dir
+from replay import JointDiagError, atomic_path, find_log_paths, prepare_out_dir
 
 from .engines import Job, LocalWorkers, WorkerDied, chunks, run_ray
 from .parts import PARTS, Tables, content_key, done_keys, summarise
@@ -132,7 +132,7 @@ def run_batch(inputs, model_path: str | Path, out: str | Path, *, rrd: bool = Fa
     if rrd:
         rrd_dir = str(out / "rrd")
         Path(rrd_dir).mkdir(exist_ok=True)
-    todo = [str(p) for p in find_logs(inputs)]  # strings: a Path a log would cost ~0.5 kB more
+    todo = find_log_paths(inputs)  # strings: a Path a log would cost ~0.5 kB more
     if not todo:
         raise JointDiagError(f"{' '.join(map(str, inputs))}: no .mcap logs found")
     job = Job(str(model_path), precision, str(parts), rrd_dir, done_keys(parts), workers, read_options)
