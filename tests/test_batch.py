@@ -154,6 +154,32 @@ def test_batch_bad_model(cli, setup, tmp_path):
     assert not [p.name for p in (tmp_path / "r").iterdir() if p.is_file()]  # no table, no temporary file left
 
 
+def test_tables_gather_parts_into_row_groups(setup, tmp_path, monkeypatch):
+    """The tables are the same whether the parts' rows go out one row group a part or gathered."""
+    import pyarrow.parquet as pq
+    from diagnose import run_batch
+    from diagnose.batch import engines, parts
+
+    model, logs = setup
+    monkeypatch.setattr(engines, "CHUNK_BYTES", 1)  # a chunk, and a part, a log
+    gathered = run_batch([logs], model, tmp_path / "gathered", progress=False)
+    monkeypatch.setattr(parts, "ROW_GROUP_BYTES", 1)  # written after every part
+    each = run_batch([logs], model, tmp_path / "each", progress=False)
+    def same(summary):  # the rates are timings; means may differ in the last bit (summation order)
+        return {k: round(v, 9) if isinstance(v, float) else v for k, v in summary.items()
+                if k not in ("windows_per_s", "runs_per_s")}
+
+    assert same(gathered.summary) == same(each.summary)
+    assert gathered.processed == each.processed == 10
+    for name, order in (("runs", ["file"]), ("windows", ["file", "joint", "end_s"])):
+        a, b = (pq.ParquetFile(r.out / f"{name}.parquet").metadata for r in (gathered, each))
+        assert a.num_row_groups == 1
+        assert b.num_row_groups == (10 if name == "runs" else 7)  # the 3 error logs have no windows
+        ta, tb = (pl.read_parquet(r.out / f"{name}.parquet").drop("processing_s", strict=False).sort(order)
+                  for r in (gathered, each))
+        assert ta.equals(tb)
+
+
 def test_chunks_keep_the_order_and_share_out_the_log_data(tmp_path, monkeypatch):
     from diagnose.batch import engines
 

@@ -6,21 +6,29 @@ A chunk leaves ``DIR/parts/<name>.windows.parquet`` then ``<name>.runs.parquet``
 atomically, the runs file last: its presence marks the chunk's logs done). Both carry a ``key``
 column that the final tables drop. The tables are written while the batch runs, a part as it
 comes in, so the main process does it between its own chunks instead of after the last one. Few
-parts (a Parquet writer keeps the metadata of every row group until it closes: one part, one row
-group), read one at a time, keep the memory of a batch nearly flat, where one part file per log,
-scanned all at once, grew by ~30 kB a log.
+parts, read one at a time, their rows gathered into row groups of about ROW_GROUP_BYTES (a
+Parquet writer keeps the metadata of every row group until it closes), keep the memory of a
+batch nearly flat, where one part file per log, scanned all at once, grew by ~30 kB a log.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import os
 import uuid
 from itertools import chain
 from pathlib import Path
 
-import numpy as np
-import polars as pl
+# Polars' own allocator (jemalloc) hands freed pages back at once, not after Polars' 0.5 s / 1 s
+# decay: a batch writes and reads a part per chunk, and those pages, kept, were the largest share of
+# its growth in memory with the number of logs (measured in-process, 1,000 -> 10,000 logs: +7.5 ->
+# +2.1 MB in its maps). Polars appends this to its own setting when it is first imported (here, for
+# the CLI's batch); the helper processes inherit it.
+os.environ.setdefault("_RJEM_MALLOC_CONF", "dirty_decay_ms:0,muzzy_decay_ms:0")
+
+import numpy as np  # noqa: E402 - after the allocator setting
+import polars as pl  # noqa: E402
 
 from replay import FAULT_IDS, N_CLASSES, NORMAL, VERDICT_IDS, VERDICT_LABELS, atomic_path, file_hash
 
@@ -83,11 +91,18 @@ def done_keys(parts: Path) -> dict[str, str]:
     return done
 
 
+# Window rows (bytes in memory) gathered from parts before they are written as one row group. A Parquet
+# writer keeps every row group's metadata until it closes (measured: ~80 kB of the heap a row group
+# for the two tables' ~50 column chunks), so a row group a part made the tables' memory grow with the
+# number of parts. Larger row groups are also what Parquet readers prefer.
+ROW_GROUP_BYTES = 1 << 20
+
+
 class Tables:
     """runs.parquet and windows.parquet (at the temporary paths given), written while the batch runs:
-    each part's rows as it comes in, only the first part of each log content, one row group a part.
-    The windows with ground truth are counted on the way, so the summary never reads the windows
-    table back."""
+    each part's rows as it comes in, only the first part of each log content, gathered into row
+    groups of about ROW_GROUP_BYTES of windows. The windows with ground truth are counted on the way,
+    so the summary never reads the windows table back."""
 
     def __init__(self, parts: Path, runs_path: Path, windows_path: Path):
         import pyarrow.parquet as pq
@@ -95,6 +110,8 @@ class Tables:
         self.parts = parts
         self.written: set[str] = set()  # keys whose rows are in the tables
         self.labelled = self.right = 0
+        self._pending: dict[str, list[pl.DataFrame]] = {RUNS_SUFFIX: [], WINDOWS_SUFFIX: []}  # rows not written yet
+        self._pending_bytes = 0
         self._writers = {suffix: pq.ParquetWriter(path, pl.DataFrame(schema=schema).to_arrow().schema,
                                                   compression="zstd")
                          for suffix, schema, path in ((RUNS_SUFFIX, RUN_SCHEMA, runs_path),
@@ -108,14 +125,26 @@ class Tables:
         rows = {suffix: pl.read_parquet(self.parts / f"{name}{suffix}").filter(pl.col("key").is_in(keys)).drop("key")
                 for suffix in self._writers}
         known = rows[WINDOWS_SUFFIX].filter(pl.col("truth_id").is_not_null())
-        for suffix, writer in self._writers.items():
-            writer.write_table(rows[suffix].to_arrow())
+        for suffix, table in rows.items():
+            self._pending[suffix].append(table)
+        self._pending_bytes += rows[WINDOWS_SUFFIX].estimated_size()
         self.written.update(keys)
         self.labelled += known.height
         self.right += int((known["verdict"] == known["truth_id"]).sum())
+        if self._pending_bytes >= ROW_GROUP_BYTES:
+            self._flush()
+
+    def _flush(self) -> None:
+        for suffix, writer in self._writers.items():
+            rows = pl.concat(self._pending[suffix]) if self._pending[suffix] else None
+            if rows is not None and rows.height:
+                writer.write_table(rows.to_arrow())  # one row group (up to 1M rows)
+            self._pending[suffix] = []
+        self._pending_bytes = 0
 
     def close(self) -> float | None:
         """Finish both files; returns the window accuracy against ground truth (None without any)."""
+        self._flush()
         for writer in self._writers.values():
             writer.close()
         return self.right / self.labelled if self.labelled else None
