@@ -66,11 +66,14 @@ def simulated(folder: Path, runs: int, duration_s: float) -> Path:
 
 
 def _nested(folder: Path, counts: list[int]) -> dict[int, Path]:
-    """Folders of the first ``c`` logs of ``folder`` (links), for each count ``c``."""
-    logs = sorted(folder.glob("*.mcap"))
+    """Folders of the first ``c`` logs of ``folder`` (links), for each count ``c``, the same share of every
+    fault in each (run 0 of every fault, then run 1, ...): only the count of logs differs between them, not
+    which faults the code meets (in name order the first 1,000 were all F1, and a kind of log met only
+    in the larger folder moved its peak by 3 MB)."""
+    logs = sorted(folder.glob("*.mcap"), key=lambda f: (f.stem.rsplit("-", 1)[-1], f.name))
     out = {}
     for c in counts:
-        sub = folder.parent / f"{folder.name}-first-{c}"
+        sub = folder.parent / f"{folder.name}-mixed-{c}"
         if not sub.exists():
             sub.mkdir()
             for f in logs[:c]:
