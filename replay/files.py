@@ -83,7 +83,8 @@ def find_log_paths(inputs) -> list[str]:
         elif p.exists():
             out.append(str(p))
         elif any(ch in str(item) for ch in "*?["):
-            out += [str(Path(g)) for g in glob.iglob(str(item), recursive=True, include_hidden=True)]
+            out += [str(Path(g)) for g in glob.iglob(str(item), recursive=True, include_hidden=True)
+                    if not os.path.isdir(g) or _is_bag(g)]  # a folder is a log only as a rosbag2 bag
         else:
             raise LogError("no such file or folder", p)
     return sorted(dict.fromkeys(out), key=lambda s: s.replace(os.sep, "\0"))  # Path order: part by part

@@ -165,6 +165,7 @@ def test_tables_gather_parts_into_row_groups(setup, tmp_path, monkeypatch):
     gathered = run_batch([logs], model, tmp_path / "gathered", progress=False)
     monkeypatch.setattr(parts, "ROW_GROUP_BYTES", 1)  # written after every part
     each = run_batch([logs], model, tmp_path / "each", progress=False)
+
     def same(summary):  # the rates are timings; means may differ in the last bit (summation order)
         return {k: round(v, 9) if isinstance(v, float) else v for k, v in summary.items()
                 if k not in ("windows_per_s", "runs_per_s")}

@@ -69,14 +69,14 @@ def test_find_logs_accepts_files_folders_and_globs(folder, tmp_path, monkeypatch
     assert len(find_logs([str(folder / "F3-*.mcap")])) == 5
     # a folder's .mcap files and rosbag2 folders, nothing else; named twice, listed once; in path order
     (tmp_path / "b.mcap").write_bytes(b"")
-    (tmp_path / "a" / "x.mcap").mkdir(parents=True)  # a folder, not a log
+    (tmp_path / "x.mcap").mkdir()  # a folder, not a log
     (tmp_path / "a-bag").mkdir()
     (tmp_path / "a-bag" / "metadata.yaml").write_text("rosbag2_bagfile_information: {}")
     (tmp_path / "notes.txt").write_text("")
     found = find_logs([tmp_path, tmp_path / "b.mcap"])
     assert found == [tmp_path / "a-bag", tmp_path / "b.mcap"]
     monkeypatch.chdir(tmp_path)
-    assert find_logs(["*.mcap"]) == [Path("b.mcap")]  # relative globs stay relative
+    assert find_logs(["*.mcap", "a-*"]) == [Path("a-bag"), Path("b.mcap")]  # relative globs stay relative
 
 
 def test_stream_yields_windows_in_time_order_when_complete(folder):

@@ -136,8 +136,8 @@ class Tables:
 
     def _flush(self) -> None:
         for suffix, writer in self._writers.items():
-            rows = pl.concat(self._pending[suffix]) if self._pending[suffix] else None
-            if rows is not None and rows.height:
+            rows = pl.concat(self._pending[suffix]) if self._pending[suffix] else pl.DataFrame()
+            if rows.height:
                 writer.write_table(rows.to_arrow())  # one row group (up to 1M rows)
             self._pending[suffix] = []
         self._pending_bytes = 0

@@ -132,7 +132,7 @@ def run_batch(inputs, model_path: str | Path, out: str | Path, *, rrd: bool = Fa
     if rrd:
         rrd_dir = str(out / "rrd")
         Path(rrd_dir).mkdir(exist_ok=True)
-    todo = find_log_paths(inputs)  # strings: a Path a log would cost ~0.5 kB more
+    todo = find_log_paths(inputs)  # strings, not Paths: see find_log_paths
     if not todo:
         raise JointDiagError(f"{' '.join(map(str, inputs))}: no .mcap logs found")
     job = Job(str(model_path), precision, str(parts), rrd_dir, done_keys(parts), workers, read_options)
