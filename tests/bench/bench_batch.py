@@ -4,7 +4,10 @@
    imports, the batch, the tables), with 1 and with 2 workers in pairs (1, 2, 1, 2, ...) so that
    each ratio compares runs made moments apart on a machine whose speed drifts. With
    ``--baseline TREE`` (a checkout of another commit, e.g. ``git worktree add TREE main``) that
-   code runs in the same pairs, on the same logs.
+   code runs in the same pairs, on the same logs. Each pair also times a yardstick, a fixed
+   one-thread torch convolution loop run alone and then twice at once: its 1 -> 2 ratio is what
+   this machine's two cores give to two processes at that moment (2.0 on two free cores; less
+   where the cores share a host's physical core or its memory bandwidth with other tenants).
 2. Memory: the peak RSS of the batch process (the largest process) at 1,000 and 10,000 runs of
    5 s: the count of logs is what could make it grow, short logs keep it cheap. With
    ``--baseline`` that code is measured too, right after this tree's, on the same logs.
@@ -56,6 +59,27 @@ def batch(tree: Path, logs: Path, model: str, out: Path, workers: int, precision
             "runs": r["summary"]["runs"]}
 
 
+# The yardstick: the batch's own hot loop in miniature (a conv layer on windows, one torch thread).
+YARDSTICK = ("import time, torch; torch.set_num_threads(1); x = torch.randn(256, 8, 216); "
+             "c = torch.nn.Conv1d(8, 64, 7, padding=3); torch.inference_mode().__enter__(); [c(x) for _ in range(20)]; "
+             "t = time.perf_counter(); [c(x) for _ in range(300)]; print(time.perf_counter() - t)")
+
+
+def yardstick_scaling() -> float:
+    """The yardstick's 1 -> 2 process throughput ratio: 2 x (its time alone, the mean of a run before and
+    one after) / (its time two at once)."""
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
+    run = [sys.executable, "-c", YARDSTICK]
+
+    def alone() -> float:
+        return float(subprocess.run(run, check=True, capture_output=True, text=True, env=env).stdout)
+
+    before = alone()
+    pair = [subprocess.Popen(run, stdout=subprocess.PIPE, text=True, env=env) for _ in range(2)]
+    together = max(float(p.communicate()[0]) for p in pair)
+    return (before + alone()) / together
+
+
 def simulated(folder: Path, runs: int, duration_s: float) -> Path:
     if len(list(folder.glob("*.mcap"))) < runs:
         t0 = time.perf_counter()
@@ -105,7 +129,10 @@ def main() -> None:
             if args.baseline:
                 trees["baseline"] = (args.baseline.resolve(), None, baseline_model)
             times: dict = {(name, w): [] for name in trees for w in (1, 2)}
+            machine = []
             for _ in range(args.pairs):
+                machine.append(yardstick_scaling())
+                print(f"yardstick, 1 -> 2 processes: {machine[-1]:.2f}", flush=True)
                 for name, (tree, precision, tree_model) in trees.items():
                     for w in (1, 2):
                         r = batch(tree, logs, tree_model, out, w, precision)
@@ -129,6 +156,8 @@ def main() -> None:
                     gains = [b["wall_s"] / a["wall_s"] for a, b in zip(times[this, w], times["baseline", w])]
                     print(f"throughput against the baseline, {w} worker(s), pair by pair: "
                           + " ".join(f"{g:.2f}x" for g in gains))
+            print("the machine's own 1 -> 2 processes (yardstick), pair by pair: "
+                  + " ".join(f"{m:.2f}" for m in machine) + f" (median {statistics.median(machine):.2f})")
         counts = [int(c) for c in args.memory.split(",") if c]
         if counts:
             print(f"\npeak memory, runs of 5 s (largest process; {', '.join(map(str, counts))} logs)")
