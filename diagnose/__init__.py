@@ -11,7 +11,7 @@ from __future__ import annotations
 import importlib
 
 _EXPORTS = {
-    "Diagnoser": ".diagnoser", "ModelError": ".diagnoser", "fit_on_windows": ".diagnoser",
+    "Diagnoser": ".diagnoser", "ModelError": ".diagnoser", "UncalibratedWarning": ".diagnoser", "fit_on_windows": ".diagnoser",
     "load_windows": ".dataset", "LogSet": ".dataset", "TrainResult": ".diagnoser",
     "diagnose_log": ".diagnosis", "RunDiagnosis": ".diagnosis", "load_model": ".diagnosis",
     "replay_to_rerun": ".recording",

@@ -7,6 +7,7 @@ import math
 import os
 import sys
 import textwrap
+import warnings
 
 import replay
 from replay import ConfigError, JointDiagError
@@ -191,6 +192,7 @@ def cmd_evaluate(args) -> int:
 
     diag = Diagnoser.load(args.model, args.precision)
     diag.check_windows(args.window, args.stride, args.model)
+    diag.warn_if_uncalibrated(args.model)
     data = diag.read_logs(args.data, diag.stride, **read_options(args))
     ws = diag.windows(data)
     proba, health, verdict, _ = diag.assess_windows(ws)
@@ -653,6 +655,11 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+
+    def one_line(message, category, filename, lineno, file=None, line=None):  # no source line, no path
+        print(f"jointdiag {args.verb}: warning: {message}", file=sys.stderr)
+
+    warnings.showwarning = one_line
     try:
         return args.func(args)
     except JointDiagError as err:

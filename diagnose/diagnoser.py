@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import platform
 import time
+import warnings
 from dataclasses import dataclass, field
 from importlib.metadata import version
 from pathlib import Path
@@ -43,6 +44,10 @@ FORMAT_VERSION = 3  # 2: the whole-arm torque model, the health check and known-
 
 class ModelError(JointDiagError):
     """A checkpoint cannot be used: missing, corrupt, another version, or other window parameters."""
+
+
+class UncalibratedWarning(UserWarning):
+    """A model trained on several arms is applied to logs without having been calibrated to their robot."""
 
 
 def library_versions() -> dict[str, str]:
@@ -87,6 +92,19 @@ class Diagnoser:
         key = json.dumps([self.kind, self.data.get("hashes", []), self.channels, self.window, self.stride,
                           self.created], sort_keys=True)
         return f"{self.kind}-{hashlib.sha256(key.encode()).hexdigest()[:12]}"
+
+    @property
+    def uncalibrated(self) -> bool:
+        """Trained on several arms and not calibrated: its normal part is every training arm's pooled, which
+        is no robot's (README, A model for any arm: an unseen arm's windows 11 % right so, 98 % calibrated)."""
+        return self.data.get("arms", 1) > 1 and not self.calibration
+
+    def warn_if_uncalibrated(self, path) -> None:
+        """An :class:`UncalibratedWarning` where :attr:`uncalibrated` (the CLI prints it as one line)."""
+        if self.uncalibrated:
+            warnings.warn(f"{path} was trained on {self.data['arms']} arms and is not calibrated to a robot, so its "
+                          f"verdicts are not to be trusted; calibrate it first: jointdiag calibrate {path} "
+                          "NORMAL_LOGS... --out ROBOT.pt", UncalibratedWarning, stacklevel=2)
 
     @property
     def signals(self) -> list[str]:

@@ -234,7 +234,9 @@ def format_run(summary: dict) -> str:
 
 
 def load_model(path) -> Diagnoser:
+    """The model at ``path``, to diagnose logs with; it warns where a model of several arms is uncalibrated."""
     diag = Diagnoser.load(path)
     if not diag.tsne:
         raise ModelError("the checkpoint has no t-SNE reference maps (trained with --no-maps?)", path)
+    diag.warn_if_uncalibrated(path)
     return diag

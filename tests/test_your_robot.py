@@ -85,6 +85,22 @@ def test_replay_of_a_faulty_log(cli, calibrated, robot, tmp_path):
     verdicts = {j["joint"]: j["verdict"] for j in summary["per_joint"]}
     assert verdicts.pop(fault.joint) != "F10" and set(verdicts.values()) == {"F10"}, summary
     assert (tmp_path / "r.rrd").stat().st_size > 0
+    assert "warning" not in proc.stderr  # calibrated
+
+
+def test_an_uncalibrated_model_of_many_arms_is_a_warning(cli, teleop_model, tmp_path):
+    """Its pooled normal part is no robot's: every verb that diagnoses logs says so, in one line, and goes on."""
+    cli("simulate", "--out", tmp_path / "sim", "--rate", 50, "--duration", 10, "--runs-per-fault", 1,
+        "--faults", "F10", check_rc=0)
+    log = next((tmp_path / "sim").glob("*.mcap"))
+    for verb in (["replay", log, "--model", teleop_model, "--save", tmp_path / "r.rrd"],
+                 ["batch", log, "--model", teleop_model, "--out", tmp_path / "report"],
+                 ["evaluate", teleop_model, log]):
+        proc = cli(*verb, check_rc=0)
+        warning = [line for line in proc.stderr.splitlines() if "warning" in line]
+        assert len(warning) == 1 and "Traceback" not in proc.stderr, proc.stderr
+        assert warning[0].startswith(f"jointdiag {verb[0]}: warning: {teleop_model} was trained on 3 arms and is "
+                                     "not calibrated") and f"jointdiag calibrate {teleop_model}" in warning[0]
 
 
 def test_a_model_that_needs_a_command_says_which_would_read_the_log(cli, robot, tmp_path, tmp_path_factory):

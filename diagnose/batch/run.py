@@ -145,6 +145,7 @@ def run_batch(inputs, model_path: str | Path, out: str | Path, *, rrd: bool = Fa
                 from ..diagnoser import Diagnoser
 
                 diag = Diagnoser.load(model_path, precision)  # fail early, in one line, on a bad model
+                diag.warn_if_uncalibrated(model_path)
                 tally = _Tally(len(todo), progress, tables)
                 try:
                     with _stop_on_sigint(tally):
