@@ -12,7 +12,9 @@ ten (gains of 0.5, noise bursts on the position sensor, an actuator dead zone) g
 
 from __future__ import annotations
 
+import hashlib
 import json
+import shutil
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -69,6 +71,11 @@ QUICK_TRANSFER = TransferPlan(joints=(1, 3), train_arms=3, runs_per_fault=3, nor
                               novel_runs=1, onset_runs=1, onset_s=6.0)
 
 
+def _digest(*parts) -> str:
+    """A short key of plain values (their repr: dataclasses of numbers and strings, lists, tuples)."""
+    return hashlib.sha256(repr(parts).encode()).hexdigest()[:10]
+
+
 def _window_metrics(diag: Diagnoser, data) -> dict:
     """Ten-class verdict accuracy, per-class recall, localisation and normal-window false alarms."""
     ws = diag.windows(data)
@@ -96,22 +103,33 @@ class Transfer:
     def _config(self, joints: int, duration: float | None = None) -> SimulationConfig:
         return SimulationConfig(duration_s=duration or self.plan.duration_s, joints=joints)
 
+    def _sim_path(self, name: str, faults, runs: int, config, arms, seed: int, **kw) -> Path:
+        return self.data / f"{name}-{_digest(list(faults), runs, config, arms, seed, sorted(kw.items()))}"
+
     def _sim(self, name: str, faults, runs: int, config, arms, seed: int, **kw) -> Path:
-        path = self.data / name
+        """A folder of simulated runs, named after everything that makes them (a bench of another plan in the
+        same folder simulates its own), and whole or absent (simulated aside, renamed when done)."""
+        path = self._sim_path(name, faults, runs, config, arms, seed, **kw)
         if not path.exists():
-            simulate_folder(path, list(faults), runs, config, fault_joint="random", seed=seed, arms=arms,
+            aside = path.with_name(path.name + ".part")
+            shutil.rmtree(aside, ignore_errors=True)
+            simulate_folder(aside, list(faults), runs, config, fault_joint="random", seed=seed, arms=arms,
                             progress=self.progress, **kw)
+            aside.rename(path)
         return path
 
     def train(self, joints: int) -> Diagnoser:
-        """The model of ``joints``-joint arms (kept in the output folder: a resumed bench reuses it)."""
+        """The model of ``joints``-joint arms, kept in the output folder under a name of its training data and
+        settings: a resumed bench of the same plan reuses it, another plan trains its own."""
         p = self.plan
-        path = self.out / f"model-j{joints}.pt"
+        sim = (f"train-j{joints}", FAULTS, p.runs_per_fault, self._config(joints),
+               draw_arms(p.train_arms, joints, p.seed), p.seed)
+        data_name = self._sim_path(*sim, normal_runs=p.normal_runs).name
+        path = self.out / f"model-j{joints}-{_digest(data_name, p.window, p.stride, p.epochs, p.patience, p.seed)}.pt"
         if path.exists():
             self.reused.append(path.name)
             return Diagnoser.load(path)
-        folder = self._sim(f"train-j{joints}", FAULTS, p.runs_per_fault, self._config(joints),
-                           draw_arms(p.train_arms, joints, p.seed), p.seed, normal_runs=p.normal_runs)
+        folder = self._sim(*sim, normal_runs=p.normal_runs)
         data = load_windows(folder, "multi", p.window, p.stride, progress=self.progress)
         res = fit_on_windows(data, "resnet", "multi", "run", TrainConfig(epochs=p.epochs, patience=p.patience,
                                                                          seed=p.seed), progress=self.progress)
@@ -163,7 +181,7 @@ class Transfer:
         row["onset"] = {"delays_s": delays, "missed": missed}
         self.log(f"{tag}: calibrated {100 * row['calibrated']['accuracy']:.2f} %, uncalibrated "
                  f"{100 * row['uncalibrated'].get('accuracy', float('nan')):.2f} %, localised "
-                 f"{row['calibrated']['localised']}, normal runs with a fault verdict "
+                 f"{_pct(row['calibrated']['localised'])} %, normal runs with a fault verdict "
                  f"{row['normal_runs']['with_fault_verdict']}/{row['normal_runs']['runs']}")
         return row
 
