@@ -37,6 +37,16 @@ def _formatter(prog):
     return argparse.RawDescriptionHelpFormatter(prog, max_help_position=32)
 
 
+def _onset(value: str) -> float | str:
+    """``--onset``: seconds, or random."""
+    if value.strip() == replay.RANDOM_ONSET:
+        return replay.RANDOM_ONSET
+    try:
+        return float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a time in seconds or random, got {value!r}")
+
+
 def _fault_joint(value: str) -> int | str:
     """``--fault-joint``: a 1-based joint number, a name like joint_2 (returns the 0-based index) or random."""
     text = value.strip()
@@ -78,8 +88,10 @@ def _add_simulation_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--rate", type=float, default=100.0, metavar="HZ", help="log rate in Hz (default: 100)")
     g.add_argument("--snr-db", type=_snr, default=10.0, metavar="DB",
                    help="signal-to-noise ratio of the recorded signals, in dB; inf for none (default: 10)")
-    g.add_argument("--onset", type=float, default=0.0, metavar="S",
-                   help="time the fault starts; 0 = the whole run is faulty, as in the paper (default: 0)")
+    g.add_argument("--onset", type=_onset, default=0.0, metavar="S|random",
+                   help="time the fault starts; 0 = the whole run is faulty, as in the paper; random: each fault "
+                        "run's own, drawn from its seed in the middle half of the run, to train a model that names "
+                        "a fault soon after it starts (default: 0)")
     g.add_argument("--joints", type=int, default=1, metavar="N", help="links of the planar arm (default: 1)")
     g.add_argument("--fault-joint", type=_fault_joint, default=0, metavar="K|random",
                    help="joint that gets the fault, 1-based or a name like joint_2, or random: drawn per run "

@@ -262,7 +262,7 @@ def _normal_parts(data: LogSet, ws_raw: WindowSet, train: np.ndarray):
     uses_robot = Preprocessor.uses_robot_model(data.channels)
     train_runs = np.unique(ws_raw.run[train])
     robots = {a: data.fit_robot(np.intersect1d(data.runs_of(a), train_runs)) for a in data.arms} if uses_robot else {}
-    ws = data.windows(lambda r: robots.get(data.arm[r]))
+    ws = data.windows(lambda r: robots.get(data.arm[r]), keep_straddling=True)  # as fit_on_windows' ws_raw
     channels = ws.channels
     pooled = Normalizer.fit(ws.x[train], ws.y[train])  # what carries the class: every arm's statistics
     x_in = np.empty_like(ws.x)
@@ -317,7 +317,12 @@ def fit_on_windows(data: LogSet, kind: str, input_name: str | None = None, split
     if kind not in MODEL_KINDS:
         raise ConfigError(f"unknown model {kind!r}; use one of {', '.join(MODEL_KINDS)}")
     train_cfg = train_cfg or TrainConfig()
-    ws_raw = data.windows(lambda r: None)  # the split is decided on the windows themselves
+    # Windows across a fault's onset are trained and validated on, as the class at their last sample (the joint's
+    # state when the verdict is given): a model trained on mid-run onsets (simulate --onset random) then names a
+    # fault before its window has filled with it, and the known faults' reach, fitted on the validation windows,
+    # takes such windows in instead of calling them unknown. The accuracy figures leave them out, as `evaluate`
+    # does. Whole-run faults have none. (README, The simulator: the detection delay on development arms.)
+    ws_raw = data.windows(lambda r: None, keep_straddling=True)  # the split is decided on the windows themselves
     present = np.unique(ws_raw.y)
     if len(present) < 2:
         only = FAULTS[int(present[0])].label if len(present) else "none"
@@ -336,6 +341,7 @@ def fit_on_windows(data: LogSet, kind: str, input_name: str | None = None, split
     health, known = fit_health(clf, x_in, ws.y, tr, va, ws.rate_hz, ws.stride, pre)
     metrics = {"train_seconds": seconds}
     for name, idx in (("train", tr), ("val", va), ("test", te)):
+        idx = idx[~ws.straddle[idx]]
         if len(idx):
             m = evaluate_predictions(ws.y[idx], clf.predict_proba(x_in[idx]))
             metrics[name] = {"accuracy": m["accuracy"], "windows": m["windows"]}

@@ -156,3 +156,31 @@ def test_bad_arm_arguments_one_line_exit_2_nothing_written(cli, tmp_path, args, 
     assert proc.returncode == 2
     assert message in proc.stderr and proc.stderr.count("\n") == 1, proc.stderr
     assert "Traceback" not in proc.stderr and not out.exists()
+
+
+def test_random_onsets_are_drawn_per_run_and_trained_across(cli, tmp_path):
+    """--onset random: each fault run starts faulty at its own time in the middle half of the run; the windows
+    across an onset are training windows (the class at their end) and stay out of the accuracy figures."""
+    from diagnose import TrainConfig, fit_on_windows, load_windows
+    from replay import NORMAL_CLASS, ONSET_SPAN
+
+    out = tmp_path / "onsets"
+    cli("simulate", "--out", out, "--onset", "random", "--runs-per-fault", 4, "--faults", "F3,F6,F10",
+        "--duration", 8, "--seed", 2, check_rc=0)
+    runs = _runs(out)
+    onsets = {name: float(meta["onset_s"]) for name, meta in runs.items()}
+    faulty = [t for name, t in onsets.items() if not name.startswith("F10")]
+    assert len(set(faulty)) == 8 and all(ONSET_SPAN[0] * 8 <= t <= ONSET_SPAN[1] * 8 for t in faulty), onsets
+    assert all(t == 0 for name, t in onsets.items() if name.startswith("F10"))
+    again = tmp_path / "again"  # the same seed draws the same onsets
+    cli("simulate", "--out", again, "--onset", "random", "--runs-per-fault", 4, "--faults", "F3,F6,F10",
+        "--duration", 8, "--seed", 2, check_rc=0)
+    assert {n: float(m["onset_s"]) for n, m in _runs(again).items()} == onsets
+    res = fit_on_windows(load_windows(out, "multi", 100, 20, progress=False), "mlp", train_cfg=TrainConfig(epochs=1),
+                         progress=False)
+    ws = res.windows
+    assert ws.straddle[res.train_idx].any()  # trained across the onsets,
+    assert (ws.y[ws.straddle] != NORMAL_CLASS).all()  # as the fault their last sample is in
+    assert res.diagnoser.metrics["val"]["windows"] == int((~ws.straddle[res.val_idx]).sum())  # not in the figures
+    bad = cli("simulate", "--out", tmp_path / "x", "--onset", "soon")
+    assert bad.returncode == 2 and "expected a time in seconds or random" in bad.stderr and not (tmp_path / "x").exists()

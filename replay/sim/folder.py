@@ -19,7 +19,10 @@ from .simulate import RunSpec, SimulationConfig, run_seed, simulate_runs
 
 BATCH_RUNS = 128  # runs simulated together: bounds memory (~40 MB a batch at the defaults)
 RANDOM_JOINT = "random"  # fault_joint: each run's faulty joint drawn from its seed
+RANDOM_ONSET = "random"  # onset_s: each fault run's onset drawn from its seed, within ONSET_SPAN of the run
+ONSET_SPAN = (0.25, 0.75)  # of a run's duration: windows of normal operation before the onset, of the fault after
 _JOINT_STREAM = 0x4A4F494E54  # "JOINT": the faulty joint's own random stream, apart from the run's signals
+_ONSET_STREAM = 0x4F4E534554  # "ONSET": the onset's own stream
 _NAME = re.compile(r"^(F\d+|custom)-.*-(\d{4,})\.mcap$")
 
 
@@ -48,8 +51,14 @@ def random_fault_joint(seed: int, joints: int) -> int:
     return int(np.random.default_rng([_JOINT_STREAM, int(seed)]).integers(joints))
 
 
+def random_onset(seed: int, duration_s: float) -> float:
+    """The onset (s) of a fault run with ``onset_s="random"``, drawn from the run's seed within ONSET_SPAN."""
+    lo, hi = ONSET_SPAN
+    return round(float(np.random.default_rng([_ONSET_STREAM, int(seed)]).uniform(lo, hi)) * duration_s, 3)
+
+
 def simulate_folder(out_dir: str | Path, faults: list[Fault], runs_per_fault: int, config: SimulationConfig,
-                    onset_s: float = 0.0, fault_joint: int | str = 0, seed: int = 0, progress: bool = True,
+                    onset_s: float | str = 0.0, fault_joint: int | str = 0, seed: int = 0, progress: bool = True,
                     arms: int | list[DrawnArm] | None = None, normal_runs: int = 0) -> SimulationSummary:
     """Simulate ``runs_per_fault`` runs of every fault and write one ``.mcap`` each into ``out_dir``.
 
@@ -57,12 +66,17 @@ def simulate_folder(out_dir: str | Path, faults: list[Fault], runs_per_fault: in
     seed)``); a list of drawn arms uses those. Run i of each fault goes to arm i mod K, on
     ``config``'s duration, rate and noise; on top, every arm gets ``normal_runs`` more normal
     (F10) runs. ``fault_joint``: a 0-based joint, or ``"random"`` to draw it from each run's seed.
+    ``onset_s``: when the faults start (0: the whole run), or ``"random"``: each fault run's own onset,
+    drawn from its seed within ONSET_SPAN of the run (runs to train a model that names a fault soon
+    after it starts: the windows across an onset are training windows too).
 
     A folder that already holds logs is added to: new runs are numbered after the existing
     ones of the same fault (and seeded by that number), so nothing is overwritten.
     """
     if runs_per_fault < 1:
         raise ConfigError(f"runs per fault must be >= 1, got {runs_per_fault}")
+    if isinstance(onset_s, str) and onset_s != RANDOM_ONSET:
+        raise ConfigError(f"onset must be a time in s or {RANDOM_ONSET!r}, got {onset_s!r}")
     if int(normal_runs) != normal_runs or normal_runs < 0:
         raise ConfigError(f"normal runs per arm must be an integer >= 0, got {normal_runs}")
     if isinstance(arms, int):
@@ -85,7 +99,8 @@ def simulate_folder(out_dir: str | Path, faults: list[Fault], runs_per_fault: in
             index = start.get(f.id, 0) + i
             s = run_seed(seed, f.id, index)
             joint = random_fault_joint(s, configs[arm].joints) if fault_joint == RANDOM_JOINT else fault_joint
-            groups[arm].append(RunSpec(fault=f, fault_joint=joint, onset_s=onset_s, seed=s, index=index))
+            onset = onset_s if onset_s != RANDOM_ONSET else 0.0 if f == NORMAL else random_onset(s, config.duration_s)
+            groups[arm].append(RunSpec(fault=f, fault_joint=joint, onset_s=onset, seed=s, index=index))
     existing = sum(1 for p in out.glob("*.mcap"))
     t0 = time.perf_counter()
     files: list[Path] = []
