@@ -45,6 +45,9 @@ class TransferPlan:
     # 59, 71 and 76 %); 20 epochs instead of 10 changed nothing on 8 arms.
     train_arms: int = 24
     runs_per_fault: int = 24  # training, spread over the arms: one run a fault on each
+    # of them with a mid-run onset (simulate --onset random), on the arms the whole-run faults leave: on
+    # development arms (tests/bench/bench_onset.py) half took the median delay from 2.3-2.6 s to 0.5-1.0 s
+    onset_share: float = 0.5
     normal_runs: int = 3  # per training arm, for its normal part
     duration_s: float = 40.0
     window: int = 216
@@ -122,15 +125,22 @@ class Transfer:
         """The model of ``joints``-joint arms, kept in the output folder under a name of its training data and
         settings: a resumed bench of the same plan reuses it, another plan trains its own."""
         p = self.plan
-        sim = (f"train-j{joints}", FAULTS, p.runs_per_fault, self._config(joints),
-               draw_arms(p.train_arms, joints, p.seed), p.seed)
-        data_name = self._sim_path(*sim, normal_runs=p.normal_runs).name
-        path = self.out / f"model-j{joints}-{_digest(data_name, p.window, p.stride, p.epochs, p.patience, p.seed)}.pt"
+        arms = draw_arms(p.train_arms, joints, p.seed)
+        n_onset = round(p.runs_per_fault * p.onset_share)
+        whole = (f"train-j{joints}", FAULTS, p.runs_per_fault - n_onset, self._config(joints), arms, p.seed)
+        shift = (p.runs_per_fault - n_onset) % len(arms)  # run i of a fault goes to arm i mod K
+        onsets = (f"train-onsets-j{joints}", [f for f in FAULTS if f != NORMAL], n_onset, self._config(joints),
+                  arms[shift:] + arms[:shift], p.seed + 1)
+        names = [self._sim_path(*whole, normal_runs=p.normal_runs).name] + \
+            ([self._sim_path(*onsets, onset_s="random").name] if n_onset else [])
+        path = self.out / f"model-j{joints}-{_digest(names, p.window, p.stride, p.epochs, p.patience, p.seed)}.pt"
         if path.exists():
             self.reused.append(path.name)
             return Diagnoser.load(path)
-        folder = self._sim(*sim, normal_runs=p.normal_runs)
-        data = load_windows(folder, "multi", p.window, p.stride, progress=self.progress)
+        folders = [self._sim(*whole, normal_runs=p.normal_runs)]
+        if n_onset:
+            folders.append(self._sim(*onsets, onset_s="random"))
+        data = load_windows(folders, "multi", p.window, p.stride, progress=self.progress)
         res = fit_on_windows(data, "resnet", "multi", "run", TrainConfig(epochs=p.epochs, patience=p.patience,
                                                                          seed=p.seed), progress=self.progress)
         self.log(f"{joints} joint(s): trained on {len(data)} runs of {p.train_arms} arms in {res.seconds:.0f} s, "
