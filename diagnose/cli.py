@@ -100,7 +100,7 @@ def _add_simulation_args(p: argparse.ArgumentParser) -> None:
     a = p.add_argument_group("many arms (see 'The simulator' in README.md for the ranges)")
     a.add_argument("--randomize", action="store_true",
                    help="draw --arms arms (links, friction, payload, controller, reference band) from --seed; "
-                        "run i of each fault goes to arm i mod K")
+                        "run n of each fault (its number in the folder) goes to arm n mod K")
     a.add_argument("--arms", type=int, default=None, metavar="K",
                    help=f"arms to draw with --randomize (default: {DEFAULT_ARMS}: with --runs-per-fault "
                         f"{DEFAULT_ARMS} each arm gets one run of every fault)")

@@ -63,7 +63,7 @@ def simulate_folder(out_dir: str | Path, faults: list[Fault], runs_per_fault: in
     """Simulate ``runs_per_fault`` runs of every fault and write one ``.mcap`` each into ``out_dir``.
 
     ``arms``: None simulates ``config`` (its arm); K draws K arms (``draw_arms(K, config.joints,
-    seed)``); a list of drawn arms uses those. Run i of each fault goes to arm i mod K, on
+    seed)``); a list of drawn arms uses those. Run n of each fault (its number in the folder) goes to arm n mod K, on
     ``config``'s duration, rate and noise; on top, every arm gets ``normal_runs`` more normal
     (F10) runs. ``fault_joint``: a 0-based joint, or ``"random"`` to draw it from each run's seed.
     ``onset_s``: when the faults start (0: the whole run), or ``"random"``: each fault run's own onset,
@@ -95,8 +95,8 @@ def simulate_folder(out_dir: str | Path, faults: list[Fault], runs_per_fault: in
     groups: list[list[RunSpec]] = [[] for _ in configs]  # the runs of each arm, simulated together
     for f, count in counts.items():
         for i in range(count):
-            arm = i % len(configs)
             index = start.get(f.id, 0) + i
+            arm = index % len(configs)  # by the run's number: runs added to a folder go on to the next arms
             s = run_seed(seed, f.id, index)
             joint = random_fault_joint(s, configs[arm].joints) if fault_joint == RANDOM_JOINT else fault_joint
             onset = onset_s if onset_s != RANDOM_ONSET else 0.0 if f == NORMAL else random_onset(s, config.duration_s)
