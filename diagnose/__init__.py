@@ -11,8 +11,8 @@ from __future__ import annotations
 import importlib
 
 _EXPORTS = {
-    "Diagnoser": ".diagnoser", "ModelError": ".diagnoser", "UncalibratedWarning": ".diagnoser", "fit_on_windows": ".diagnoser",
-    "load_windows": ".dataset", "LogSet": ".dataset", "TrainResult": ".diagnoser",
+    "Diagnoser": ".diagnoser", "ModelError": ".diagnoser", "UncalibratedWarning": ".diagnoser",
+    "fit_on_windows": ".diagnoser", "load_windows": ".dataset", "LogSet": ".dataset", "TrainResult": ".diagnoser",
     "diagnose_log": ".diagnosis", "RunDiagnosis": ".diagnosis", "load_model": ".diagnosis",
     "replay_to_rerun": ".recording",
     "analyse_log": ".batch", "run_batch": ".batch", "BatchResult": ".batch",

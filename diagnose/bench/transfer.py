@@ -128,7 +128,7 @@ class Transfer:
         arms = draw_arms(p.train_arms, joints, p.seed)
         n_onset = round(p.runs_per_fault * p.onset_share)
         whole = (f"train-j{joints}", FAULTS, p.runs_per_fault - n_onset, self._config(joints), arms, p.seed)
-        shift = (p.runs_per_fault - n_onset) % len(arms)  # run i of a fault goes to arm i mod K
+        shift = (p.runs_per_fault - n_onset) % len(arms)  # run n of a fault goes to arm n mod K: n from 0 here
         onsets = (f"train-onsets-j{joints}", [f for f in FAULTS if f != NORMAL], n_onset, self._config(joints),
                   arms[shift:] + arms[:shift], p.seed + 1)
         names = [self._sim_path(*whole, normal_runs=p.normal_runs).name] + \

@@ -63,8 +63,8 @@ def simulate_folder(out_dir: str | Path, faults: list[Fault], runs_per_fault: in
     """Simulate ``runs_per_fault`` runs of every fault and write one ``.mcap`` each into ``out_dir``.
 
     ``arms``: None simulates ``config`` (its arm); K draws K arms (``draw_arms(K, config.joints,
-    seed)``); a list of drawn arms uses those. Run n of each fault (its number in the folder) goes to arm n mod K, on
-    ``config``'s duration, rate and noise; on top, every arm gets ``normal_runs`` more normal
+    seed)``); a list of drawn arms uses those. Run n of each fault (its number in the folder) goes
+    to arm n mod K, on ``config``'s duration, rate and noise; on top, every arm gets ``normal_runs`` more normal
     (F10) runs. ``fault_joint``: a 0-based joint, or ``"random"`` to draw it from each run's seed.
     ``onset_s``: when the faults start (0: the whole run), or ``"random"``: each fault run's own onset,
     drawn from its seed within ONSET_SPAN of the run (runs to train a model that names a fault soon
