@@ -99,7 +99,9 @@ def simulate_folder(out_dir: str | Path, faults: list[Fault], runs_per_fault: in
             arm = index % len(configs)  # by the run's number: runs added to a folder go on to the next arms
             s = run_seed(seed, f.id, index)
             joint = random_fault_joint(s, configs[arm].joints) if fault_joint == RANDOM_JOINT else fault_joint
-            onset = onset_s if onset_s != RANDOM_ONSET else 0.0 if f == NORMAL else random_onset(s, config.duration_s)
+            onset = onset_s
+            if onset_s == RANDOM_ONSET:  # a normal run has no onset
+                onset = 0.0 if f == NORMAL else random_onset(s, config.duration_s)
             groups[arm].append(RunSpec(fault=f, fault_joint=joint, onset_s=onset, seed=s, index=index))
     existing = sum(1 for p in out.glob("*.mcap"))
     t0 = time.perf_counter()
