@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from replay import (FAULT_IDS, N_CLASSES, NORMAL_CLASS, UNKNOWN_CLASS, VERDICT_IDS, VERDICT_LABELS, JointLog, LogError,
-                    read_joint_log, require_signals, resample, stream_windows)
+from replay import (FAULT_IDS, N_CLASSES, NO_VERDICT, NORMAL_CLASS, UNKNOWN_CLASS, VERDICT_IDS, VERDICT_LABELS,
+                    JointLog, LogError, read_joint_log, require_signals, resample, stream_windows)
 
 from .diagnoser import Diagnoser, ModelError
 from .embeddings import place
@@ -33,9 +33,10 @@ class RunDiagnosis:
     duration_s: float
     start_s: np.ndarray  # [W]
     end_s: np.ndarray  # [W]
-    proba: np.ndarray  # [W, J, 10]: the network's class probabilities
-    health: np.ndarray  # [W, J]: distance from the robot's normal behaviour (NaN: the model has no health check)
-    verdict: np.ndarray  # [W, J]: normal where the health is within the threshold, else the fault or unknown
+    proba: np.ndarray  # [W, J, 10]: the network's class probabilities (NaN: no verdict)
+    health: np.ndarray  # [W, J]: distance from the robot's normal behaviour (NaN: no health check, or no verdict)
+    verdict: np.ndarray  # [W, J]: normal where the health is within the threshold, else the fault or unknown;
+    # NO_VERDICT where the window touches a gap in the joint's samples
     threshold: float | None  # the health score above which a window is a fault
     truth: np.ndarray  # [W, J], -1 unknown
     straddle: np.ndarray  # [W, J]
@@ -51,19 +52,17 @@ class RunDiagnosis:
 
     @property
     def network_class(self) -> np.ndarray:
-        """The network's own top class [W, J], before the health check."""
-        return self.proba.argmax(-1)
+        """The network's own top class [W, J], before the health check (NO_VERDICT where there is none)."""
+        return np.where(self.verdict == NO_VERDICT, NO_VERDICT, np.nan_to_num(self.proba, nan=0.0).argmax(-1))
 
     def smoothed(self) -> np.ndarray:
-        """Causal majority over the last ``SMOOTH`` verdicts (ties: the newest window wins, else the lowest class)."""
-        c = self.verdict
-        if not len(c):
-            return c.copy()
-        counts = np.cumsum(np.eye(N_CLASSES + 1, dtype=np.int32)[c], axis=0)  # [W, J, K] verdicts so far
-        counts[SMOOTH:] -= counts[:-SMOOTH].copy()  # ... within the last SMOOTH windows
-        best = counts.max(-1)
-        newest_ties = np.take_along_axis(counts, c[..., None], -1)[..., 0] == best
-        return np.where(newest_ties, c, counts.argmax(-1))
+        """Causal majority over each joint's last ``SMOOTH`` verdicts (ties: the newest window wins, else the
+        lowest class). A window without a verdict is skipped, and has none."""
+        out = np.full_like(self.verdict, NO_VERDICT)
+        for j in range(self.verdict.shape[1]):
+            voted = self.verdict[:, j] != NO_VERDICT
+            out[voted, j] = _majority(self.verdict[voted, j])
+        return out
 
     def joint_summary(self) -> list[dict]:
         sm = self.smoothed()
@@ -72,26 +71,28 @@ class RunDiagnosis:
     def _joint_row(self, j: int, name: str, s: np.ndarray) -> dict:
         """One joint's verdict (a fault must hold ``SMOOTH`` windows), first alarm (the first window the health
         check flags, before smoothing: an alarm is a window's), truth and delay."""
-        alarms = self.verdict[:, j] != NORMAL_CLASS
+        alarms = ~np.isin(self.verdict[:, j], (NORMAL_CLASS, NO_VERDICT))
+        voted = s != NO_VERDICT  # the runs of a fault are counted over the windows with a verdict
+        s, end_s = s[voted], self.end_s[voted]
         faulty = s != NORMAL_CLASS
         runs = np.diff(np.flatnonzero(np.diff(np.concatenate([[0], faulty.astype(int), [0]]))))[::2] if faulty.any() else []
-        verdict = NORMAL_CLASS
+        verdict = NORMAL_CLASS if voted.any() else NO_VERDICT  # none: no window with all its samples
         if len(runs) and max(runs) >= SMOOTH:
             verdict = int(np.bincount(s[faulty], minlength=N_CLASSES + 1).argmax())
         first = float(self.end_s[np.argmax(alarms)]) if alarms.any() else None
         true_class = _true_class(self.truth[:, j])
         onset = self.onset_s.get(name)
-        delay = detection_delay(s, self.end_s, true_class, onset)
-        known = self.truth[:, j] >= 0
-        ok = known & ~self.straddle[:, j]
-        return {"joint": name, "verdict": VERDICT_IDS[verdict], "verdict_name": _name(verdict),
+        delay = detection_delay(s, end_s, true_class, onset)
+        ok = (self.truth[:, j] >= 0) & ~self.straddle[:, j] & (self.verdict[:, j] != NO_VERDICT)
+        return {"joint": name, "verdict": _id(verdict), "verdict_name": _name(verdict),
                 "first_fault_s": first, "truth": FAULT_IDS[true_class] if true_class is not None else None,
                 "onset_s": onset, "detection_delay_s": delay,
                 "accuracy": float((self.predicted[ok, j] == self.truth[ok, j]).mean()) if ok.any() else None,
-                "windows": int(len(s)), "fault_windows": int(faulty.sum())}
+                "windows": len(voted), "fault_windows": int(faulty.sum()),
+                "no_verdict_windows": int((self.verdict[:, j] == NO_VERDICT).sum())}
 
     def summary(self) -> dict:
-        ok = (self.truth >= 0) & ~self.straddle
+        ok = (self.truth >= 0) & ~self.straddle & (self.verdict != NO_VERDICT)
         lat = self.latency_s[np.isfinite(self.latency_s)]
         return {"run_id": self.run_id, "file": str(self.path), "topic": self.topic, "joints": self.joints,
                 "windows": int(len(self.end_s)),
@@ -102,21 +103,40 @@ class RunDiagnosis:
                                "max": float(lat.max() * 1e3)} if len(lat) else None}
 
     def window_rows(self) -> list[dict]:
-        rows = []
+        rows, cls = [], self.network_class
         for w in range(len(self.end_s)):
             for j, name in enumerate(self.joints):
-                c, v = int(self.proba[w, j].argmax()), int(self.verdict[w, j])
+                c, v = int(cls[w, j]), int(self.verdict[w, j])
+                none = v == NO_VERDICT
                 rows.append({"topic": self.topic, "joint": name, "start_s": float(self.start_s[w]),
-                             "end_s": float(self.end_s[w]),
-                             "verdict": VERDICT_IDS[v], "class_id": FAULT_IDS[c], "class_name": _name(c),
-                             "confidence": float(self.proba[w, j, c]), "health": _float(self.health[w, j]),
+                             "end_s": float(self.end_s[w]), "verdict": _id(v),
+                             "class_id": None if none else FAULT_IDS[c], "class_name": None if none else _name(c),
+                             "confidence": None if none else float(self.proba[w, j, c]),
+                             "health": _float(self.health[w, j]),
                              "truth": FAULT_IDS[self.truth[w, j]] if self.truth[w, j] >= 0 else None})
         return rows
 
 
+def _majority(c: np.ndarray) -> np.ndarray:
+    """Causal majority over the last ``SMOOTH`` of the verdicts ``c`` [W] (see :meth:`RunDiagnosis.smoothed`)."""
+    if not len(c):
+        return c.copy()
+    counts = np.cumsum(np.eye(N_CLASSES + 1, dtype=np.int32)[c], axis=0)  # [W, K] verdicts so far
+    counts[SMOOTH:] -= counts[:-SMOOTH].copy()  # ... within the last SMOOTH windows
+    newest_ties = np.take_along_axis(counts, c[:, None], -1)[:, 0] == counts.max(-1)
+    return np.where(newest_ties, c, counts.argmax(-1))
+
+
+def _id(verdict: int) -> str | None:
+    """``F1`` ... ``F10``, ``unknown``; None for no verdict."""
+    return None if verdict == NO_VERDICT else VERDICT_IDS[verdict]
+
+
 def _name(verdict: int) -> str:
-    """``normal``, ``sensor offset``, ..., ``unknown fault``."""
-    return VERDICT_LABELS[verdict].split(" ", 1)[1] if verdict != UNKNOWN_CLASS else VERDICT_LABELS[verdict]
+    """``normal``, ``sensor offset``, ..., ``unknown fault``, ``no verdict``."""
+    if verdict == NO_VERDICT:
+        return "no verdict"
+    return VERDICT_LABELS[verdict] if verdict == UNKNOWN_CLASS else VERDICT_LABELS[verdict].split(" ", 1)[1]
 
 
 def _float(v) -> float | None:
@@ -176,9 +196,19 @@ def diagnose_log(path, diag: Diagnoser, *, sink=None, speed: float | None = None
 
     def run(batch) -> None:
         x = np.concatenate([s.x for s in batch])  # [K * J, C, L]
+        # Only windows with all their samples are judged: across a gap the signal is an interpolation.
+        whole = np.concatenate([s.usable for s in batch])
         maps = bool(rec and diag.tsne)  # the maps only matter to a recording
-        proba, score, verdict, views = diag.assess(x, with_views=maps, groups=np.repeat(np.arange(len(batch)), J))
-        pos = place(diag.tsne, views) if maps else {}
+        proba, score = np.full((len(x), N_CLASSES), np.nan, np.float32), np.full(len(x), np.nan)
+        verdict, pos = np.full(len(x), NO_VERDICT), {}
+        if whole.any():
+            groups = np.repeat(np.arange(len(batch)), J)
+            judged = (x, groups) if whole.all() else (x[whole], groups[whole])  # no copy where nothing is missing
+            proba[whole], score[whole], verdict[whole], views = diag.assess(judged[0], with_views=maps,
+                                                                            groups=judged[1])
+            for view, p in (place(diag.tsne, views) if maps else {}).items():
+                pos[view] = np.full((len(x), 2), np.nan, np.float32)
+                pos[view][whole] = p
         proba, score, verdict = proba.reshape(len(batch), J, -1), score.reshape(-1, J), verdict.reshape(-1, J)
         pos = {v: p.reshape(len(batch), J, 2) for v, p in pos.items()}
         for k, s in enumerate(batch):

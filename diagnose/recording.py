@@ -33,7 +33,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from replay import (CLASS_LABELS, NORMAL_CLASS, VERDICT_LABELS, ConfigError, JointLog, Resampled, atomic_path,
+from replay import (CLASS_LABELS, NO_VERDICT, NORMAL_CLASS, VERDICT_LABELS, ConfigError, JointLog, Resampled, atomic_path,
                     fused_signal, prepare_out_dir, read_arm_logs)
 
 from .diagnoser import Diagnoser
@@ -44,15 +44,24 @@ TIMELINE = "time"
 CLASS_COLORS = [(31, 119, 180), (255, 127, 14), (214, 39, 40), (148, 103, 189), (140, 86, 75),
                 (227, 119, 194), (188, 189, 34), (23, 190, 207), (44, 160, 44), (127, 127, 127)]
 VERDICT_COLORS = [*CLASS_COLORS, (0, 0, 0)]
+# The verdict lane's states: the verdicts, then "no verdict" (a window touching a gap) in light grey.
+LANE_LABELS = (*VERDICT_LABELS, "no verdict")
+LANE_COLORS = [*VERDICT_COLORS, (220, 220, 220)]
+assert LANE_LABELS[NO_VERDICT] == "no verdict"
 # Signals of one unit share a plot: the log attribute behind each series, by plot.
 SIGNAL_PLOTS = {"angle": ("reference", "position"), "velocity": ("reference_velocity", "velocity"),
                 "torque": ("command", "effort")}
-HEALTH_STATES = ("normal", "fault")
-HEALTH_COLORS = [(44, 160, 44), (214, 39, 40)]
+HEALTH_STATES = ("normal", "fault", "no verdict")
+HEALTH_COLORS = [(44, 160, 44), (214, 39, 40), (220, 220, 220)]
 
 
 def _rgba(c) -> int:
     return (c[0] << 24) | (c[1] << 16) | (c[2] << 8) | 0xFF
+
+
+def _rgba_array(colors) -> np.ndarray:
+    """0xRRGGBBAA values as uint32 (a plain list of three would read as one RGB colour)."""
+    return np.array([_rgba(c) for c in colors], dtype=np.uint32)
 
 
 def _time(seconds) -> list:
@@ -103,10 +112,10 @@ class RerunSink:
 
     def start(self) -> None:
         rec = self.rec
-        verdict_cfg = rr.StateConfiguration(values=list(VERDICT_LABELS), labels=list(VERDICT_LABELS),
-                                            colors=[_rgba(c) for c in VERDICT_COLORS])
+        verdict_cfg = rr.StateConfiguration(values=list(LANE_LABELS), labels=list(LANE_LABELS),
+                                            colors=_rgba_array(LANE_COLORS))
         health_cfg = rr.StateConfiguration(values=list(HEALTH_STATES), labels=list(HEALTH_STATES),
-                                           colors=[_rgba(c) for c in HEALTH_COLORS])
+                                           colors=_rgba_array(HEALTH_COLORS))
         for j in self.entities:
             base = f"/joints/{j}"
             rec.log(f"{base}/probability", rr.SeriesLines(names=CLASS_LABELS, colors=CLASS_COLORS), static=True)
@@ -188,12 +197,13 @@ class RerunSink:
                                       columns=rr.Scalars.columns(scalars=health[:, j]))
                 self.rec.send_columns(f"{base}/health/threshold", indexes=_time(t),
                                       columns=rr.Scalars.columns(scalars=np.full(len(t), self.threshold)))
-            for view in rows[0][2]:
-                pos = np.stack([r[2][view][j] for r in rows])
-                self.rec.send_columns(f"/tsne/{view}/{name}", indexes=_time(t),
-                                      columns=rr.Points2D.columns(positions=pos, class_ids=verdict[:, j],
-                                                                  radii=np.full(len(t), 1.6),
-                                                                  show_labels=np.zeros(len(t), bool)))
+            placed = verdict[:, j] != NO_VERDICT  # a window without a verdict is not placed
+            for view in rows[0][2] if placed.any() else ():
+                pos = np.stack([r[2][view][j] for r in rows])[placed]
+                self.rec.send_columns(f"/tsne/{view}/{name}", indexes=_time(t[placed]),
+                                      columns=rr.Points2D.columns(positions=pos, class_ids=verdict[placed, j],
+                                                                  radii=np.full(len(pos), 1.6),
+                                                                  show_labels=np.zeros(len(pos), bool)))
             self._verdicts(name, t, verdict[:, j], proba[:, j].max(-1))
 
     def _lane(self, path: str, key: str, t: np.ndarray, states: np.ndarray, labels) -> np.ndarray:
@@ -208,17 +218,18 @@ class RerunSink:
 
     def _verdicts(self, joint: str, t: np.ndarray, cls: np.ndarray, conf: np.ndarray) -> None:
         prev = self._last.get(joint)
-        self._lane(f"/joints/{joint}/health_state", f"{joint}/health", t, (cls != NORMAL_CLASS).astype(int),
-                   HEALTH_STATES)
-        change = self._lane(f"/joints/{joint}/verdict", joint, t, cls, VERDICT_LABELS)
+        health = np.where(cls == NO_VERDICT, HEALTH_STATES.index("no verdict"), (cls != NORMAL_CLASS).astype(int))
+        self._lane(f"/joints/{joint}/health_state", f"{joint}/health", t, health, HEALTH_STATES)
+        change = self._lane(f"/joints/{joint}/verdict", joint, t, cls, LANE_LABELS)
         if not len(change):
             return
         texts, levels = [], []
         for k in change:
             before = prev if k == change[0] else cls[k - 1]
             was = "start" if before is None else _short(int(before))
-            texts.append(f"{t[k]:.2f} s {joint}: {was} → {VERDICT_LABELS[cls[k]]}, p = {conf[k]:.2f}")
-            levels.append("INFO" if cls[k] == NORMAL_CLASS else "WARN")
+            p = "" if cls[k] == NO_VERDICT else f", p = {conf[k]:.2f}"
+            texts.append(f"{t[k]:.2f} s {joint}: {was} → {LANE_LABELS[cls[k]]}{p}")
+            levels.append("WARN" if cls[k] not in (NORMAL_CLASS, NO_VERDICT) else "INFO")
         self.rec.send_columns("/events", indexes=_time(t[change]),
                               columns=rr.TextLog.columns(text=texts, level=levels))
 
@@ -240,7 +251,7 @@ def start_recording(rec: rr.RecordingStream, maps: dict, properties: dict[str, d
 
 
 def _short(c: int) -> str:
-    return "normal" if c == NORMAL_CLASS else VERDICT_LABELS[c]
+    return "normal" if c == NORMAL_CLASS else LANE_LABELS[c]
 
 
 def open_recording(run_id: str) -> rr.RecordingStream:

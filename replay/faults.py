@@ -87,6 +87,9 @@ NORMAL_CLASS: int = FAULTS.index(NORMAL)  # the class index of "normal" (9)
 UNKNOWN_CLASS: int = N_CLASSES
 VERDICT_IDS: tuple[str, ...] = (*FAULT_IDS, "unknown")
 VERDICT_LABELS: tuple[str, ...] = (*CLASS_LABELS, "unknown fault")
+# A window that touches a gap in the log gets no verdict: some of its samples are not there (the health
+# check's thresholds were set on whole windows, and the network would read the interpolation).
+NO_VERDICT: int = N_CLASSES + 1
 _BY_ID = {f.id: f for f in FAULTS}
 
 

@@ -3,6 +3,7 @@ reference, no controller command, 50 Hz with jitter and holes, a gripper): a mod
 robot logs, calibration on a few normal logs, then replay and batch, with reading faults injected."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import polars as pl
@@ -10,8 +11,10 @@ import pytest
 import torch
 
 from conftest import run_cli
-from diagnose import Diagnoser
+from diagnose import Diagnoser, RunDiagnosis
+from replay import NO_VERDICT, NORMAL_CLASS, UNKNOWN_CLASS
 from robots import ARM_JOINTS, Fault, write_jtc_bag, write_teleop_log
+from rrd import read_rrd
 
 LEFT, LEFT_LEAD = "/robot/arm_left_follow/joint_states", "/robot/arm_left_lead/joint_states"
 MAP = ["--joint-topic", LEFT, "--reference-topic", LEFT_LEAD, "--joint-names", ",".join(ARM_JOINTS)]
@@ -86,6 +89,46 @@ def test_replay_of_a_faulty_log(cli, calibrated, robot, tmp_path):
     assert verdicts.pop(fault.joint) != "F10" and set(verdicts.values()) == {"F10"}, summary
     assert (tmp_path / "r.rrd").stat().st_size > 0
     assert "warning" not in proc.stderr  # calibrated
+
+
+def test_windows_across_a_hole_get_no_verdict(cli, calibrated, robot, tmp_path):
+    """The log's 90 ms holes are gaps at 50 Hz: a window that touches one is not judged (the health check's
+    thresholds were set on whole windows) in the replay's rows, the batch's tables and the recording."""
+    log = robot / "today" / "normal0.mcap"  # holes at 4.0, 9.5 and 15.2 s (write_teleop_log's default)
+    rep = json.loads(cli("replay", log, "--model", calibrated, "--save", tmp_path / "n.rrd", "--json", *MAP,
+                         check_rc=0).stdout.split("\nsaved")[0])
+    rows = pl.DataFrame(rep["windows"])
+    holes = pl.any_horizontal([(pl.col("start_s") <= a + 0.1) & (pl.col("end_s") >= a - 0.02)
+                               for a in (4.0, 9.5, 15.2)])
+    across, whole = rows.filter(holes), rows.filter(~holes)
+    assert across.height and across["verdict"].null_count() == across["health"].null_count() == across.height
+    assert whole["verdict"].null_count() == 0 and whole["health"].null_count() == 0
+    per_joint = rep["summary"]["per_joint"]
+    assert {j["verdict"] for j in per_joint} == {"F10"}
+    assert sum(j["no_verdict_windows"] for j in per_joint) == across.height
+    cli("batch", log, "--model", calibrated, "--out", tmp_path / "report", *MAP, check_rc=0)
+    table = pl.read_parquet(tmp_path / "report" / "windows.parquet")
+    assert table["verdict"].null_count() == table["class_id"].null_count() == across.height
+    _, ents = read_rrd(tmp_path / "n.rrd")
+    lane = [s[0] for s in ents["/joints/elbow/verdict"]["StateChange:state"] if s]
+    assert lane[:3] == ["F10 normal", "no verdict", "F10 normal"] and lane.count("no verdict") == 3  # one a hole
+
+
+def test_a_fault_must_hold_three_judged_windows():
+    """The run verdict's majority skips the windows without a verdict: one flagged window after a hole is
+    not a fault, three judged ones in a row across a hole are."""
+    n, u, gap = NORMAL_CLASS, UNKNOWN_CLASS, NO_VERDICT
+    lone = [n, n, gap, gap, gap, u, n, n, n]
+    held = [n, n, u, gap, gap, u, u, n, n]
+    verdict = np.array([lone, held]).T
+    w = len(verdict)
+    run = RunDiagnosis(Path("r.mcap"), "r", ["a", "b"], 50.0, 10.0, np.arange(w), np.arange(w) + 4.0,
+                       np.full((w, 2, 10), 0.1), np.ones((w, 2)), verdict, 1.0, np.full((w, 2), -1),
+                       np.zeros((w, 2), bool), np.full(w, np.nan))
+    joints = run.summary()["per_joint"]
+    assert [j["verdict"] for j in joints] == ["F10", "unknown"]
+    assert [j["no_verdict_windows"] for j in joints] == [3, 2] and joints[0]["first_fault_s"] == 9.0
+    assert (run.smoothed()[verdict == gap] == gap).all()
 
 
 def test_an_uncalibrated_model_of_many_arms_is_a_warning(cli, teleop_model, tmp_path):

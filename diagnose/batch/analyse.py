@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from replay import FAULT_IDS, FAULTS, NORMAL, VERDICT_IDS, JointDiagError, read_arm_logs
+from replay import FAULT_IDS, FAULTS, NO_VERDICT, NORMAL, VERDICT_IDS, JointDiagError, read_arm_logs
 
 from .parts import PROB_COLUMNS, RUN_SCHEMA, WINDOW_SCHEMA, content_key, write_part
 
@@ -74,12 +74,13 @@ def _fill(run: dict, windows: dict, result) -> None:
                windows=summary["windows"],
                verdicts=[r["verdict"] for r in per_joint], first_fault_s=[r["first_fault_s"] for r in per_joint],
                window_accuracy=summary["accuracy"])
-    faulty = [r for r in per_joint if r["verdict"] != NORMAL.id]
+    faulty = [r for r in per_joint if r["verdict"] not in (NORMAL.id, None)]
     if faulty:  # the run's verdict is that of its most faulty joint: localisation
         worst = max(faulty, key=lambda r: r["fault_windows"])
         run["verdict"], run["fault_joint"] = worst["verdict"], worst["joint"]
-    else:
-        run["verdict"], run["fault_joint"] = NORMAL.id, None
+    else:  # normal, or none where no joint had a window with all its samples
+        run["verdict"] = NORMAL.id if any(r["verdict"] for r in per_joint) else None
+        run["fault_joint"] = None
     firsts = [(r["first_fault_s"], r["joint"]) for r in per_joint if r["first_fault_s"] is not None]
     run["first_alarm_s"], run["first_alarm_joint"] = min(firsts) if firsts else (None, None)
     true_faulty = [r for r in per_joint if r["truth"] not in (None, NORMAL.id)]
@@ -96,10 +97,11 @@ def _fill(run: dict, windows: dict, result) -> None:
                "topic": [result.topic] * (w * j), "joint": result.joints * w,
                "start_s": np.repeat(result.start_s, j).astype(np.float64),  # arrays: 8 bytes a number, not 32
                "end_s": np.repeat(result.end_s, j).astype(np.float64),
-               "verdict": [VERDICT_IDS[v] for v in result.verdict.reshape(-1)],
+               "verdict": [None if v == NO_VERDICT else VERDICT_IDS[v] for v in result.verdict.reshape(-1)],
                "health": [None if not np.isfinite(h) else float(h) for h in result.health.reshape(-1)],
                "health_threshold": [result.threshold] * (w * j),
-               "class_id": [FAULT_IDS[c] for c in cls], "class_name": [FAULTS[c].name for c in cls],
+               "class_id": [None if c == NO_VERDICT else FAULT_IDS[c] for c in cls],
+               "class_name": [None if c == NO_VERDICT else FAULTS[c].name for c in cls],
                "confidence": p.max(1).astype(np.float64),
                **{c: p[:, k].astype(np.float64) for k, c in enumerate(PROB_COLUMNS)},
                "truth_id": [FAULT_IDS[t] if t >= 0 else None for t in truth]}

@@ -124,7 +124,7 @@ class Tables:
             return
         rows = {suffix: pl.read_parquet(self.parts / f"{name}{suffix}").filter(pl.col("key").is_in(keys)).drop("key")
                 for suffix in self._writers}
-        known = rows[WINDOWS_SUFFIX].filter(pl.col("truth_id").is_not_null())
+        known = rows[WINDOWS_SUFFIX].filter(pl.col("truth_id").is_not_null() & pl.col("verdict").is_not_null())
         for suffix, table in rows.items():
             self._pending[suffix].append(table)
         self._pending_bytes += rows[WINDOWS_SUFFIX].estimated_size()
@@ -160,9 +160,10 @@ def summarise(runs_path: Path, window_accuracy: float | None) -> dict:
     messages = runs.filter(pl.col("status") != "ok").select("message").head(20).collect()
     out = {"runs": counts[0], "ok": counts[1], "errors": counts[0] - counts[1],
            "verdicts": {VERDICT_LABELS[VERDICT_IDS.index(v)]: n for v, n in
-                        sorted(verdicts.items(), key=lambda kv: VERDICT_IDS.index(kv[0]))},
+                        sorted(verdicts.items(), key=lambda kv: VERDICT_IDS.index(kv[0])) if v is not None}
+           | ({"no verdict": verdicts[None]} if None in verdicts else {}),  # no window with all its samples
            "error_messages": messages["message"].to_list()}
-    labelled = ok.filter(pl.col("truth").is_not_null())
+    labelled = ok.filter(pl.col("truth").is_not_null() & pl.col("verdict").is_not_null())
     pairs = labelled.group_by("truth", "verdict").len().collect()
     if pairs.height:
         # rows: the ten true classes; columns: the verdicts, unknown fault last

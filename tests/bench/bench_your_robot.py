@@ -3,7 +3,9 @@
 Calibrated on 3 normal logs of 2 minutes of the fixture robot (tests/robots.py), then
 - false alarms: fault windows in 10 held-out normal logs of 60 s;
 - reading faults: a position frozen, zeroed or offset by 0.05 rad on one joint from a drawn onset
-  (30 runs): flagged on that joint only, and how long after the onset the first fault window ends;
+  (30 runs): flagged on that joint only, with no fault window before the onset on any joint, and how
+  long after the onset the first fault window ends (``READ_AHEAD_S``: a window ending just before the
+  onset may already read a faulty sample);
 - speed: reading a 10-minute 7-joint 50 Hz log and diagnosing its 6 arm joints (in process).
 
     python tests/bench/bench_your_robot.py [--model M.pt] [--work DIR]
@@ -32,6 +34,9 @@ JD = [sys.executable, "-m", "diagnose.cli"]
 LEFT, LEAD = "/robot/arm_left_follow/joint_states", "/robot/arm_left_lead/joint_states"
 MAP = ["--joint-topic", LEFT, "--reference-topic", LEAD, "--joint-names", ",".join(ARM_JOINTS)]
 SIGNALS = "position,velocity,effort,reference"
+# A window's last grid point is interpolated between the raw samples around it, so a window ending up to one
+# sample period (50 Hz, plus twice the +-6 ms jitter) before the onset already reads a faulty sample.
+READ_AHEAD_S = 1 / 50 + 2 * 0.006
 
 
 def run(*args) -> None:
@@ -74,14 +79,18 @@ def main() -> None:
     for name in ("normal", "faulty"):
         run("batch", root / name, "--model", cal, "--out", root / f"report-{name}", *MAP)
     normal = pl.read_parquet(root / "report-normal" / "windows.parquet")
-    alarms = normal.filter(pl.col("verdict") != "F10").height
-    print(f"normal: {alarms} fault windows of {normal.height} in {normal['file'].n_unique()} logs")
+    judged = normal.filter(pl.col("verdict").is_not_null())  # the others touch a hole in the log
+    alarms = judged.filter(pl.col("verdict") != "F10").height
+    runs = pl.read_parquet(root / "report-normal" / "runs.parquet")
+    flagged = runs.filter(pl.col("verdict") != "F10")
+    print(f"normal: {flagged.height} of {runs.height} logs with a fault verdict {flagged['verdict'].to_list()}; "
+          f"{alarms} fault windows of {judged.height} with a verdict ({normal.height - judged.height} touch a hole)")
     windows = pl.read_parquet(root / "report-faulty" / "windows.parquet")
     right, delays = 0, []
     for path, fault in faulty:
         mine = windows.filter((pl.col("file") == str(path)) & (pl.col("verdict") != "F10")).sort("end_s")
-        early = mine.filter(pl.col("end_s") < fault.onset_s).height
-        after = mine.filter(pl.col("end_s") >= fault.onset_s)
+        early = mine.filter(pl.col("end_s") < fault.onset_s - READ_AHEAD_S).height
+        after = mine.filter(pl.col("end_s") >= fault.onset_s - READ_AHEAD_S)
         delay = after["end_s"][0] - fault.onset_s if after.height else float("inf")
         only = set(after["joint"]) == {fault.joint}
         right += only and not early and delay <= 1.0
