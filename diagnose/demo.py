@@ -1,7 +1,7 @@
 """``jointdiag demo``: the main job on built-in defaults, from nothing to an .rrd file.
 
-Simulate a training set (10 faults x N runs of 40 s, SNR 10 dB; an existing one is reused or
-topped up), train a ResNet on it, simulate a fresh run that is normal until the onset and then
+Simulate a training set (10 faults x N runs of 40 s, SNR 10 dB, half of each fault's runs starting
+mid-run; an existing one is reused or topped up), train a ResNet on it, simulate a fresh run that is normal until the onset and then
 has the fault, replay it through the model and write ``OUT/demo.rrd``.
 """
 
@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from replay import FAULTS, NORMAL_CLASS, SimulationConfig, class_index, get_fault, next_indices, prepare_out_dir, \
-    simulate_folder
+from replay import FAULTS, NORMAL, NORMAL_CLASS, RANDOM_ONSET, SimulationConfig, class_index, get_fault, next_indices, \
+    prepare_out_dir, simulate_folder
 
 from .dataset import load_windows
 from .diagnoser import fit_on_windows
@@ -24,15 +24,24 @@ DEMO_WINDOW, DEMO_STRIDE = 216, 76  # a sparser stride than the paper's 29: 4x f
 
 
 def _training_set(train_dir: Path, runs_per_fault: int, seed: int) -> bool:
-    """Simulate what ``train_dir`` lacks of ``runs_per_fault`` runs a fault; True when it lacked any."""
+    """Simulate what ``train_dir`` lacks of ``runs_per_fault`` runs a fault; True when it lacked any.
+
+    A fault's first half of runs (by number) is faulty throughout, the second half starts at a random
+    onset (``RANDOM_ONSET``), so the model learns the windows just after a fault starts too and names
+    it sooner; the normal runs are normal throughout."""
     have = next_indices(prepare_out_dir(train_dir))
-    by_count: dict[int, list] = {}  # faults missing the same number of runs are simulated together
+    lacking = []  # (onset, fault, runs to add); a run's number says which half it is in
     for f in FAULTS:
-        by_count.setdefault(max(0, runs_per_fault - have.get(f.id, 0)), []).append(f)
-    for missing, faults in by_count.items():
-        if missing:
-            simulate_folder(train_dir, faults, missing, SimulationConfig(), seed=seed)
-    return any(by_count.keys() - {0})
+        whole, done = runs_per_fault if f is NORMAL else runs_per_fault // 2, have.get(f.id, 0)
+        lacking += [(0.0, f, whole - done), (RANDOM_ONSET, f, runs_per_fault - max(done, whole))]
+    for onset in (0.0, RANDOM_ONSET):  # whole-run first, so they take the first numbers
+        by_count: dict[int, list] = {}  # faults missing the same number of runs are simulated together
+        for o, f, n in lacking:
+            if o == onset and n > 0:
+                by_count.setdefault(n, []).append(f)
+        for n, faults in by_count.items():
+            simulate_folder(train_dir, faults, n, SimulationConfig(), onset_s=onset, seed=seed)
+    return any(n > 0 for *_, n in lacking)
 
 
 def run_demo(out: str | Path, fault_id: str = "F6", onset_s: float = 20.0, runs_per_fault: int = 16,
@@ -46,7 +55,8 @@ def run_demo(out: str | Path, fault_id: str = "F6", onset_s: float = 20.0, runs_
     fault = get_fault(fault_id)
     simulated = _training_set(train_dir, runs_per_fault, seed)
     say(f"1/4 {'simulated' if simulated else 'reused'} {len(FAULTS) * runs_per_fault} training runs "
-        f"({len(FAULTS)} faults x {runs_per_fault}, 40 s, SNR 10 dB) in {train_dir}")
+        f"({len(FAULTS)} faults x {runs_per_fault}, 40 s, SNR 10 dB; half of each fault's runs start mid-run) "
+        f"in {train_dir}")
     ws = load_windows(train_dir, "multi", DEMO_WINDOW, DEMO_STRIDE)
     res = fit_on_windows(ws, "resnet", "multi", "run", TrainConfig(epochs=epochs, patience=4, seed=seed))
     res.attach_maps(seed=seed)
