@@ -245,7 +245,10 @@ def format_run(summary: dict) -> str:
     """The lines ``jointdiag replay`` prints for one run's summary."""
     acc = "" if summary["accuracy"] is None else f", accuracy {100 * summary['accuracy']:.2f} % against ground truth"
     arm = f" ({summary['topic']})" if summary.get("topic") else ""
-    lines = [f"replayed {summary['run_id']}{arm}: {summary['windows']} windows{acc}"]
+    counts = [r["no_verdict_windows"] for r in summary["per_joint"]]
+    shared = counts[0] if len(set(counts)) == 1 else 0  # a gap in the log's messages: said once, not per joint
+    gaps = f" ({shared} touch a gap in the log: no verdict)" if shared else ""
+    lines = [f"replayed {summary['run_id']}{arm}: {summary['windows']} windows{gaps}{acc}"]
     for r in summary["per_joint"]:
         first = "" if r["first_fault_s"] is None else f", first fault verdict at {r['first_fault_s']:.2f} s"
         truth = ""
@@ -255,7 +258,10 @@ def format_run(summary: dict) -> str:
                 truth += f" from {r['onset_s']:.2f} s"
             if r["detection_delay_s"] is not None:
                 truth += f", detected {r['detection_delay_s']:.2f} s after the onset"
-        lines.append(f"  {r['joint']}: {r['verdict']} {r['verdict_name']}{first}{truth}")
+        verdict = f"{r['verdict']} {r['verdict_name']}" if r["verdict"] else "no verdict"
+        mine = 0 if shared else r["no_verdict_windows"]
+        gaps = f" ({mine} windows touch a gap: no verdict)" if mine else ""
+        lines.append(f"  {r['joint']}: {verdict}{gaps}{first}{truth}")
     if summary["latency_ms"]:
         lat = summary["latency_ms"]
         lines.append(f"  verdict latency after a window's last sample: median {lat['median']:.1f} ms, "

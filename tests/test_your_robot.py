@@ -106,6 +106,8 @@ def test_windows_across_a_hole_get_no_verdict(cli, calibrated, robot, tmp_path):
     per_joint = rep["summary"]["per_joint"]
     assert {j["verdict"] for j in per_joint} == {"F10"}
     assert sum(j["no_verdict_windows"] for j in per_joint) == across.height
+    text = cli("replay", log, "--model", calibrated, "--save", tmp_path / "t.rrd", *MAP, check_rc=0).stdout
+    assert f"windows ({across.height // len(ARM_JOINTS)} touch a gap in the log: no verdict)" in text, text
     cli("batch", log, "--model", calibrated, "--out", tmp_path / "report", *MAP, check_rc=0)
     table = pl.read_parquet(tmp_path / "report" / "windows.parquet")
     assert table["verdict"].null_count() == table["class_id"].null_count() == across.height
