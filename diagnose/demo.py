@@ -1,8 +1,9 @@
 """``jointdiag demo``: the main job on built-in defaults, from nothing to an .rrd file.
 
 Simulate a training set (10 faults x N runs of 40 s, SNR 10 dB, half of each fault's runs starting
-mid-run; an existing one is reused or topped up), train a ResNet on it, simulate a fresh run that is normal until the onset and then
-has the fault, replay it through the model and write ``OUT/demo.rrd``.
+mid-run; an existing one is reused or topped up), train a ResNet on it, simulate a fresh run that
+is normal until the onset and then has the fault, replay it through the model and write
+``OUT/demo.rrd``.
 """
 
 from __future__ import annotations

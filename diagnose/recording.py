@@ -33,8 +33,8 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from replay import (CLASS_LABELS, NO_VERDICT, NORMAL_CLASS, VERDICT_LABELS, ConfigError, JointLog, Resampled, atomic_path,
-                    fused_signal, prepare_out_dir, read_arm_logs)
+from replay import (CLASS_LABELS, NO_VERDICT, NORMAL_CLASS, VERDICT_LABELS, ConfigError, JointLog, Resampled,
+                    atomic_path, fused_signal, prepare_out_dir, read_arm_logs)
 
 from .diagnoser import Diagnoser
 from .diagnosis import check_compatible, diagnose_log, load_model
