@@ -20,5 +20,8 @@ def test_transfer_quick_writes_a_table_per_condition(cli, tmp_path):
         assert set(r["novel"]) == {"sensor gain 0.5", "actuator gain 0.5", "sensor noise bursts 0.5 rad",
                                    "actuator dead zone 2 N m"}
         assert all(0 <= v["unknown"] <= v["fault"] <= v["runs"] == 1 for v in r["novel"].values())
+        assert all(sum(v["verdicts"].values()) == 1 and v["top_wrong"] <= v["fault"] - v["unknown"] - (v["kin"] or 0)
+                   for v in r["novel"].values())
+        assert r["novel"]["sensor gain 0.5"]["kin"] in (0, 1) and r["novel"]["sensor noise bursts 0.5 rad"]["kin"] is None
         assert len(r["onset"]["delays_s"]) + r["onset"]["missed"] == 9  # one run of each fault
         assert r["calibration_s"] >= 120  # 5 normal runs of 30 s

@@ -34,6 +34,10 @@ from ..train import TrainConfig
 NOVEL_FAULTS = {"sensor gain 0.5": custom_fault(lam=0.5), "actuator gain 0.5": custom_fault(rho=0.5),
                 "sensor noise bursts 0.5 rad": custom_fault(burst_std=0.5),
                 "actuator dead zone 2 N m": custom_fault(dead_zone=2.0)}
+# The known class of the same kind as a novel fault, at another size (F7 reads 80 %, F2 delivers 80 %):
+# naming it is not wrong, so it is counted apart from the wrong known classes (issue 10: "unknown fault"
+# more often than any single wrong known class).
+NOVEL_KIN = {"sensor gain 0.5": "F7", "actuator gain 0.5": "F2"}
 
 
 @dataclass
@@ -174,10 +178,12 @@ class Transfer:
             folder = self._sim(f"novel{n}-{tag}", [fault], p.novel_runs, self._config(joints), [arm], seed + 3 + n)
             rs = _run_verdicts(cal, sorted(folder.glob("*.mcap")))
             verdicts = [max(r["per_joint"], key=lambda j: j["fault_windows"])["verdict"] for r in rs]
+            wrong = set(verdicts) - {"unknown", NORMAL.id, NOVEL_KIN.get(name)}
             novel[name] = {"runs": len(rs), "fault": sum(v != NORMAL.id for v in verdicts),
                            "unknown": sum(v == "unknown" for v in verdicts),
-                           "top_known": max([verdicts.count(v) for v in set(verdicts) - {"unknown", NORMAL.id}],
-                                            default=0)}
+                           "kin": verdicts.count(NOVEL_KIN[name]) if name in NOVEL_KIN else None,
+                           "top_wrong": max([verdicts.count(v) for v in wrong], default=0),
+                           "verdicts": {v: verdicts.count(v) for v in sorted(set(verdicts), key=str)}}
         row["novel"] = novel
         onset = self._sim(f"onset-{tag}", FAULTS[:-1], p.onset_runs, self._config(joints), [arm], seed + 9,
                           onset_s=p.onset_s)
@@ -205,7 +211,8 @@ class Transfer:
         if journal.exists():
             for line in journal.read_text().splitlines():
                 row = json.loads(line)
-                if row.get("plan") == asdict(p) and set(row["novel"]) == set(NOVEL_FAULTS):
+                if row.get("plan") == asdict(p) and set(row["novel"]) == set(NOVEL_FAULTS) and \
+                        all("top_wrong" in v for v in row["novel"].values()):
                     done[(row["joints"], row["arm"])] = row
         rows = []
         for joints in p.joints:
@@ -250,13 +257,14 @@ def write_transfer_report(out: Path, results: dict) -> Path:
             md += [f"## {joints} joint(s), target arms {where} the training ranges", "",
                    "| arm | uncalibrated acc. (%) | calibrated acc. (%) | faulty joint named (%) | "
                    "lowest class recall (%) | normal runs with a fault verdict | normal window FPR (%) | "
-                   "novel faults: fault / unknown / top known (runs) | onset delay median / max (s) |",
+                   "novel faults: fault / unknown / same kind / top wrong known (runs) | "
+                   "onset delay median / max (s) |",
                    "|---|---|---|---|---|---|---|---|---|"]
             for r in sel:
                 c, u = r["calibrated"], r["uncalibrated"]
                 low = min(c["recall"].items(), key=lambda kv: kv[1])
-                novel = "; ".join(f"{k}: {v['fault']}/{v['unknown']}/{v['top_known']} of {v['runs']}"
-                                  for k, v in r["novel"].items())
+                novel = "; ".join(f"{k}: {v['fault']}/{v['unknown']}/{'-' if v['kin'] is None else v['kin']}/"
+                                  f"{v['top_wrong']} of {v['runs']}" for k, v in r["novel"].items())
                 d = r["onset"]["delays_s"]
                 delay = f"{np.median(d):.2f} / {max(d):.2f}" if d else "-"
                 delay += f" ({r['onset']['missed']} missed)" if r["onset"]["missed"] else ""
