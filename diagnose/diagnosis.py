@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from replay import (FAULT_IDS, N_CLASSES, NO_VERDICT, NORMAL_CLASS, UNKNOWN_CLASS, VERDICT_IDS, VERDICT_LABELS,
-                    JointLog, LogError, read_joint_log, require_signals, resample, stream_windows)
+from replay import (FAULT_IDS, N_CLASSES, NO_VERDICT, NO_VERDICT_LABEL, NORMAL_CLASS, UNKNOWN_CLASS, VERDICT_LABELS,
+                    JointLog, LogError, read_joint_log, require_signals, resample, stream_windows, verdict_id)
 
 from .diagnoser import Diagnoser, ModelError
 from .embeddings import place
@@ -84,7 +84,7 @@ class RunDiagnosis:
         onset = self.onset_s.get(name)
         delay = detection_delay(s, end_s, true_class, onset)
         ok = (self.truth[:, j] >= 0) & ~self.straddle[:, j] & (self.verdict[:, j] != NO_VERDICT)
-        return {"joint": name, "verdict": _id(verdict), "verdict_name": _name(verdict),
+        return {"joint": name, "verdict": verdict_id(verdict), "verdict_name": _name(verdict),
                 "first_fault_s": first, "truth": FAULT_IDS[true_class] if true_class is not None else None,
                 "onset_s": onset, "detection_delay_s": delay,
                 "accuracy": float((self.predicted[ok, j] == self.truth[ok, j]).mean()) if ok.any() else None,
@@ -109,7 +109,7 @@ class RunDiagnosis:
                 c, v = int(cls[w, j]), int(self.verdict[w, j])
                 none = v == NO_VERDICT
                 rows.append({"topic": self.topic, "joint": name, "start_s": float(self.start_s[w]),
-                             "end_s": float(self.end_s[w]), "verdict": _id(v),
+                             "end_s": float(self.end_s[w]), "verdict": verdict_id(v),
                              "class_id": None if none else FAULT_IDS[c], "class_name": None if none else _name(c),
                              "confidence": None if none else float(self.proba[w, j, c]),
                              "health": _float(self.health[w, j]),
@@ -127,15 +127,10 @@ def _majority(c: np.ndarray) -> np.ndarray:
     return np.where(newest_ties, c, counts.argmax(-1))
 
 
-def _id(verdict: int) -> str | None:
-    """``F1`` ... ``F10``, ``unknown``; None for no verdict."""
-    return None if verdict == NO_VERDICT else VERDICT_IDS[verdict]
-
-
 def _name(verdict: int) -> str:
     """``normal``, ``sensor offset``, ..., ``unknown fault``, ``no verdict``."""
     if verdict == NO_VERDICT:
-        return "no verdict"
+        return NO_VERDICT_LABEL
     return VERDICT_LABELS[verdict] if verdict == UNKNOWN_CLASS else VERDICT_LABELS[verdict].split(" ", 1)[1]
 
 
@@ -203,11 +198,11 @@ def diagnose_log(path, diag: Diagnoser, *, sink=None, speed: float | None = None
         verdict, pos = np.full(len(x), NO_VERDICT), {}
         if whole.any():
             groups = np.repeat(np.arange(len(batch)), J)
-            judged = (x, groups) if whole.all() else (x[whole], groups[whole])  # no copy where nothing is missing
-            proba[whole], score[whole], verdict[whole], views = diag.assess(judged[0], with_views=maps,
-                                                                            groups=judged[1])
+            if not whole.all():  # no copy where nothing is missing
+                x, groups = x[whole], groups[whole]
+            proba[whole], score[whole], verdict[whole], views = diag.assess(x, with_views=maps, groups=groups)
             for view, p in (place(diag.tsne, views) if maps else {}).items():
-                pos[view] = np.full((len(x), 2), np.nan, np.float32)
+                pos[view] = np.full((len(whole), 2), np.nan, np.float32)
                 pos[view][whole] = p
         proba, score, verdict = proba.reshape(len(batch), J, -1), score.reshape(-1, J), verdict.reshape(-1, J)
         pos = {v: p.reshape(len(batch), J, 2) for v, p in pos.items()}
@@ -258,7 +253,7 @@ def format_run(summary: dict) -> str:
                 truth += f" from {r['onset_s']:.2f} s"
             if r["detection_delay_s"] is not None:
                 truth += f", detected {r['detection_delay_s']:.2f} s after the onset"
-        verdict = f"{r['verdict']} {r['verdict_name']}" if r["verdict"] else "no verdict"
+        verdict = f"{r['verdict']} {r['verdict_name']}" if r["verdict"] else NO_VERDICT_LABEL
         mine = 0 if shared else r["no_verdict_windows"]
         gaps = f" ({mine} windows touch a gap: no verdict)" if mine else ""
         lines.append(f"  {r['joint']}: {verdict}{gaps}{first}{truth}")

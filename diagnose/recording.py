@@ -33,8 +33,8 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from replay import (CLASS_LABELS, NO_VERDICT, NORMAL_CLASS, VERDICT_LABELS, ConfigError, JointLog, Resampled,
-                    atomic_path, fused_signal, prepare_out_dir, read_arm_logs)
+from replay import (CLASS_LABELS, NO_VERDICT, NO_VERDICT_LABEL, NORMAL_CLASS, VERDICT_LABELS, ConfigError, JointLog,
+                    Resampled, atomic_path, fused_signal, prepare_out_dir, read_arm_logs)
 
 from .diagnoser import Diagnoser
 from .diagnosis import check_compatible, diagnose_log, load_model
@@ -45,13 +45,13 @@ CLASS_COLORS = [(31, 119, 180), (255, 127, 14), (214, 39, 40), (148, 103, 189), 
                 (227, 119, 194), (188, 189, 34), (23, 190, 207), (44, 160, 44), (127, 127, 127)]
 VERDICT_COLORS = [*CLASS_COLORS, (0, 0, 0)]
 # The verdict lane's states: the verdicts, then "no verdict" (a window touching a gap) in light grey.
-LANE_LABELS = (*VERDICT_LABELS, "no verdict")
+LANE_LABELS = (*VERDICT_LABELS, NO_VERDICT_LABEL)
 LANE_COLORS = [*VERDICT_COLORS, (220, 220, 220)]
-assert LANE_LABELS[NO_VERDICT] == "no verdict"
+assert LANE_LABELS[NO_VERDICT] == NO_VERDICT_LABEL
 # Signals of one unit share a plot: the log attribute behind each series, by plot.
 SIGNAL_PLOTS = {"angle": ("reference", "position"), "velocity": ("reference_velocity", "velocity"),
                 "torque": ("command", "effort")}
-HEALTH_STATES = ("normal", "fault", "no verdict")
+HEALTH_STATES = ("normal", "fault", NO_VERDICT_LABEL)
 HEALTH_COLORS = [(44, 160, 44), (214, 39, 40), (220, 220, 220)]
 
 
@@ -218,7 +218,7 @@ class RerunSink:
 
     def _verdicts(self, joint: str, t: np.ndarray, cls: np.ndarray, conf: np.ndarray) -> None:
         prev = self._last.get(joint)
-        health = np.where(cls == NO_VERDICT, HEALTH_STATES.index("no verdict"), (cls != NORMAL_CLASS).astype(int))
+        health = np.where(cls == NO_VERDICT, HEALTH_STATES.index(NO_VERDICT_LABEL), (cls != NORMAL_CLASS).astype(int))
         self._lane(f"/joints/{joint}/health_state", f"{joint}/health", t, health, HEALTH_STATES)
         change = self._lane(f"/joints/{joint}/verdict", joint, t, cls, LANE_LABELS)
         if not len(change):

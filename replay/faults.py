@@ -90,6 +90,13 @@ VERDICT_LABELS: tuple[str, ...] = (*CLASS_LABELS, "unknown fault")
 # A window that touches a gap in the log gets no verdict: some of its samples are not there (the health
 # check's thresholds were set on whole windows, and the network would read the interpolation).
 NO_VERDICT: int = N_CLASSES + 1
+NO_VERDICT_LABEL = "no verdict"
+
+
+def verdict_id(verdict: int) -> str | None:
+    """``F1`` ... ``F10``, ``unknown``; None for ``NO_VERDICT`` (null in the tables)."""
+    return None if verdict == NO_VERDICT else VERDICT_IDS[verdict]
+
 _BY_ID = {f.id: f for f in FAULTS}
 
 

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from replay import FAULT_IDS, FAULTS, NO_VERDICT, NORMAL, VERDICT_IDS, JointDiagError, read_arm_logs
+from replay import FAULT_IDS, FAULTS, NO_VERDICT, NORMAL, JointDiagError, read_arm_logs, verdict_id
 
 from .parts import PROB_COLUMNS, RUN_SCHEMA, WINDOW_SCHEMA, content_key, write_part
 
@@ -97,7 +97,7 @@ def _fill(run: dict, windows: dict, result) -> None:
                "topic": [result.topic] * (w * j), "joint": result.joints * w,
                "start_s": np.repeat(result.start_s, j).astype(np.float64),  # arrays: 8 bytes a number, not 32
                "end_s": np.repeat(result.end_s, j).astype(np.float64),
-               "verdict": [None if v == NO_VERDICT else VERDICT_IDS[v] for v in result.verdict.reshape(-1)],
+               "verdict": [verdict_id(v) for v in result.verdict.reshape(-1)],
                "health": [None if not np.isfinite(h) else float(h) for h in result.health.reshape(-1)],
                "health_threshold": [result.threshold] * (w * j),
                "class_id": [None if c == NO_VERDICT else FAULT_IDS[c] for c in cls],

@@ -30,7 +30,7 @@ os.environ.setdefault("_RJEM_MALLOC_CONF", "dirty_decay_ms:0,muzzy_decay_ms:0")
 import numpy as np  # noqa: E402 - after the allocator setting
 import polars as pl  # noqa: E402
 
-from replay import FAULT_IDS, N_CLASSES, NORMAL, VERDICT_IDS, VERDICT_LABELS, atomic_path, file_hash
+from replay import FAULT_IDS, N_CLASSES, NO_VERDICT_LABEL, NORMAL, VERDICT_IDS, VERDICT_LABELS, atomic_path, file_hash
 
 PARTS = "parts"
 RUNS_SUFFIX, WINDOWS_SUFFIX = ".runs.parquet", ".windows.parquet"
@@ -161,7 +161,7 @@ def summarise(runs_path: Path, window_accuracy: float | None) -> dict:
     out = {"runs": counts[0], "ok": counts[1], "errors": counts[0] - counts[1],
            "verdicts": {VERDICT_LABELS[VERDICT_IDS.index(v)]: n for v, n in
                         sorted(verdicts.items(), key=lambda kv: VERDICT_IDS.index(kv[0])) if v is not None}
-           | ({"no verdict": verdicts[None]} if None in verdicts else {}),  # no window with all its samples
+           | ({NO_VERDICT_LABEL: verdicts[None]} if None in verdicts else {}),  # no window with all its samples
            "error_messages": messages["message"].to_list()}
     labelled = ok.filter(pl.col("truth").is_not_null() & pl.col("verdict").is_not_null())
     pairs = labelled.group_by("truth", "verdict").len().collect()
