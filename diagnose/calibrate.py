@@ -92,19 +92,23 @@ def calibrate(diag: Diagnoser, data: LogSet, false_alarms_per_hour: float = DEFA
                           f"to calibrate on: {len(w_held.x) // joints} held-out windows a joint, at least "
                           f"{MIN_HELD_OUT_WINDOWS} are needed (about {seconds / 60:.1f} min of usable normal "
                           "operation), because the false-alarm threshold is fitted on them")
-    robot = Normalizer.fit(w_fit.x)
-    pre = Preprocessor(diag.channels, robot_model, diag.preprocess.normalizer.with_robot(robot, diag.preprocess.input_channels))
+    channels = diag.preprocess.input_channels
+    robot = Normalizer.fit(w_fit.x[:, :len(channels)])
+    pre = Preprocessor(diag.channels, robot_model, diag.preprocess.normalizer.with_robot(robot, channels))
     x_fit_in, x_held_in = pre(w_fit.x), pre(w_held.x)
+    sig_fit, sig_held = pre.signature(w_fit.x), pre.signature(w_held.x)
     _, feats_fit = network_features(diag.classifier, x_fit_in)
     proba_held, feats_held = network_features(diag.classifier, x_held_in)
     f_fit, f_held = health_view(feats_fit), health_view(feats_held)
 
     def health_of(fit_rows, held_rows, feature_scores=None):
         return HealthModel.fit(f_fit[fit_rows], f_held[held_rows], diag.rate_hz, diag.replay_stride,
-                               false_alarms_per_hour, x_held_in[held_rows], pre.residual_indices, feature_scores)
+                               false_alarms_per_hour, x_held_in[held_rows], pre.residual_indices, feature_scores,
+                               None if sig_held is None else sig_held[held_rows])
 
     if len(data) > 1:
-        _refuse_faulty_logs(data, health_of, (w_fit, w_held), (f_fit, f_held), (x_fit_in, x_held_in))
+        _refuse_faulty_logs(data, health_of, (w_fit, w_held), (f_fit, f_held), (x_fit_in, x_held_in),
+                            (sig_fit, sig_held))
         # The features' threshold from each log scored by the other logs' Gaussian: another day's
         # trajectories move the features more than the rest of the same log does.
         health = health_of(slice(None), slice(None), out_of_group_scores(np.concatenate([f_fit, f_held]),
@@ -115,8 +119,9 @@ def calibrate(diag: Diagnoser, data: LogSet, false_alarms_per_hour: float = DEFA
               "seconds": float(sum(len(r.time_ns) for r in data.logs) / diag.rate_hz),
               "windows": {"fit": int(len(w_fit.x)), "held_out": int(len(w_held.x))},
               "feature_threshold": health.feature_threshold, "residual_thresholds": list(health.residual_thresholds),
+              "signature_threshold": health.signature_threshold,
               "false_alarms_per_hour": false_alarms_per_hour,
-              "held_out_normal_verdicts": float((health.score(f_held, x_held_in) <= health.threshold).mean()),
+              "held_out_normal_verdicts": float((health.score(f_held, x_held_in, sig_held) <= health.threshold).mean()),
               "held_out_network_normal": float((proba_held.argmax(1) == NORMAL_CLASS).mean()),
               "base_model": diag.identity, "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
     calibrated = dataclasses.replace(diag, preprocess=pre, health=health, calibration=report,
@@ -129,15 +134,16 @@ def load_calibration(diag: Diagnoser, logs, progress: bool = True, **read_option
     return diag.read_logs(logs, labelled=False, progress=progress, **read_options)
 
 
-def _refuse_faulty_logs(data: LogSet, health_of, windows, features, inputs) -> None:
+def _refuse_faulty_logs(data: LogSet, health_of, windows, features, inputs, signatures) -> None:
     """A log that the health check fitted on the *other* logs flags for much of its length shows a fault
     (or another robot): refuse it. (The network's own classes are no test: on a robot unlike its
     training arms they are not to be trusted before calibration.)"""
-    (w_fit, w_held), (f_fit, f_held), (x_fit, x_held) = windows, features, inputs
+    (w_fit, w_held), (f_fit, f_held), (x_fit, x_held), (s_fit, s_held) = windows, features, inputs, signatures
     for r, f in enumerate(data.files):
         others = health_of(w_fit.run != r, w_held.run != r)
-        mine = np.concatenate([others.score(f_fit[w_fit.run == r], x_fit[w_fit.run == r]),
-                               others.score(f_held[w_held.run == r], x_held[w_held.run == r])])
+        fit, held = w_fit.run == r, w_held.run == r
+        mine = np.concatenate([others.score(f_fit[fit], x_fit[fit], None if s_fit is None else s_fit[fit]),
+                               others.score(f_held[held], x_held[held], None if s_held is None else s_held[held])])
         flagged = mine > others.threshold
         if flagged.mean() > FAULTY_SHARE:
             joint_of = np.concatenate([w_fit.joint[w_fit.run == r], w_held.joint[w_held.run == r]])

@@ -34,7 +34,7 @@ from .health import HEALTH_VIEW_ORDER, HealthModel, KnownFaults, health_view, ve
 from .kinds import MODEL_KINDS
 from .metrics import evaluate_predictions
 from .models import ArchConfig
-from .preprocess import Normalizer, Preprocessor
+from .preprocess import Normalizer, Preprocessor, residual_channels
 from .train import TrainConfig
 
 FORMAT = "jointdiag-checkpoint"
@@ -136,13 +136,14 @@ class Diagnoser:
         proba, feats = network_features(self.classifier, x_in, views=None if with_views else HEALTH_VIEW_ORDER)
         if self.health is None:  # a model without a health check: the network's class alone
             return proba, np.full(len(proba), np.nan), proba.argmax(1), feats if with_views else {}
-        score, verdict = verdicts(proba, health_view(feats), self.health, self.known, x_in, groups)
+        score, verdict = verdicts(proba, health_view(feats), self.health, self.known, x_in, groups,
+                                  self.preprocess.signature(x_raw))
         return proba, score, verdict, feats if with_views else {}
 
     def extra_channels(self, res: Resampled) -> np.ndarray | None:
         """The channels this model computes on a resampled log before windowing (its robot model's residuals)."""
         try:
-            return self.preprocess.extra(res)
+            return self.preprocess.extra(res, self.window)
         except ValueError as err:  # a log the model cannot read as it is: one line, as any model error
             raise ModelError(str(err)) from None
 
@@ -263,9 +264,10 @@ def _normal_parts(data: LogSet, ws_raw: WindowSet, train: np.ndarray):
     train_runs = np.unique(ws_raw.run[train])
     robots = {a: data.fit_robot(np.intersect1d(data.runs_of(a), train_runs)) for a in data.arms} if uses_robot else {}
     ws = data.windows(lambda r: robots.get(data.arm[r]), keep_straddling=True)  # as fit_on_windows' ws_raw
-    channels = ws.channels
-    pooled = Normalizer.fit(ws.x[train], ws.y[train])  # what carries the class: every arm's statistics
-    x_in = np.empty_like(ws.x)
+    channels = data.channels + residual_channels(data.channels)
+    x_net = ws.x[:, :len(channels)]  # the health check's own channels are no network input
+    pooled = Normalizer.fit(x_net[train], ws.y[train])  # what carries the class: every arm's statistics
+    x_in = np.empty_like(x_net)
     arm_of = ws.run_arm[ws.run]
     # Each arm's scale from its normal *runs*, as calibration sees a robot: the healthy joints of a faulty
     # run feel the fault through the coupling, and would widen the scale the network learns on.
@@ -273,8 +275,8 @@ def _normal_parts(data: LogSet, ws_raw: WindowSet, train: np.ndarray):
     for k, a in enumerate(ws.arms):
         mine = arm_of == k
         on_arm = train[(mine & normal_run)[train]]
-        norm = pooled.with_robot(Normalizer.fit(ws.x[on_arm]), channels) if len(on_arm) else pooled
-        x_in[mine] = norm(ws.x[mine])
+        norm = pooled.with_robot(Normalizer.fit(x_net[on_arm]), channels) if len(on_arm) else pooled
+        x_in[mine] = norm(x_net[mine])
     if len(data.arms) == 1:  # one robot: its normal part is the model's
         default_robot = robots.get(data.arms[0])
         default_norm = pooled
@@ -284,7 +286,7 @@ def _normal_parts(data: LogSet, ws_raw: WindowSet, train: np.ndarray):
         normal_train = data.normal_runs(train_runs)
         if default_robot is not None:
             wp = data.windows(lambda r: default_robot, runs=normal_train)
-            default_norm = pooled.with_robot(Normalizer.fit(wp.x, wp.y), channels)
+            default_norm = pooled.with_robot(Normalizer.fit(wp.x[:, :len(channels)], wp.y), channels)
         else:
             default_norm = pooled
     return ws, x_in, Preprocessor(data.channels, default_robot, default_norm)
@@ -295,7 +297,7 @@ def replay_stride(train_stride: int) -> int:
 
 
 def fit_health(clf, x_in: np.ndarray, y: np.ndarray, train: np.ndarray, val: np.ndarray, rate_hz: float,
-               stride: int, pre: Preprocessor) -> tuple[HealthModel | None, KnownFaults | None]:
+               stride: int, pre: Preprocessor, signature: np.ndarray | None) -> tuple[HealthModel | None, KnownFaults | None]:
     """The health check on the training arms' normal windows (thresholds on the validation ones) and the
     reach of every known fault, in the network's last feature view."""
     normal_tr, normal_va = train[y[train] == NORMAL_CLASS], val[y[val] == NORMAL_CLASS]
@@ -304,7 +306,8 @@ def fit_health(clf, x_in: np.ndarray, y: np.ndarray, train: np.ndarray, val: np.
     def view(idx):
         return health_view(network_features(clf, x_in[idx])[1])
     health = HealthModel.fit(view(normal_tr), view(normal_va), rate_hz, replay_stride(stride),
-                             x_held_out=x_in[normal_va], residual_channels=pre.residual_indices)
+                             x_held_out=x_in[normal_va], residual_channels=pre.residual_indices,
+                             signature_held_out=None if signature is None else signature[normal_va])
     tr = train[np.random.default_rng(0).permutation(len(train))[:4000]]
     known = KnownFaults.fit(view(tr), y[tr], view(val), y[val])
     return health, known
@@ -338,7 +341,7 @@ def fit_on_windows(data: LogSet, kind: str, input_name: str | None = None, split
     t0 = time.perf_counter()
     clf.fit(x_in[tr], ws.y[tr], x_in[va], ws.y[va], progress=progress, desc=desc)
     seconds = time.perf_counter() - t0
-    health, known = fit_health(clf, x_in, ws.y, tr, va, ws.rate_hz, ws.stride, pre)
+    health, known = fit_health(clf, x_in, ws.y, tr, va, ws.rate_hz, ws.stride, pre, pre.signature(ws.x))
     metrics = {"train_seconds": seconds}
     for name, idx in (("train", tr), ("val", va), ("test", te)):
         idx = idx[~ws.straddle[idx]]

@@ -12,9 +12,13 @@ classes apart:
   the features). The features' threshold is set on held-out normal windows for a tenth of the
   false-alarm rate the user chooses (``FEATURE_SHARE``), each residual channel's for its share of the rest:
   the tail above their 90th percentile is fitted by an exponential (peaks over a threshold)
-  and extrapolated to the rate. The health score is the larger of the two
-  scores over their thresholds, so a window is a fault above 1. It is fitted at training (on
-  the training arms' normal windows) and again by calibration on the robot's own.
+  and extrapolated to the rate. A third detector, where the robot has a torque model, is the
+  sensor signature (``preprocess.TorqueModel.signature_scores``): the whole arm's torque
+  residuals read as a position-sensor fault of one joint, which the network, reading one joint
+  at a time, cannot see on a multi-joint arm; it shares the residuals' part of the rate. The
+  health score is the largest of the scores over their thresholds, so a window is a fault above
+  1. It is fitted at training (on the training arms' normal windows) and again by calibration on
+  the robot's own.
 - ``KnownFaults``: one Gaussian per class with a shared covariance, fitted at training; a
   window that the health check calls a fault but that is farther from the fault class the
   network names than that class's own validation windows get (their 99.5th percentile) is an
@@ -123,43 +127,73 @@ class HealthModel:
     report: dict
     residual_channels: tuple[int, ...] = ()  # the residual channels' indices in the network input
     residual_thresholds: tuple[float, ...] = ()  # one a residual channel (their tails differ: torque, tracking)
+    signature_threshold: float | None = None  # of the sensor signature; None: no such detector
 
     threshold = 1.0  # of the health score: each detector's score over its own threshold
 
     @classmethod
     def fit(cls, f_fit: np.ndarray, f_held_out: np.ndarray, rate_hz: float, stride: int,
             false_alarms_per_hour: float = DEFAULT_FALSE_ALARMS_PER_HOUR, x_held_out: np.ndarray | None = None,
-            residual_channels: tuple[int, ...] = (), feature_scores: np.ndarray | None = None) -> "HealthModel":
+            residual_channels: tuple[int, ...] = (), feature_scores: np.ndarray | None = None,
+            signature_held_out: np.ndarray | None = None) -> "HealthModel":
         """Gaussian on ``f_fit``, thresholds on ``f_held_out`` and ``x_held_out`` (normal windows' features and
-        network input; the residual detector only with ``residual_channels``). ``feature_scores``: held-out
-        feature scores to set the features' threshold on instead (:func:`out_of_group_scores`)."""
+        network input; the residual detector only with ``residual_channels``) and ``signature_held_out`` (their
+        sensor signature, :meth:`Preprocessor.signature`). ``feature_scores``: held-out feature scores to set
+        the features' threshold on instead (:func:`out_of_group_scores`)."""
         normal = Gaussian.fit(f_fit[_sample(len(f_fit))])
         p = false_alarms_per_hour / windows_per_hour(rate_hz, stride)
         residual_channels = tuple(residual_channels) if x_held_out is not None else ()
-        # The features take their share of the rate and the residual channels share the rest, so the union
-        # of all the detectors stays within the rate.
-        p_features = p * FEATURE_SHARE if residual_channels else p
+        # The features take their share of the rate and the physics detectors (residual channels, signature)
+        # share the rest, so the union of all the detectors stays within the rate.
+        physics = [*largest_residuals(x_held_out, residual_channels).T] if residual_channels else []
+        if signature_held_out is not None:
+            physics.append(np.asarray(signature_held_out, np.float64))
+        p_features = p * FEATURE_SHARE if physics else p
         held = normal.score(f_held_out) if feature_scores is None else feature_scores
         threshold, report = tail_threshold(held, p_features)
         report = {"features": report, "p_window": p, "residuals": []}
-        r_thresholds = []
-        for largest in largest_residuals(x_held_out, residual_channels).T if residual_channels else ():
-            t, rep = tail_threshold(largest, p * (1 - FEATURE_SHARE) / len(residual_channels))
-            r_thresholds.append(float(t))
+        thresholds = []
+        for scores in physics:
+            t, rep = tail_threshold(scores, p * (1 - FEATURE_SHARE) / len(physics))
+            thresholds.append(float(t))
             report["residuals"].append(rep)
-        return cls(normal, threshold, false_alarms_per_hour, report, residual_channels, tuple(r_thresholds))
+        signature = None
+        if signature_held_out is not None:
+            signature = thresholds.pop()
+            report["signature"] = report["residuals"].pop()
+        return cls(normal, threshold, false_alarms_per_hour, report, residual_channels, tuple(thresholds), signature)
 
-    def score(self, f: np.ndarray, x_in: np.ndarray | None = None) -> np.ndarray:
-        """The health score of windows (features ``f``, network input ``x_in``): a fault above 1."""
+    def score(self, f: np.ndarray, x_in: np.ndarray | None = None, signature: np.ndarray | None = None,
+              groups: np.ndarray | None = None) -> np.ndarray:
+        """The health score of windows (features ``f``, network input ``x_in``, sensor signature
+        ``signature``): a fault above 1.
+
+        With ``groups`` (the joints of one arm at one time) the signature speaks only where every
+        joint's own detectors are silent: a sensor fault hides from them, while an actuator fault or
+        a frozen reading shows there first, and its disturbance of the whole arm's torques would
+        read as a sensor fault of another joint.
+        """
         s = self.normal.score(f) / self.feature_threshold
         if self.residual_channels and x_in is not None:
             r = largest_residuals(x_in, self.residual_channels) / np.asarray(self.residual_thresholds)
             s = np.maximum(s, r.max(axis=1))
-        return s
+        sig = self.sensor_score(signature)
+        if sig is None:
+            return s
+        if groups is not None:
+            _, inv = np.unique(groups, return_inverse=True)
+            loud = np.zeros(inv.max() + 1 if len(inv) else 0, bool)
+            np.logical_or.at(loud, inv, s > self.threshold)
+            sig = np.where(loud[inv], 0.0, sig)
+        return np.maximum(s, sig)
+
+    def sensor_score(self, signature: np.ndarray | None) -> np.ndarray | None:
+        """The sensor signature over its threshold (a position-sensor fault of the joint above 1), or None."""
+        return None if self.signature_threshold is None or signature is None else signature / self.signature_threshold
 
     def state(self, prefix: str) -> tuple[dict, dict[str, np.ndarray]]:
         return ({"feature_threshold": self.feature_threshold, "residual_thresholds": list(self.residual_thresholds),
-                 "residual_channels": list(self.residual_channels),
+                 "residual_channels": list(self.residual_channels), "signature_threshold": self.signature_threshold,
                  "false_alarms_per_hour": self.false_alarms_per_hour, "report": self.report},
                 {f"{prefix}.mean": self.normal.mean, f"{prefix}.precision": self.normal.precision})
 
@@ -167,7 +201,7 @@ class HealthModel:
     def from_state(cls, meta: dict, arrays: dict[str, np.ndarray], prefix: str) -> "HealthModel":
         return cls(Gaussian(arrays[f"{prefix}.mean"], arrays[f"{prefix}.precision"]), float(meta["feature_threshold"]),
                    float(meta["false_alarms_per_hour"]), meta.get("report", {}), tuple(meta["residual_channels"]),
-                   tuple(meta["residual_thresholds"]))
+                   tuple(meta["residual_thresholds"]), meta.get("signature_threshold"))
 
 
 @dataclass
@@ -227,14 +261,14 @@ def isolate(score: np.ndarray, verdict: np.ndarray, groups: np.ndarray,
 
 
 def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: KnownFaults | None,
-             x_in: np.ndarray | None = None, groups: np.ndarray | None = None):
+             x_in: np.ndarray | None = None, groups: np.ndarray | None = None, signature: np.ndarray | None = None):
     """Per window: (health score, verdict). Verdicts are class indices, ``N_CLASSES`` for unknown fault.
 
     Normal where the score is at or below the threshold, or where :func:`isolate` (with
     ``groups``) puts the fault on another joint; else the fault class the network ranks first
     (normal left out), or unknown where the window is beyond that class's reach.
     """
-    score = health.score(f, x_in)
+    score = health.score(f, x_in, signature, groups)
     fault = score > health.threshold
     ranked = proba.copy()
     ranked[:, NORMAL_CLASS] = -1.0

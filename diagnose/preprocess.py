@@ -38,6 +38,9 @@ from replay import NORMAL_CLASS, LogError, Resampled
 
 RESIDUAL_CHANNELS = ("command_residual", "effort_residual")
 TRACKING_CHANNEL = "tracking_residual"
+# Not a network input: the health check's sensor-fault detector (TorqueModel.signature_scores), carried in
+# the raw windows after the network's channels, its value at a window's last sample.
+SIGNATURE_CHANNEL = "sensor_signature"
 ROBOT_SCALED = ("tracking_error", "velocity_error", "effort", "command", "actuator_residual", *RESIDUAL_CHANNELS,
                 TRACKING_CHANNEL)
 MOTION_SIGNALS = {"reference": ("reference", "reference_velocity"), "position": ("position", "velocity")}
@@ -45,6 +48,8 @@ COMPRESS = 1.0  # k of the asinh compression: linear within one normal spread, l
 COULOMB_SMOOTHING = 0.01  # rad/s, as the friction model: tanh(v / eps) instead of sign(v)
 MAX_FIT_ROWS = 60_000  # samples a least-squares fit uses: plenty for <= ~100 weights a joint
 RIDGE = 1e-8  # relative ridge on the standardised regressors, for conditioning only
+SIGNATURE_STEP = 1e-3  # rad, and relative for a gain: the finite difference of the torque model's sensitivity
+SIGNATURE_RIDGE = 1e-6  # relative, on the 2 x 2 normal equations (a joint at rest has no gain signature)
 
 
 def regressors(r: np.ndarray, rd: np.ndarray, rdd: np.ndarray, joint: int) -> np.ndarray:
@@ -100,6 +105,12 @@ def residual_channels(channels) -> tuple[str, ...]:
     return torque + ((TRACKING_CHANNEL,) if tracks(channels) else ())
 
 
+def detector_channels(channels) -> tuple[str, ...]:
+    """The channels a robot model appends to the raw windows for the health check alone, after
+    :func:`residual_channels`: the sensor signature, where there is a torque model."""
+    return (SIGNATURE_CHANNEL,) if torque_spec(channels) else ()
+
+
 def _motion(signals: dict[str, np.ndarray], rate_hz: float, motion: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     r, rd = (signals[k] for k in MOTION_SIGNALS[motion])
     return r, rd, np.gradient(rd, 1.0 / rate_hz, axis=0)
@@ -131,10 +142,17 @@ class TorqueModel:
     rate_hz: float
     motion: str = "reference"
     target: str = "command"
+    spread: np.ndarray | None = None  # [J] each joint's residual spread on the normal logs it was fitted on
 
     @property
     def joints(self) -> int:
         return len(self.weights)
+
+    @property
+    def has_signature(self) -> bool:
+        """Whether :meth:`signature_scores` says anything: on one joint the network reads the whole arm's
+        residuals itself (and there the ratio's tail varied too much from log to log to set a threshold on)."""
+        return self.joints > 1
 
     @classmethod
     def fit(cls, logs: list[Resampled], motion: str = "reference", target: str = "command") -> "TorqueModel":
@@ -150,12 +168,67 @@ class TorqueModel:
         keep = slice(None, None, max(1, len(r) // MAX_FIT_ROWS))
         r, rd, rdd, cmd = r[keep], rd[keep], rdd[keep], cmd[keep]
         weights = [_ridge_solve(regressors(r, rd, rdd, i), cmd[:, i]) for i in range(J)]
-        return cls(weights, float(rate), motion, target)
+        model = cls(weights, float(rate), motion, target)
+        model.spread = (cmd - model._torque(r, rd, rdd)).std(0)
+        return model
+
+    def _torque(self, r: np.ndarray, rd: np.ndarray, rdd: np.ndarray) -> np.ndarray:
+        return np.stack([regressors(r, rd, rdd, i) @ w for i, w in enumerate(self.weights)], axis=-1)
 
     def predict(self, signals: dict[str, np.ndarray]) -> np.ndarray:
         """The model's torque [M, J] for the reference motion in ``signals``."""
-        r, rd, rdd = _motion(signals, self.rate_hz, self.motion)
-        return np.stack([regressors(r, rd, rdd, i) @ w for i, w in enumerate(self.weights)], axis=-1)
+        return self._torque(*_motion(signals, self.rate_hz, self.motion))
+
+    def signature_scores(self, res: Resampled, window: int) -> np.ndarray:
+        """[M, J]: how well a position-sensor fault of joint j explains the whole arm's torque residual in the
+        window of ``window`` samples ending at each sample; 0 except on the joint that explains it best.
+
+        A sensor fault hides from the tracking (the controller tracks the faulty reading) and moves the
+        arm off its reference: every joint carrying the moved links needs another torque, the faulty
+        joint's own no more than the ones below it, so no single joint's residual points at it. An
+        offset b or a gain on joint k's reading changes the arm's torques by b dtau/dq_k or by the
+        sensitivity to scaling q_k and its derivatives: two signatures [L, J] of the fitted model. Their
+        least-squares fit to the window's residuals (each joint's in units of its normal spread, its
+        mean left out: an actuator offset's constant is not a sensor fault) explains a sum of squares
+        T_k of the window's E; the score is T_k / (E - T_k), explained over unexplained (an F
+        statistic). Not T_k alone: a motion faster than the calibration's leaves a model error that
+        T_k partly explains, and on development arms its 120-s normal runs reached 4x the threshold
+        of T_k set on the calibration, while their ratio stayed below that of the calibration.
+        A single fault sits on the joint of the largest T_k.
+        """
+        r, rd, rdd = _motion(res.signals, self.rate_hz, self.motion)
+        base = self._torque(r, rd, rdd)
+        spread = np.ones(self.joints) if self.spread is None else self.spread
+        z = np.nan_to_num((res.signals[self.target] - base) / spread)  # a gap's samples add nothing
+        M, J = z.shape
+        scores = np.zeros((M, J))
+        if M < window or not self.has_signature:
+            return scores
+        h = SIGNATURE_STEP
+
+        def sums(a):  # sums over each window, along time: [M - window + 1, ...]
+            c = np.cumsum(a, axis=0)
+            out = c[window - 1:].copy()
+            out[1:] -= c[:-window]
+            return out
+
+        sz = sums(z)
+        energy = (sums(z ** 2) - sz ** 2 / window).sum(1)  # [W]: the window's centred residual energy
+        for k in range(J):
+            e = np.eye(J)[k]
+            g = np.stack([self._torque(r + h * e, rd, rdd) - base,
+                          self._torque(r * (1 + h * e), rd * (1 + h * e), rdd * (1 + h * e)) - base], -1)
+            g = np.nan_to_num(g / (h * spread[:, None]))  # [M, J, 2]
+            sg = sums(g)
+            gram = (sums(g[..., :, None] * g[..., None, :]) - sg[..., :, None] * sg[..., None, :] / window).sum(1)
+            b = (sums(g * z[..., None]) - sg * sz[..., None] / window).sum(1)  # [W, 2]
+            gram += SIGNATURE_RIDGE * np.trace(gram, axis1=1, axis2=2)[:, None, None] * np.eye(2) + 1e-12 * np.eye(2)
+            scores[window - 1:, k] = (b * np.linalg.solve(gram, b[..., None])[..., 0]).sum(-1)
+        best = scores.argmax(1)
+        explained = scores[np.arange(M), best][window - 1:]
+        ratio = np.zeros(M)
+        ratio[window - 1:] = explained / np.maximum(energy - explained, 1e-9 * energy + 1e-12)
+        return np.where(np.arange(J) == best[:, None], ratio[:, None], 0.0)
 
     def residuals(self, res: Resampled) -> np.ndarray:
         """[M, J, K]: the command (when it is the target) and the delivered effort, each minus the model's torque."""
@@ -165,12 +238,14 @@ class TorqueModel:
 
     def to_dict(self) -> dict:
         return {"weights": [w.tolist() for w in self.weights], "rate_hz": self.rate_hz, "motion": self.motion,
-                "target": self.target}
+                "target": self.target, "spread": None if self.spread is None else self.spread.tolist()}
 
     @classmethod
     def from_dict(cls, d: dict) -> "TorqueModel":
+        spread = d.get("spread")  # absent from models saved before the sensor signature
         return cls([np.asarray(w, np.float64) for w in d["weights"]], float(d["rate_hz"]),
-                   d.get("motion", "reference"), d.get("target", "command"))
+                   d.get("motion", "reference"), d.get("target", "command"),
+                   None if spread is None else np.asarray(spread, np.float64))
 
 
 @dataclass
@@ -229,9 +304,13 @@ class RobotModel:
     def joints(self) -> int:
         return self.torque.joints if self.torque else len(self.tracking.weights)
 
-    def residuals(self, res: Resampled) -> np.ndarray:
-        """[M, J, K]: the torque residuals, then the tracking residual (:func:`residual_channels`)."""
-        return np.concatenate([m.residuals(res) for m in (self.torque, self.tracking) if m is not None], axis=-1)
+    def residuals(self, res: Resampled, window: int) -> np.ndarray:
+        """[M, J, K]: the torque residuals, then the tracking residual (:func:`residual_channels`), then the
+        sensor signature of the window of ``window`` samples ending at each sample (:func:`detector_channels`)."""
+        parts = [m.residuals(res) for m in (self.torque, self.tracking) if m is not None]
+        if self.torque is not None:
+            parts.append(self.torque.signature_scores(res, window)[..., None])
+        return np.concatenate(parts, axis=-1)
 
     def to_dict(self) -> dict:
         return {"torque": self.torque and self.torque.to_dict(), "tracking": self.tracking and self.tracking.to_dict()}
@@ -299,14 +378,20 @@ class Preprocessor:
 
     @property
     def input_channels(self) -> tuple[str, ...]:
+        """The network's input channels."""
         return self.channels + residual_channels(self.channels)
+
+    @property
+    def window_channels(self) -> tuple[str, ...]:
+        """The channels of the raw windows: the network's, then the health check's own."""
+        return self.input_channels + detector_channels(self.channels)
 
     @property
     def residual_indices(self) -> tuple[int, ...]:
         """Where the residual channels are in the network input."""
         return tuple(range(len(self.channels), len(self.input_channels)))
 
-    def extra(self, res: Resampled) -> np.ndarray | None:
+    def extra(self, res: Resampled, window: int) -> np.ndarray | None:
         """The channels computed on the log's grid and appended to the raw ones (the residuals)."""
         if not self.uses_robot_model(self.channels):
             return None
@@ -321,11 +406,17 @@ class Preprocessor:
             have = "no robot model" if self.robot is None else f"a robot model of a {self.robot.joints}-joint arm"
             raise ValueError(f"the model has {have}; this log's arm has {len(res.names)} joint(s): calibrate the "
                              "model on this robot's normal logs first (jointdiag calibrate)")
-        return self.robot.residuals(res)
+        return self.robot.residuals(res, window)
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
-        """Windows [N, C', L] with the extra channels -> network input."""
-        return self.normalizer(x)
+        """Raw windows [N, C', L] with the extra channels -> network input."""
+        return self.normalizer(x[:, :len(self.input_channels)])
+
+    def signature(self, x: np.ndarray) -> np.ndarray | None:
+        """The sensor signature [N] of raw windows [N, C', L] (its value at their last sample), or None."""
+        if SIGNATURE_CHANNEL not in self.window_channels or self.robot is None or not self.robot.torque.has_signature:
+            return None
+        return x[:, len(self.input_channels), -1].astype(np.float64)
 
     def to_dict(self) -> dict:
         return {"channels": list(self.channels), "robot": self.robot and self.robot.to_dict(),

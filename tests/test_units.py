@@ -5,7 +5,7 @@ import pytest
 
 from diagnose.diagnosis import detection_delay
 from diagnose.embeddings import _affinities, place
-from diagnose.health import ISOLATION, isolate
+from diagnose.health import ISOLATION, Gaussian, HealthModel, isolate
 from diagnose.preprocess import TorqueModel
 from replay import NORMAL_CLASS, ArmParams, PlanarArm, Resampled
 
@@ -36,8 +36,10 @@ def test_a_window_lands_inside_the_island_of_its_neighbours():
 
 
 def _resampled(arm: PlanarArm, seconds: float = 30.0, rate: float = 100.0, seed: int = 0,
-               effort_offset: float = 0.0) -> Resampled:
-    """A log on a grid whose command is the arm's exact inverse dynamics along a random motion."""
+               effort_offset: float = 0.0, reading_offset: np.ndarray | float = 0.0, noise: float = 0.0) -> Resampled:
+    """A log on a grid whose command is the arm's exact inverse dynamics along a random motion (``noise``
+    N m on it); the position reads it ``reading_offset`` [J] above where the arm is (a sensor offset the
+    loop tracks: the arm moves below the reference)."""
     rng = np.random.default_rng(seed)
     t = np.arange(int(seconds * rate)) / rate
     J = arm.n
@@ -46,8 +48,9 @@ def _resampled(arm: PlanarArm, seconds: float = 30.0, rate: float = 100.0, seed:
     q = (amp[None] * np.sin(arg)).sum(-1)
     qd = (amp[None] * 2 * np.pi * freq[None] * np.cos(arg)).sum(-1)
     qdd = np.gradient(qd, 1 / rate, axis=0)  # as the model differentiates the reference velocity
-    tau = (np.einsum("mkl,ml->mk", arm.inertia(q), qdd) + np.einsum("mkl,ml->mk", arm.coriolis(q, qd), qd)
-           + arm.gravity(q) + arm.friction(qd))
+    true = q - reading_offset
+    tau = (np.einsum("mkl,ml->mk", arm.inertia(true), qdd) + np.einsum("mkl,ml->mk", arm.coriolis(true, qd), qd)
+           + arm.gravity(true) + arm.friction(qd)) + (rng.normal(0, noise, q.shape) if noise else 0.0)
     signals = {"reference": q, "reference_velocity": qd, "position": q, "velocity": qd, "command": tau,
                "effort": tau + effort_offset}
     return Resampled((t * 1e9).astype(np.int64), rate, [f"joint_{i + 1}" for i in range(J)], signals,
@@ -81,6 +84,35 @@ def test_one_joints_own_model_misses_the_coupling_the_arm_model_sees():
                       test.valid[:, :1], test.labels[:, :1])
     single = np.abs(TorqueModel.fit(alone).residuals(test1)[2:-2, 0, 0]).max()
     assert single > 100 * coupled
+
+
+def test_the_sensor_signature_names_the_joint_of_an_offset_reading_not_the_joints_below_it():
+    """A reading 0.05 rad high on joint 2 of 3 moves the links it carries: joints 1 and 2 need the same
+    torque change, so neither torque residual names it; the whole arm's residuals do."""
+    arm = PlanarArm(ArmParams.uniform(3, mass=1.3, length=0.3))
+    model = TorqueModel.fit([_resampled(arm, seed=s, noise=0.2) for s in range(3)])
+    window = 200
+    normal = model.signature_scores(_resampled(arm, seed=9, noise=0.2), window)[window - 1:]
+    faulty = model.signature_scores(_resampled(arm, seed=9, noise=0.2, reading_offset=np.array([0, 0.05, 0])),
+                                    window)[window - 1:]
+    assert ((normal > 0).sum(1) <= 1).all() and ((faulty > 0).sum(1) <= 1).all()  # one joint at a time
+    assert (faulty.argmax(1) == 1).mean() > 0.95
+    assert (faulty.max(1) > 3 * normal.max()).mean() > 0.9 and np.median(faulty.max(1)) > 5 * normal.max()
+    again = TorqueModel.from_dict(model.to_dict())
+    np.testing.assert_allclose(again.signature_scores(_resampled(arm, seed=9), window), model.signature_scores(
+        _resampled(arm, seed=9), window))
+
+
+def test_the_signature_speaks_only_where_the_arms_own_detectors_are_silent():
+    """An actuator fault disturbs the whole arm's torques, which can read as another joint's sensor fault:
+    where a joint's own detectors flag the arm, the signature is left out of that arm's scores."""
+    health = HealthModel(Gaussian(np.zeros(2, np.float32), np.eye(2, dtype=np.float32)), 1.0, 1.0, {},
+                         signature_threshold=10.0)
+    features = np.array([[0, 0], [0, 0], [3, 0], [0, 0]], np.float32)  # joint 1 of time 1: 9 / 2 = 4.5
+    signature = np.array([0.0, 50.0, 0.0, 50.0])
+    groups = np.array([0, 0, 1, 1])
+    np.testing.assert_allclose(health.score(features, signature=signature, groups=groups), [0, 5, 4.5, 0])
+    np.testing.assert_allclose(health.score(features, signature=signature), [0, 5, 4.5, 5])  # no arm: each alone
 
 
 def test_detection_delay_counts_from_the_onset_to_the_first_right_verdict():
