@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from replay import N_CLASSES, NORMAL_CLASS
+from replay import FAULTS, N_CLASSES, NORMAL_CLASS
 
 from .kinds import DEFAULT_FALSE_ALARMS_PER_HOUR
 
@@ -46,6 +46,7 @@ ISOLATION = 0.5  # a flagged joint scoring below this share of its arm's worst j
 # on the teleop rig they flagged every fault of the reading no later than the features did.
 FEATURE_SHARE = 0.1
 SHRINKAGE = 0.1  # covariance shrinkage towards its mean variance: ~300 dimensions from a few thousand windows
+ACTUATOR_OFFSET, BOTH_OFFSETS = ([f.id for f in FAULTS].index(k) for k in ("F1", "F5"))
 
 
 def health_view(features: dict[str, np.ndarray]) -> np.ndarray:
@@ -276,6 +277,9 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
     out = np.where(fault, named, NORMAL_CLASS)
     if known is not None and fault.any():
         out[fault & ~known.is_known(f, named)] = N_CLASSES
+    sensor = health.sensor_score(signature)
+    if sensor is not None:  # an actuator offset with a sensor fault on the same joint: the network reads one joint
+        out[(out == ACTUATOR_OFFSET) & (sensor > health.threshold)] = BOTH_OFFSETS  # and cannot see the arm's part
     if groups is not None:
         out = isolate(score, out, groups, proba.argmax(1))
     return score, out

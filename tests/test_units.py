@@ -5,7 +5,7 @@ import pytest
 
 from diagnose.diagnosis import detection_delay
 from diagnose.embeddings import _affinities, place
-from diagnose.health import ISOLATION, Gaussian, HealthModel, isolate
+from diagnose.health import ISOLATION, Gaussian, HealthModel, isolate, verdicts
 from diagnose.preprocess import TorqueModel
 from replay import NORMAL_CLASS, ArmParams, PlanarArm, Resampled
 
@@ -113,6 +113,17 @@ def test_the_signature_speaks_only_where_the_arms_own_detectors_are_silent():
     groups = np.array([0, 0, 1, 1])
     np.testing.assert_allclose(health.score(features, signature=signature, groups=groups), [0, 5, 4.5, 0])
     np.testing.assert_allclose(health.score(features, signature=signature), [0, 5, 4.5, 5])  # no arm: each alone
+
+
+def test_an_actuator_offset_with_the_joints_sensor_signature_is_both_offsets():
+    """The network reads one joint and names F1; a sensor fault of the same joint in the arm's residuals makes it F5."""
+    health = HealthModel(Gaussian(np.zeros(2, np.float32), np.eye(2, dtype=np.float32)), 1.0, 1.0, {},
+                         signature_threshold=10.0)
+    proba = np.full((3, 10), 0.01, np.float32)
+    proba[:, 0] = 0.91  # F1 actuator offset
+    features = np.full((3, 2), 3.0, np.float32)  # flagged by the features alone (score 9)
+    _, verdict = verdicts(proba, features, health, None, signature=np.array([0.0, 5.0, 20.0]))
+    assert verdict.tolist() == [0, 0, 4]  # F1, F1, F5
 
 
 def test_detection_delay_counts_from_the_onset_to_the_first_right_verdict():
