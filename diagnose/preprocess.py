@@ -31,6 +31,7 @@ statistics, so calibration never moves a class.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -50,9 +51,23 @@ MAX_FIT_ROWS = 60_000  # samples a least-squares fit uses: plenty for <= ~100 we
 RIDGE = 1e-8  # relative ridge on the standardised regressors, for conditioning only
 SIGNATURE_STEP = 1e-3  # rad, and relative for a gain: the finite difference of the torque model's sensitivity
 SIGNATURE_RIDGE = 1e-6  # relative, on the 2 x 2 normal equations (a joint at rest has no gain signature)
+# The signatures move with the arm's motion (references below ~1 Hz), so they are computed at this rate and
+# interpolated: each is a whole-arm torque model evaluation (at the log's rate they took a 10-minute 6-joint
+# 50 Hz log's diagnosis from 1 s to 2.7 s); on development arms 10 Hz and the log's 100 Hz gave the same verdicts
+# to 0.03 points.
+SIGNATURE_RATE_HZ = 10.0
 
 
-def regressors(r: np.ndarray, rd: np.ndarray, rdd: np.ndarray, joint: int) -> np.ndarray:
+def couplings(r: np.ndarray, rd: np.ndarray, rdd: np.ndarray) -> np.ndarray:
+    """[M, J, J, 2]: the inertia and Coriolis terms of every pair of links (a, b) (:func:`regressors`),
+    computed once for all the joints of an arm."""
+    th, thd, thdd = np.cumsum(r, -1), np.cumsum(rd, -1), np.cumsum(rdd, -1)
+    d = th[:, :, None] - th[:, None, :]
+    return np.stack([np.cos(d) * thdd[:, None, :], np.sin(d) * thd[:, None, :] ** 2], axis=-1)
+
+
+def regressors(r: np.ndarray, rd: np.ndarray, rdd: np.ndarray, joint: int,
+               pairs: np.ndarray | None = None) -> np.ndarray:
     """The inverse-dynamics regressors of ``joint`` [M, F] from the whole arm's motion (each [M, J]).
 
     For a serial planar arm with absolute link angles th = cumsum(q), the torque at joint i is
@@ -64,21 +79,19 @@ def regressors(r: np.ndarray, rd: np.ndarray, rdd: np.ndarray, joint: int) -> np
       friction     q'_i, tanh(q'_i / eps), and a constant.
     Exact for the simulated arms; on another kinematic chain an approximation whose error the
     robot's own normalisation absorbs. One joint: [cos r, sin r, r'', r', tanh(r'/eps), 1].
+    Columns: gravity (cos, then sin, a = i..J-1), then for each a and b inertia and (a != b) Coriolis,
+    rotor (i > 0), friction. ``pairs``: :func:`couplings` of the same motion, where at hand.
     """
-    th, thd, thdd = np.cumsum(r, -1), np.cumsum(rd, -1), np.cumsum(rdd, -1)
+    th = np.cumsum(r, -1)
     J = r.shape[-1]
-    carried = range(joint, J)
-    cols = [np.cos(th[:, a]) for a in carried] + [np.sin(th[:, a]) for a in carried]
-    for a in carried:
-        for b in range(J):
-            d = th[:, a] - th[:, b]
-            cols.append(np.cos(d) * thdd[:, b])
-            if a != b:
-                cols.append(np.sin(d) * thd[:, b] ** 2)
+    pairs = couplings(r, rd, rdd) if pairs is None else pairs
+    same = np.arange(joint, J)[:, None] == np.arange(J)[None, :]  # [a, b]: a link's Coriolis term on itself is 0
+    keep = ~np.stack([np.zeros_like(same), same], axis=-1).reshape(-1)
+    cols = [np.cos(th[:, joint:]), np.sin(th[:, joint:]), pairs[:, joint:].reshape(len(r), -1)[:, keep]]
     if joint > 0:  # the joint's own rotor (armature) inertia; for joint 1 it is th''_1 above
-        cols.append(rdd[:, joint])
-    cols += [rd[:, joint], np.tanh(rd[:, joint] / COULOMB_SMOOTHING), np.ones(len(r))]
-    return np.stack(cols, axis=-1)
+        cols.append(rdd[:, joint:joint + 1])
+    cols.append(np.stack([rd[:, joint], np.tanh(rd[:, joint] / COULOMB_SMOOTHING), np.ones(len(r))], axis=-1))
+    return np.concatenate(cols, axis=-1)
 
 
 def torque_spec(channels) -> tuple[str, str] | None:
@@ -167,19 +180,45 @@ class TorqueModel:
         r, rd, rdd, cmd = (np.concatenate([p[k] for p in parts]) for k in range(4))
         keep = slice(None, None, max(1, len(r) // MAX_FIT_ROWS))
         r, rd, rdd, cmd = r[keep], rd[keep], rdd[keep], cmd[keep]
-        weights = [_ridge_solve(regressors(r, rd, rdd, i), cmd[:, i]) for i in range(J)]
+        pairs = couplings(r, rd, rdd)
+        weights = [_ridge_solve(regressors(r, rd, rdd, i, pairs), cmd[:, i]) for i in range(J)]
         model = cls(weights, float(rate), motion, target)
         model.spread = (cmd - model._torque(r, rd, rdd)).std(0)
         return model
 
+    @cached_property
+    def _dense(self) -> tuple[np.ndarray, ...]:
+        """The weights laid out by term for the whole arm (zero where a joint has no such regressor):
+        gravity cos, sin [J, a]; couplings [J, a, b, 2]; rotor, viscous, Coulomb, constant [J]."""
+        J = self.joints
+        cos, sin, pairs = np.zeros((J, J)), np.zeros((J, J)), np.zeros((J, J, J, 2))
+        rotor, viscous, coulomb, constant = np.zeros((4, J))
+        for i, w in enumerate(self.weights):
+            n = J - i
+            cos[i, i:], sin[i, i:] = w[:n], w[n:2 * n]
+            same = np.arange(i, J)[:, None] == np.arange(J)[None, :]
+            keep = ~np.stack([np.zeros_like(same), same], axis=-1)  # as regressors() orders them
+            block = np.zeros((n, J, 2))
+            block[keep] = w[2 * n:2 * n + keep.sum()]
+            pairs[i, i:] = block
+            rest = w[2 * n + keep.sum():]
+            if i > 0:
+                rotor[i], rest = rest[0], rest[1:]
+            viscous[i], coulomb[i], constant[i] = rest
+        return cos, sin, pairs.reshape(J, -1), rotor, viscous, coulomb, constant
+
     def _torque(self, r: np.ndarray, rd: np.ndarray, rdd: np.ndarray) -> np.ndarray:
-        return np.stack([regressors(r, rd, rdd, i) @ w for i, w in enumerate(self.weights)], axis=-1)
+        """The model's torque [M, J]: sum(regressors(.., i) @ weights[i]) without building the regressors."""
+        cos, sin, pairs, rotor, viscous, coulomb, constant = self._dense
+        th = np.cumsum(r, -1)
+        return (np.cos(th) @ cos.T + np.sin(th) @ sin.T + couplings(r, rd, rdd).reshape(len(r), -1) @ pairs.T
+                + rdd * rotor + rd * viscous + np.tanh(rd / COULOMB_SMOOTHING) * coulomb + constant)
 
     def predict(self, signals: dict[str, np.ndarray]) -> np.ndarray:
         """The model's torque [M, J] for the reference motion in ``signals``."""
         return self._torque(*_motion(signals, self.rate_hz, self.motion))
 
-    def signature_scores(self, res: Resampled, window: int) -> np.ndarray:
+    def signature_scores(self, res: Resampled, window: int, residual: np.ndarray | None = None) -> np.ndarray:
         """[M, J]: how well a position-sensor fault of joint j explains the whole arm's torque residual in the
         window of ``window`` samples ending at each sample; 0 except on the joint that explains it best.
 
@@ -194,16 +233,21 @@ class TorqueModel:
         statistic). Not T_k alone: a motion faster than the calibration's leaves a model error that
         T_k partly explains, and on development arms its 120-s normal runs reached 4x the threshold
         of T_k set on the calibration, while their ratio stayed below that of the calibration.
-        A single fault sits on the joint of the largest T_k.
+        A single fault sits on the joint of the largest T_k. ``residual`` [M, J]: the target's residual
+        (:meth:`residuals`), where it is at hand.
         """
-        r, rd, rdd = _motion(res.signals, self.rate_hz, self.motion)
-        base = self._torque(r, rd, rdd)
-        spread = np.ones(self.joints) if self.spread is None else self.spread
-        z = np.nan_to_num((res.signals[self.target] - base) / spread)  # a gap's samples add nothing
-        M, J = z.shape
+        M, J = len(res.time_ns), self.joints
         scores = np.zeros((M, J))
         if M < window or not self.has_signature:
             return scores
+        r, rd, rdd = _motion(res.signals, self.rate_hz, self.motion)
+        if residual is None:
+            residual = res.signals[self.target] - self._torque(r, rd, rdd)
+        spread = np.ones(J) if self.spread is None else self.spread
+        z = np.nan_to_num(residual / spread)  # a gap's samples add nothing
+        rows = np.unique(np.r_[np.arange(0, M, max(1, round(self.rate_hz / SIGNATURE_RATE_HZ))), M - 1])
+        r, rd, rdd = r[rows], rd[rows], rdd[rows]
+        base = self._torque(r, rd, rdd)
         h = SIGNATURE_STEP
 
         def sums(a):  # sums over each window, along time: [M - window + 1, ...]
@@ -215,10 +259,11 @@ class TorqueModel:
         sz = sums(z)
         energy = (sums(z ** 2) - sz ** 2 / window).sum(1)  # [W]: the window's centred residual energy
         for k in range(J):
-            e = np.eye(J)[k]
-            g = np.stack([self._torque(r + h * e, rd, rdd) - base,
-                          self._torque(r * (1 + h * e), rd * (1 + h * e), rdd * (1 + h * e)) - base], -1)
-            g = np.nan_to_num(g / (h * spread[:, None]))  # [M, J, 2]
+            e = np.eye(J)[k]  # joint k's reading: offset (q_k + h), then gain (q_k, q'_k, q''_k times 1 + h)
+            coarse = np.stack([self._torque(r + h * e, rd, rdd) - base,
+                               self._torque(r * (1 + h * e), rd * (1 + h * e), rdd * (1 + h * e)) - base], -1)
+            coarse = np.nan_to_num(coarse / (h * spread[:, None])).reshape(len(rows), -1)
+            g = np.stack([np.interp(np.arange(M), rows, c) for c in coarse.T], -1).reshape(M, J, 2)
             sg = sums(g)
             gram = (sums(g[..., :, None] * g[..., None, :]) - sg[..., :, None] * sg[..., None, :] / window).sum(1)
             b = (sums(g * z[..., None]) - sg * sz[..., None] / window).sum(1)  # [W, 2]
@@ -308,8 +353,8 @@ class RobotModel:
         """[M, J, K]: the torque residuals, then the tracking residual (:func:`residual_channels`), then the
         sensor signature of the window of ``window`` samples ending at each sample (:func:`detector_channels`)."""
         parts = [m.residuals(res) for m in (self.torque, self.tracking) if m is not None]
-        if self.torque is not None:
-            parts.append(self.torque.signature_scores(res, window)[..., None])
+        if self.torque is not None:  # its target's residual is the first torque residual
+            parts.append(self.torque.signature_scores(res, window, parts[0][..., 0])[..., None])
         return np.concatenate(parts, axis=-1)
 
     def to_dict(self) -> dict:
