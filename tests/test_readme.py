@@ -43,6 +43,6 @@ def test_readme_blocks_run_in_order(workdir, monkeypatch):
     assert w.x.dtype == np.float32 and w.x.ndim == 4 and w.x.shape[0] == len(log.names)
     assert w.labels.shape == w.x.shape[:2]
     assert scope["step"].x.shape[0] == w.x.shape[0] and scope["step"].x.shape[-1] == w.x.shape[-1]
-    assert w.x.shape[2] == len(scope["model"].preprocess.input_channels)  # the model's channels, residuals too
+    assert w.x.shape[2] == len(scope["model"].preprocess.window_channels)  # the model's channels, residuals too
     per_joint = scope["result"].summary()["per_joint"]
     assert [r["joint"] for r in per_joint] == log.names and per_joint[0]["truth"] == "F6"
