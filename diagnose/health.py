@@ -97,15 +97,25 @@ def out_of_group_scores(f: np.ndarray, groups: np.ndarray) -> np.ndarray:
     return scores
 
 
-def tail_threshold(scores: np.ndarray, p_window: float) -> tuple[float, dict]:
-    """The score exceeded by a normal window with probability ``p_window`` (exponential tail fit)."""
+def tail_threshold(scores: np.ndarray, p_window: float, heavy: bool = False) -> tuple[float, dict]:
+    """The score exceeded by a normal window with probability ``p_window``: an exponential fit of the tail,
+    or with ``heavy`` a generalised Pareto one (its shape by the method of moments, at least 0)."""
     scores = np.sort(np.asarray(scores, np.float64))
     u = float(np.quantile(scores, TAIL_QUANTILE))
     excess = scores[scores > u] - u
     beta = float(excess.mean()) if len(excess) else 1e-6
+    shape = 0.0
+    if heavy and len(excess) > 1:
+        shape = max(0.0, 0.5 * (1 - beta ** 2 / max(float(excess.var()), 1e-12)))
+        beta = 0.5 * beta * (beta ** 2 / max(float(excess.var()), 1e-12) + 1)
     p_u = 1 - TAIL_QUANTILE
-    t = u + beta * math.log(p_u / p_window) if p_window < p_u else float(np.quantile(scores, 1 - p_window))
-    return t, {"tail_from": u, "tail_scale": beta, "held_out_windows": int(len(scores)),
+    if p_window >= p_u:
+        t = float(np.quantile(scores, 1 - p_window))
+    elif shape > 0:
+        t = u + beta / shape * ((p_u / p_window) ** shape - 1)
+    else:
+        t = u + beta * math.log(p_u / p_window)
+    return t, {"tail_from": u, "tail_scale": beta, "tail_shape": shape, "held_out_windows": int(len(scores)),
                "held_out_above": int((scores > t).sum())}
 
 
@@ -154,8 +164,10 @@ class HealthModel:
         threshold, report = tail_threshold(held, p_features)
         report = {"features": report, "p_window": p, "residuals": []}
         thresholds = []
-        for scores in physics:
-            t, rep = tail_threshold(scores, p * (1 - FEATURE_SHARE) / len(physics))
+        for k, scores in enumerate(physics):
+            # the signature, a ratio, has a heavier tail than exponential (the last of the physics detectors)
+            heavy = signature_held_out is not None and k == len(physics) - 1
+            t, rep = tail_threshold(scores, p * (1 - FEATURE_SHARE) / len(physics), heavy)
             thresholds.append(float(t))
             report["residuals"].append(rep)
         signature = None

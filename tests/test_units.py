@@ -5,7 +5,7 @@ import pytest
 
 from diagnose.diagnosis import detection_delay
 from diagnose.embeddings import _affinities, place
-from diagnose.health import ISOLATION, Gaussian, HealthModel, isolate, verdicts
+from diagnose.health import ISOLATION, Gaussian, HealthModel, isolate, tail_threshold, verdicts
 from diagnose.preprocess import TorqueModel
 from replay import NORMAL_CLASS, ArmParams, PlanarArm, Resampled
 
@@ -124,6 +124,17 @@ def test_an_actuator_offset_with_the_joints_sensor_signature_is_both_offsets():
     features = np.full((3, 2), 3.0, np.float32)  # flagged by the features alone (score 9)
     _, verdict = verdicts(proba, features, health, None, signature=np.array([0.0, 5.0, 20.0]))
     assert verdict.tolist() == [0, 0, 4]  # F1, F1, F5
+
+
+def test_a_heavy_tail_is_extrapolated_as_one_and_an_exponential_one_as_before():
+    """The signature's ratio has a power-law tail: an exponential fit puts its threshold far too low."""
+    rng = np.random.default_rng(3)
+    pareto, p = rng.pareto(4.0, 20000), 1e-5  # P(X > x) = (1 + x)^-4
+    true = p ** -0.25 - 1
+    heavy, report = tail_threshold(pareto, p, heavy=True)
+    assert tail_threshold(pareto, p)[0] < 0.4 * true and abs(heavy / true - 1) < 0.25 and report["tail_shape"] > 0.15
+    exponential = rng.exponential(1.0, 20000)  # its shape comes out near 0: the same threshold
+    assert tail_threshold(exponential, p, heavy=True)[0] == pytest.approx(tail_threshold(exponential, p)[0], rel=0.2)
 
 
 def test_detection_delay_counts_from_the_onset_to_the_first_right_verdict():

@@ -10,6 +10,7 @@ through ``jointdiag batch``. Prints the runs with a fault verdict and the window
 from __future__ import annotations
 
 import argparse
+import re
 import subprocess
 import sys
 import tempfile
@@ -30,7 +31,10 @@ def main() -> None:
     args = ap.parse_args()
     root = args.work or Path(tempfile.mkdtemp(prefix="bench-false-alarms-"))
     for model in args.models:
-        joints = int(model.stem.rsplit("-j", 1)[-1])  # model-jN.pt, as bench --transfer names them
+        named = re.match(r"model-j(\d+)", model.stem)  # model-jN[-digest].pt, as bench --transfer names them
+        if not named:
+            sys.exit(f"{model}: the name does not say the joints (model-jN...pt, as bench --transfer writes)")
+        joints = int(named.group(1))
         arm = draw_arms(1, joints, SEED + joints)[0]
         tag = f"j{joints}-{arm.arm_id}"
         calib, normal = root / f"calib-{tag}", root / f"normal-{tag}"
