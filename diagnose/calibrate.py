@@ -102,7 +102,8 @@ def calibrate(diag: Diagnoser, data: LogSet, false_alarms_per_hour: float = DEFA
         # Each whole log under the torque model of the *other* logs: a model fitted on the same log's first 70 %
         # explains its rest better than a new log (with the in-log threshold, 2 of 50 normal 120-s runs of a
         # held-out 3-joint arm had a fault verdict; with each log's last 30 % under the others' model, 1).
-        others = [RobotModel.fit([g for i, g in enumerate(fit.logs) if i != r], diag.channels) for r in range(len(data))]
+        others = [RobotModel.fit([g for i, g in enumerate(fit.logs) if i != r], diag.channels)
+                  for r in range(len(data))]
         w_out = data.windows(lambda r: others[r], labelled_only=False)
         sig_out, sig_run = pre.signature(w_out.x), w_out.run
     _, feats_fit = network_features(diag.classifier, x_fit_in)

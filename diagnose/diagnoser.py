@@ -297,8 +297,10 @@ def replay_stride(train_stride: int) -> int:
 
 
 def fit_health(clf, x_in: np.ndarray, y: np.ndarray, train: np.ndarray, val: np.ndarray, rate_hz: float,
-               stride: int, pre: Preprocessor, signature: np.ndarray | None) -> tuple[HealthModel | None, KnownFaults | None]:
-    """The health check on the training arms' normal windows (thresholds on the validation ones) and the
+               stride: int, pre: Preprocessor, signature: np.ndarray | None,
+               ) -> tuple[HealthModel | None, KnownFaults | None]:
+    """The health check on the training arms' normal windows (thresholds on the validation ones; ``signature``:
+    every window's sensor signature, :meth:`Preprocessor.signature`) and the
     reach of every known fault, in the network's last feature view."""
     normal_tr, normal_va = train[y[train] == NORMAL_CLASS], val[y[val] == NORMAL_CLASS]
     if not len(normal_tr) or not len(normal_va):

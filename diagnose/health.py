@@ -15,7 +15,8 @@ classes apart:
   and extrapolated to the rate. A third detector, where the robot has a torque model, is the
   sensor signature (``preprocess.TorqueModel.signature_scores``): the whole arm's torque
   residuals read as a position-sensor fault of one joint, which the network, reading one joint
-  at a time, cannot see on a multi-joint arm; it shares the residuals' part of the rate. The
+  at a time, cannot see on a multi-joint arm; it shares the residuals' part of the rate, its
+  tail fitted by a generalised Pareto law (a ratio's tail is heavier than exponential). The
   health score is the largest of the scores over their thresholds, so a window is a fault above
   1. It is fitted at training (on the training arms' normal windows) and again by calibration on
   the robot's own.
@@ -156,24 +157,22 @@ class HealthModel:
         residual_channels = tuple(residual_channels) if x_held_out is not None else ()
         # The features take their share of the rate and the physics detectors (residual channels, signature)
         # share the rest, so the union of all the detectors stays within the rate.
-        physics = [*largest_residuals(x_held_out, residual_channels).T] if residual_channels else []
-        if signature_held_out is not None:
-            physics.append(np.asarray(signature_held_out, np.float64))
+        residuals = [*largest_residuals(x_held_out, residual_channels).T] if residual_channels else []
+        physics = len(residuals) + (signature_held_out is not None)
         p_features = p * FEATURE_SHARE if physics else p
+        p_physics = p * (1 - FEATURE_SHARE) / max(1, physics)
         held = normal.score(f_held_out) if feature_scores is None else feature_scores
         threshold, report = tail_threshold(held, p_features)
         report = {"features": report, "p_window": p, "residuals": []}
         thresholds = []
-        for k, scores in enumerate(physics):
-            # the signature, a ratio, has a heavier tail than exponential (the last of the physics detectors)
-            heavy = signature_held_out is not None and k == len(physics) - 1
-            t, rep = tail_threshold(scores, p * (1 - FEATURE_SHARE) / len(physics), heavy)
+        for largest in residuals:
+            t, rep = tail_threshold(largest, p_physics)
             thresholds.append(float(t))
             report["residuals"].append(rep)
         signature = None
-        if signature_held_out is not None:
-            signature = thresholds.pop()
-            report["signature"] = report["residuals"].pop()
+        if signature_held_out is not None:  # a ratio of energies: its tail is heavier than exponential
+            signature, report["signature"] = tail_threshold(np.asarray(signature_held_out, np.float64), p_physics,
+                                                            heavy=True)
         return cls(normal, threshold, false_alarms_per_hour, report, residual_channels, tuple(thresholds), signature)
 
     def score(self, f: np.ndarray, x_in: np.ndarray | None = None, signature: np.ndarray | None = None,
