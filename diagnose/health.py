@@ -4,8 +4,8 @@ Both live in the network's last feature space (``HEALTH_VIEW``: the last residua
 channel's mean and maximum over the window), where the network has learnt what tells the
 classes apart:
 
-- ``HealthModel``: how far a window is from the robot's *normal* windows, by two detectors:
-  the Mahalanobis distance to their Gaussian in the feature view (mean and a shrunk
+- ``HealthModel``: how far a window is from the robot's *normal* windows, by two detectors
+  (three on an arm of several joints): the Mahalanobis distance to their Gaussian in the feature view (mean and a shrunk
   covariance; squared and divided by the dimension), and the largest residual of the robot
   model in the window, per residual channel (``preprocess.residual_channels``, as the network
   reads them: a frozen or offset reading shows there from its first sample, before it moves
