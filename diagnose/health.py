@@ -4,22 +4,22 @@ Both live in the network's last feature space (``HEALTH_VIEW``: the last residua
 channel's mean and maximum over the window), where the network has learnt what tells the
 classes apart:
 
-- ``HealthModel``: how far a window is from the robot's *normal* windows, by two detectors
-  (three on an arm of several joints): the Mahalanobis distance to their Gaussian in the feature view (mean and a shrunk
-  covariance; squared and divided by the dimension), and the largest residual of the robot
-  model in the window, per residual channel (``preprocess.residual_channels``, as the network
-  reads them: a frozen or offset reading shows there from its first sample, before it moves
-  the features). The features' threshold is set on held-out normal windows for a tenth of the
-  false-alarm rate the user chooses (``FEATURE_SHARE``), each residual channel's for its share of the rest:
-  the tail above their 90th percentile is fitted by an exponential (peaks over a threshold)
-  and extrapolated to the rate. A third detector, where the robot has a torque model, is the
-  sensor signature (``preprocess.TorqueModel.signature_scores``): the whole arm's torque
-  residuals read as a position-sensor fault of one joint, which the network, reading one joint
-  at a time, cannot see on a multi-joint arm; it shares the residuals' part of the rate, its
-  tail fitted by a generalised Pareto law (a ratio's tail is heavier than exponential). The
-  health score is the largest of the scores over their thresholds, so a window is a fault above
-  1. It is fitted at training (on the training arms' normal windows) and again by calibration on
-  the robot's own.
+- ``HealthModel``: how far a window is from the robot's *normal* windows, by two detectors (three
+  on an arm of several joints): the Mahalanobis distance to their Gaussian in the feature view
+  (mean and a shrunk covariance; squared and divided by the dimension), and the largest residual
+  of the robot model in the window, per residual channel (``preprocess.residual_channels``, as the
+  network reads them: a frozen or offset reading shows there from its first sample, before it
+  moves the features). The features' threshold is set on held-out normal windows for a tenth of
+  the false-alarm rate the user chooses (``FEATURE_SHARE``), each residual channel's for its share
+  of the rest: the tail above their 90th percentile is fitted by an exponential (peaks over a
+  threshold) and extrapolated to the rate. A third detector, where the robot has a torque model,
+  is the sensor signature (``preprocess.TorqueModel.signature_scores``): the whole arm's torque
+  residuals read as a position-sensor fault of one joint, which the network, reading one joint at
+  a time, cannot see on a multi-joint arm; it shares the residuals' part of the rate, its tail
+  fitted by a generalised Pareto law (a ratio's tail is heavier than exponential). The health
+  score is the largest of the scores over their thresholds, so a window is a fault above 1. It is
+  fitted at training (on the training arms' normal windows) and again by calibration on the
+  robot's own.
 - ``KnownFaults``: one Gaussian per class with a shared covariance, fitted at training; a
   window that the health check calls a fault but that is farther from the fault class the
   network names than that class's own validation windows get (their 99.5th percentile) is an
