@@ -229,7 +229,9 @@ def cmd_calibrate(args) -> int:
     print(f"calibrated {args.model} ({diag.identity}) to {len(data)} log(s) of {', '.join(rep['joints'])}: "
           f"{rep['seconds'] / 60:.1f} min of normal operation, {rep['windows']['fit']:,} windows fitted, "
           f"{rep['windows']['held_out']:,} held out; health thresholds (features {rep['feature_threshold']:.3g}, "
-          f"largest residuals {', '.join(f'{t:.3g}' for t in rep['residual_thresholds'])}) for "
+          f"largest residuals {', '.join(f'{t:.3g}' for t in rep['residual_thresholds'])}"
+          + ("" if rep["signature_threshold"] is None else f", sensor signature {rep['signature_threshold']:.3g}")
+          + ") for "
           f"{rep['false_alarms_per_hour']:g} false alarms an hour a joint ({100 * rep['held_out_normal_verdicts']:.2f} % "
           f"of held-out windows read normal); saved {args.out} ({calibrated.identity})")
     return 0

@@ -52,6 +52,7 @@ def calibrated(teleop_model, robot):
     out = robot / "left-arm.pt"
     proc = run_cli("calibrate", teleop_model, robot / "normal", "--out", out, *MAP, check_rc=0)
     assert f"3 log(s) of {', '.join(ARM_JOINTS)}" in proc.stdout
+    assert ", sensor signature " in proc.stdout  # an arm of several joints has the third detector
     return out
 
 
@@ -61,6 +62,7 @@ def test_the_checkpoint_records_the_signals_it_reads(teleop_model, calibrated):
     cal = Diagnoser.load(calibrated)
     assert cal.signals == SIGNALS.split(",") and cal.preprocess.robot.joints == len(ARM_JOINTS)
     assert "tracking_residual" in cal.preprocess.input_channels
+    assert cal.health.signature_threshold > 0 and cal.preprocess.window_channels[-1] == "sensor_signature"
 
 
 def test_batch_no_false_alarm_and_each_fault_on_its_joint_within_a_second(cli, calibrated, robot, tmp_path):
