@@ -66,6 +66,12 @@ def couplings(r: np.ndarray, rd: np.ndarray, rdd: np.ndarray) -> np.ndarray:
     return np.stack([np.cos(d) * thdd[:, None, :], np.sin(d) * thd[:, None, :] ** 2], axis=-1)
 
 
+def _pair_columns(joint: int, joints: int) -> np.ndarray:
+    """[a >= joint, b, 2]: which pair terms are regressors of ``joint`` (a link's Coriolis term on itself is 0)."""
+    same = np.arange(joint, joints)[:, None] == np.arange(joints)[None, :]
+    return ~np.stack([np.zeros_like(same), same], axis=-1)
+
+
 def regressors(r: np.ndarray, rd: np.ndarray, rdd: np.ndarray, joint: int,
                pairs: np.ndarray | None = None) -> np.ndarray:
     """The inverse-dynamics regressors of ``joint`` [M, F] from the whole arm's motion (each [M, J]).
@@ -85,9 +91,7 @@ def regressors(r: np.ndarray, rd: np.ndarray, rdd: np.ndarray, joint: int,
     th = np.cumsum(r, -1)
     J = r.shape[-1]
     pairs = couplings(r, rd, rdd) if pairs is None else pairs
-    same = np.arange(joint, J)[:, None] == np.arange(J)[None, :]  # [a, b]: a link's Coriolis term on itself is 0
-    keep = ~np.stack([np.zeros_like(same), same], axis=-1).reshape(-1)
-    cols = [np.cos(th[:, joint:]), np.sin(th[:, joint:]), pairs[:, joint:].reshape(len(r), -1)[:, keep]]
+    cols = [np.cos(th[:, joint:]), np.sin(th[:, joint:]), pairs[:, joint:][:, _pair_columns(joint, J)]]
     if joint > 0:  # the joint's own rotor (armature) inertia; for joint 1 it is th''_1 above
         cols.append(rdd[:, joint:joint + 1])
     cols.append(np.stack([rd[:, joint], np.tanh(rd[:, joint] / COULOMB_SMOOTHING), np.ones(len(r))], axis=-1))
@@ -196,8 +200,7 @@ class TorqueModel:
         for i, w in enumerate(self.weights):
             n = J - i
             cos[i, i:], sin[i, i:] = w[:n], w[n:2 * n]
-            same = np.arange(i, J)[:, None] == np.arange(J)[None, :]
-            keep = ~np.stack([np.zeros_like(same), same], axis=-1)  # as regressors() orders them
+            keep = _pair_columns(i, J)
             block = np.zeros((n, J, 2))
             block[keep] = w[2 * n:2 * n + keep.sum()]
             pairs[i, i:] = block
