@@ -248,7 +248,10 @@ class TorqueModel:
             residual = res.signals[self.target] - self._torque(r, rd, rdd)
         spread = np.ones(J) if self.spread is None else self.spread
         z = np.nan_to_num(residual / spread)  # a gap's samples add nothing
-        rows = np.unique(np.r_[np.arange(0, M, max(1, round(self.rate_hz / SIGNATURE_RATE_HZ))), M - 1])
+        rows = np.r_[np.arange(0, M - 1, max(1, round(self.rate_hz / SIGNATURE_RATE_HZ))), M - 1]
+        hi = np.clip(np.searchsorted(rows, np.arange(M), side="right"), 1, len(rows) - 1)
+        lo = hi - 1  # each sample's linear interpolation between the coarse rows lo and hi
+        frac = ((np.arange(M) - rows[lo]) / (rows[hi] - rows[lo]))[:, None, None]
         r, rd, rdd = r[rows], rd[rows], rdd[rows]
         base = self._torque(r, rd, rdd)
         h = SIGNATURE_STEP
@@ -265,13 +268,20 @@ class TorqueModel:
             e = np.eye(J)[k]  # joint k's reading: offset (q_k + h), then gain (q_k, q'_k, q''_k times 1 + h)
             coarse = np.stack([self._torque(r + h * e, rd, rdd) - base,
                                self._torque(r * (1 + h * e), rd * (1 + h * e), rdd * (1 + h * e)) - base], -1)
-            coarse = np.nan_to_num(coarse / (h * spread[:, None])).reshape(len(rows), -1)
-            g = np.stack([np.interp(np.arange(M), rows, c) for c in coarse.T], -1).reshape(M, J, 2)
-            sg = sums(g)
-            gram = (sums(g[..., :, None] * g[..., None, :]) - sg[..., :, None] * sg[..., None, :] / window).sum(1)
-            b = (sums(g * z[..., None]) - sg * sz[..., None] / window).sum(1)  # [W, 2]
-            gram += SIGNATURE_RIDGE * np.trace(gram, axis1=1, axis2=2)[:, None, None] * np.eye(2) + 1e-12 * np.eye(2)
-            scores[window - 1:, k] = (b * np.linalg.solve(gram, b[..., None])[..., 0]).sum(-1)
+            coarse = np.nan_to_num(coarse / (h * spread[:, None]))
+            g = coarse[lo] * (1 - frac) + coarse[hi] * frac  # [M, J, 2]
+            o, s = g[..., 0], g[..., 1]  # the offset's and the gain's signature [M, J]
+            so, ss = sums(o), sums(s)
+
+            def centred(x, y, sx, sy):  # the window's sum of x * y over the joints, each joint's mean left out
+                return sums((x * y).sum(1)) - (sx * sy).sum(1) / window
+
+            oo, os_, ss_ = centred(o, o, so, so), centred(o, s, so, ss), centred(s, s, ss, ss)
+            bo, bs = centred(o, z, so, sz), centred(s, z, ss, sz)
+            ridge = SIGNATURE_RIDGE * (oo + ss_) + 1e-12
+            oo, ss_ = oo + ridge, ss_ + ridge
+            # b' G^-1 b of the 2 x 2 normal equations G = [[oo, os], [os, ss]], b = [bo, bs], in closed form
+            scores[window - 1:, k] = (ss_ * bo ** 2 - 2 * os_ * bo * bs + oo * bs ** 2) / (oo * ss_ - os_ ** 2)
         best = scores.argmax(1)
         explained = scores[np.arange(M), best][window - 1:]
         ratio = np.zeros(M)
