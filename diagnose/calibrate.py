@@ -96,28 +96,28 @@ def calibrate(diag: Diagnoser, data: LogSet, false_alarms_per_hour: float = DEFA
     robot = Normalizer.fit(w_fit.x[:, :len(channels)])
     pre = Preprocessor(diag.channels, robot_model, diag.preprocess.normalizer.with_robot(robot, channels))
     x_fit_in, x_held_in = pre(w_fit.x), pre(w_held.x)
-    sig_fit, sig_held = pre.signature(w_fit.x), pre.signature(w_held.x)
-    sig_out, sig_run = sig_held, w_held.run  # the signature's threshold is set on these
-    if sig_held is not None and len(data) > 1:
+    det_fit, det_held = pre.detectors(w_fit.x), pre.detectors(w_held.x)
+    det_out, det_run = det_held, w_held.run  # the detectors' thresholds are set on these
+    if "sensor" in det_held and len(data) > 1:
         # Each whole log under the torque model of the *other* logs: a model fitted on the same log's first 70 %
         # explains its rest better than a new log (with the in-log threshold, 2 of 50 normal 120-s runs of a
         # held-out 3-joint arm had a fault verdict; with each log's last 30 % under the others' model, 1).
         others = [RobotModel.fit([g for i, g in enumerate(fit.logs) if i != r], diag.channels)
                   for r in range(len(data))]
         w_out = data.windows(lambda r: others[r], labelled_only=False)
-        sig_out, sig_run = pre.signature(w_out.x), w_out.run
+        det_out, det_run = pre.detectors(w_out.x), w_out.run  # the actuator's needs no model: more windows
     _, feats_fit = network_features(diag.classifier, x_fit_in)
     proba_held, feats_held = network_features(diag.classifier, x_held_in)
     f_fit, f_held = health_view(feats_fit), health_view(feats_held)
 
-    def health_of(fit_rows, held_rows, sig_rows, feature_scores=None):
+    def health_of(fit_rows, held_rows, det_rows, feature_scores=None):
         return HealthModel.fit(f_fit[fit_rows], f_held[held_rows], diag.rate_hz, diag.replay_stride,
                                false_alarms_per_hour, x_held_in[held_rows], pre.residual_indices, feature_scores,
-                               None if sig_out is None else sig_out[sig_rows])
+                               _rows(det_out, det_rows))
 
     if len(data) > 1:
         _refuse_faulty_logs(data, health_of, (w_fit, w_held), (f_fit, f_held), (x_fit_in, x_held_in),
-                            (sig_fit, sig_held), sig_run)
+                            (det_fit, det_held), det_run)
         # The features' threshold from each log scored by the other logs' Gaussian: another day's
         # trajectories move the features more than the rest of the same log does.
         health = health_of(slice(None), slice(None), slice(None), out_of_group_scores(
@@ -128,9 +128,9 @@ def calibrate(diag: Diagnoser, data: LogSet, false_alarms_per_hour: float = DEFA
               "seconds": float(sum(len(r.time_ns) for r in data.logs) / diag.rate_hz),
               "windows": {"fit": int(len(w_fit.x)), "held_out": int(len(w_held.x))},
               "feature_threshold": health.feature_threshold, "residual_thresholds": list(health.residual_thresholds),
-              "signature_threshold": health.signature_threshold,
+              "signature_threshold": health.signature_threshold, "actuator_threshold": health.actuator_threshold,
               "false_alarms_per_hour": false_alarms_per_hour,
-              "held_out_normal_verdicts": float((health.score(f_held, x_held_in, sig_held) <= health.threshold).mean()),
+              "held_out_normal_verdicts": float((health.score(f_held, x_held_in, det_held) <= health.threshold).mean()),
               "held_out_network_normal": float((proba_held.argmax(1) == NORMAL_CLASS).mean()),
               "base_model": diag.identity, "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
     calibrated = dataclasses.replace(diag, preprocess=pre, health=health, calibration=report,
@@ -143,16 +143,20 @@ def load_calibration(diag: Diagnoser, logs, progress: bool = True, **read_option
     return diag.read_logs(logs, labelled=False, progress=progress, **read_options)
 
 
-def _refuse_faulty_logs(data: LogSet, health_of, windows, features, inputs, signatures, signature_run) -> None:
+def _rows(detectors: dict[str, np.ndarray], rows) -> dict[str, np.ndarray]:
+    return {k: v[rows] for k, v in detectors.items()}
+
+
+def _refuse_faulty_logs(data: LogSet, health_of, windows, features, inputs, detectors, detector_run) -> None:
     """A log that the health check fitted on the *other* logs flags for much of its length shows a fault
     (or another robot): refuse it. (The network's own classes are no test: on a robot unlike its
     training arms they are not to be trusted before calibration.)"""
-    (w_fit, w_held), (f_fit, f_held), (x_fit, x_held), (s_fit, s_held) = windows, features, inputs, signatures
+    (w_fit, w_held), (f_fit, f_held), (x_fit, x_held), (d_fit, d_held) = windows, features, inputs, detectors
     for r, f in enumerate(data.files):
-        others = health_of(w_fit.run != r, w_held.run != r, signature_run != r)
+        others = health_of(w_fit.run != r, w_held.run != r, detector_run != r)
         fit, held = w_fit.run == r, w_held.run == r
-        mine = np.concatenate([others.score(f_fit[fit], x_fit[fit], None if s_fit is None else s_fit[fit]),
-                               others.score(f_held[held], x_held[held], None if s_held is None else s_held[held])])
+        mine = np.concatenate([others.score(f_fit[fit], x_fit[fit], _rows(d_fit, fit)),
+                               others.score(f_held[held], x_held[held], _rows(d_held, held))])
         flagged = mine > others.threshold
         if flagged.mean() > FAULTY_SHARE:
             joint_of = np.concatenate([w_fit.joint[w_fit.run == r], w_held.joint[w_held.run == r]])

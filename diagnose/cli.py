@@ -231,6 +231,7 @@ def cmd_calibrate(args) -> int:
           f"{rep['windows']['held_out']:,} held out; health thresholds (features {rep['feature_threshold']:.3g}, "
           f"largest residuals {', '.join(f'{t:.3g}' for t in rep['residual_thresholds'])}"
           + ("" if rep["signature_threshold"] is None else f", sensor signature {rep['signature_threshold']:.3g}")
+          + ("" if rep["actuator_threshold"] is None else f", actuator {rep['actuator_threshold']:.3g}")
           + ") for "
           f"{rep['false_alarms_per_hour']:g} false alarms an hour a joint ({100 * rep['held_out_normal_verdicts']:.2f} % "
           f"of held-out windows read normal); saved {args.out} ({calibrated.identity})")

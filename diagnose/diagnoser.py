@@ -137,7 +137,7 @@ class Diagnoser:
         if self.health is None:  # a model without a health check: the network's class alone
             return proba, np.full(len(proba), np.nan), proba.argmax(1), feats if with_views else {}
         score, verdict = verdicts(proba, health_view(feats), self.health, self.known, x_in, groups,
-                                  self.preprocess.signature(x_raw))
+                                  self.preprocess.detectors(x_raw))
         return proba, score, verdict, feats if with_views else {}
 
     def extra_channels(self, res: Resampled) -> np.ndarray | None:
@@ -297,11 +297,11 @@ def replay_stride(train_stride: int) -> int:
 
 
 def fit_health(clf, x_in: np.ndarray, y: np.ndarray, train: np.ndarray, val: np.ndarray, rate_hz: float,
-               stride: int, pre: Preprocessor, signature: np.ndarray | None,
+               stride: int, pre: Preprocessor, detectors: dict[str, np.ndarray],
                ) -> tuple[HealthModel | None, KnownFaults | None]:
-    """The health check on the training arms' normal windows (thresholds on the validation ones; ``signature``:
-    every window's sensor signature, :meth:`Preprocessor.signature`) and the
-    reach of every known fault, in the network's last feature view."""
+    """The health check on the training arms' normal windows (thresholds on the validation ones; ``detectors``:
+    every window's, :meth:`Preprocessor.detectors`) and the reach of every known fault, in the network's last
+    feature view."""
     normal_tr, normal_va = train[y[train] == NORMAL_CLASS], val[y[val] == NORMAL_CLASS]
     if not len(normal_tr) or not len(normal_va):
         return None, None
@@ -309,7 +309,7 @@ def fit_health(clf, x_in: np.ndarray, y: np.ndarray, train: np.ndarray, val: np.
         return health_view(network_features(clf, x_in[idx])[1])
     health = HealthModel.fit(view(normal_tr), view(normal_va), rate_hz, replay_stride(stride),
                              x_held_out=x_in[normal_va], residual_channels=pre.residual_indices,
-                             signature_held_out=None if signature is None else signature[normal_va])
+                             detectors_held_out={k: v[normal_va] for k, v in detectors.items()})
     tr = train[np.random.default_rng(0).permutation(len(train))[:4000]]
     known = KnownFaults.fit(view(tr), y[tr], view(val), y[val])
     return health, known
@@ -343,7 +343,7 @@ def fit_on_windows(data: LogSet, kind: str, input_name: str | None = None, split
     t0 = time.perf_counter()
     clf.fit(x_in[tr], ws.y[tr], x_in[va], ws.y[va], progress=progress, desc=desc)
     seconds = time.perf_counter() - t0
-    health, known = fit_health(clf, x_in, ws.y, tr, va, ws.rate_hz, ws.stride, pre, pre.signature(ws.x))
+    health, known = fit_health(clf, x_in, ws.y, tr, va, ws.rate_hz, ws.stride, pre, pre.detectors(ws.x))
     metrics = {"train_seconds": seconds}
     for name, idx in (("train", tr), ("val", va), ("test", te)):
         idx = idx[~ws.straddle[idx]]

@@ -4,7 +4,7 @@ Both live in the network's last feature space (``HEALTH_VIEW``: the last residua
 channel's mean and maximum over the window), where the network has learnt what tells the
 classes apart:
 
-- ``HealthModel``: how far a window is from the robot's *normal* windows, by two detectors (three
+- ``HealthModel``: how far a window is from the robot's *normal* windows, by two detectors (four
   on an arm of several joints): the Mahalanobis distance to their Gaussian in the feature view
   (mean and a shrunk covariance; squared and divided by the dimension), and the largest residual
   of the robot model in the window, per residual channel (``preprocess.residual_channels``, as the
@@ -16,7 +16,11 @@ classes apart:
   is the sensor signature (``preprocess.TorqueModel.signature_scores``): the whole arm's torque
   residuals read as a position-sensor fault of one joint, which the network, reading one joint at
   a time, cannot see on a multi-joint arm; it shares the residuals' part of the rate, its tail
-  fitted by a generalised Pareto law (a ratio's tail is heavier than exponential). The health
+  fitted by a generalised Pareto law (a ratio's tail is heavier than exponential). A fourth, on an
+  arm of several joints with a command, is the actuator detector (``preprocess.actuator_scores``):
+  the part of a joint's effort minus command that an offset and a gain explain over a window, a
+  joint's own detector like the residuals; where it flags a window the fault is named among the
+  actuator faults (``ACTUATOR_CLASSES``). The health
   score is the largest of the scores over their thresholds, so a window is a fault above 1. It is
   fitted at training (on the training arms' normal windows) and again by calibration on the
   robot's own.
@@ -47,6 +51,8 @@ ISOLATION = 0.5  # a flagged joint scoring below this share of its arm's worst j
 # on the teleop rig they flagged every fault of the reading no later than the features did.
 FEATURE_SHARE = 0.1
 SHRINKAGE = 0.1  # covariance shrinkage towards its mean variance: ~300 dimensions from a few thousand windows
+# The classes whose actuator does not deliver what it is asked: the only ones the actuator detector reads.
+ACTUATOR_CLASSES = np.array([f.rho != 1.0 or f.f_a != 0.0 or f.dead_zone != 0.0 for f in FAULTS])
 ACTUATOR_OFFSET, BOTH_OFFSETS = ([f.id for f in FAULTS].index(k) for k in ("F1", "F5"))
 
 
@@ -140,6 +146,7 @@ class HealthModel:
     residual_channels: tuple[int, ...] = ()  # the residual channels' indices in the network input
     residual_thresholds: tuple[float, ...] = ()  # one a residual channel (their tails differ: torque, tracking)
     signature_threshold: float | None = None  # of the sensor signature; None: no such detector
+    actuator_threshold: float | None = None  # of the actuator detector (preprocess.actuator_scores); None: none
 
     threshold = 1.0  # of the health score: each detector's score over its own threshold
 
@@ -147,18 +154,20 @@ class HealthModel:
     def fit(cls, f_fit: np.ndarray, f_held_out: np.ndarray, rate_hz: float, stride: int,
             false_alarms_per_hour: float = DEFAULT_FALSE_ALARMS_PER_HOUR, x_held_out: np.ndarray | None = None,
             residual_channels: tuple[int, ...] = (), feature_scores: np.ndarray | None = None,
-            signature_held_out: np.ndarray | None = None) -> "HealthModel":
+            detectors_held_out: dict[str, np.ndarray] | None = None) -> "HealthModel":
         """Gaussian on ``f_fit``, thresholds on ``f_held_out`` and ``x_held_out`` (normal windows' features and
-        network input; the residual detector only with ``residual_channels``) and ``signature_held_out`` (their
-        sensor signature, :meth:`Preprocessor.signature`). ``feature_scores``: held-out feature scores to set
-        the features' threshold on instead (:func:`out_of_group_scores`)."""
+        network input; the residual detector only with ``residual_channels``) and ``detectors_held_out`` (normal
+        windows' sensor signature and actuator detector, :meth:`Preprocessor.detectors`, not necessarily the
+        same windows). ``feature_scores``: held-out feature scores to set the features' threshold on instead
+        (:func:`out_of_group_scores`)."""
         normal = Gaussian.fit(f_fit[_sample(len(f_fit))])
         p = false_alarms_per_hour / windows_per_hour(rate_hz, stride)
         residual_channels = tuple(residual_channels) if x_held_out is not None else ()
-        # The features take their share of the rate and the physics detectors (residual channels, signature)
-        # share the rest, so the union of all the detectors stays within the rate.
+        # The features take their share of the rate and the physics detectors (residual channels, signature,
+        # actuator) share the rest, so the union of all the detectors stays within the rate.
         residuals = [*largest_residuals(x_held_out, residual_channels).T] if residual_channels else []
-        physics = len(residuals) + (signature_held_out is not None)
+        detectors = detectors_held_out or {}
+        physics = len(residuals) + len(detectors)
         p_features = p * FEATURE_SHARE if physics else p
         p_physics = p * (1 - FEATURE_SHARE) / max(1, physics)
         held = normal.score(f_held_out) if feature_scores is None else feature_scores
@@ -169,27 +178,30 @@ class HealthModel:
             t, rep = tail_threshold(largest, p_physics)
             thresholds.append(float(t))
             report["residuals"].append(rep)
-        signature = None
-        if signature_held_out is not None:  # a ratio of energies: its tail is heavier than exponential
-            signature, report["signature"] = tail_threshold(np.asarray(signature_held_out, np.float64), p_physics,
-                                                            heavy=True)
-        return cls(normal, threshold, false_alarms_per_hour, report, residual_channels, tuple(thresholds), signature)
+        ratios = {}  # ratios of energies: their tails are heavier than exponential
+        for name, held_out in detectors.items():
+            ratios[name], report[name] = tail_threshold(np.asarray(held_out, np.float64), p_physics, heavy=True)
+        return cls(normal, threshold, false_alarms_per_hour, report, residual_channels, tuple(thresholds),
+                   ratios.get("sensor"), ratios.get("actuator"))
 
-    def score(self, f: np.ndarray, x_in: np.ndarray | None = None, signature: np.ndarray | None = None,
+    def score(self, f: np.ndarray, x_in: np.ndarray | None = None, detectors: dict[str, np.ndarray] | None = None,
               groups: np.ndarray | None = None) -> np.ndarray:
-        """The health score of windows (features ``f``, network input ``x_in``, sensor signature
-        ``signature``): a fault above 1.
+        """The health score of windows (features ``f``, network input ``x_in``, ``detectors``:
+        :meth:`Preprocessor.detectors`): a fault above 1.
 
-        With ``groups`` (the joints of one arm at one time) the signature speaks only where every
-        joint's own detectors are silent: a sensor fault hides from them, while an actuator fault or
-        a frozen reading shows there first, and its disturbance of the whole arm's torques would
-        read as a sensor fault of another joint.
+        With ``groups`` (the joints of one arm at one time) the sensor signature speaks only where
+        every joint's own detectors (features, residuals, actuator) are silent: a sensor fault hides
+        from them, while an actuator fault or a frozen reading shows there first, and its
+        disturbance of the whole arm's torques would read as a sensor fault of another joint.
         """
         s = self.normal.score(f) / self.feature_threshold
         if self.residual_channels and x_in is not None:
             r = largest_residuals(x_in, self.residual_channels) / np.asarray(self.residual_thresholds)
             s = np.maximum(s, r.max(axis=1))
-        sig = self.sensor_score(signature)
+        actuator = self.actuator_score(detectors)
+        if actuator is not None:
+            s = np.maximum(s, actuator)
+        sig = self.sensor_score(detectors)
         if sig is None:
             return s
         if groups is not None:
@@ -199,13 +211,20 @@ class HealthModel:
             sig = np.where(loud[inv], 0.0, sig)
         return np.maximum(s, sig)
 
-    def sensor_score(self, signature: np.ndarray | None) -> np.ndarray | None:
+    def actuator_score(self, detectors: dict[str, np.ndarray] | None) -> np.ndarray | None:
+        """The actuator detector over its threshold (the effort unlike the command above 1), or None."""
+        actuator = (detectors or {}).get("actuator")
+        return None if self.actuator_threshold is None or actuator is None else actuator / self.actuator_threshold
+
+    def sensor_score(self, detectors: dict[str, np.ndarray] | None) -> np.ndarray | None:
         """The sensor signature over its threshold (a position-sensor fault of the joint above 1), or None."""
+        signature = (detectors or {}).get("sensor")
         return None if self.signature_threshold is None or signature is None else signature / self.signature_threshold
 
     def state(self, prefix: str) -> tuple[dict, dict[str, np.ndarray]]:
         return ({"feature_threshold": self.feature_threshold, "residual_thresholds": list(self.residual_thresholds),
                  "residual_channels": list(self.residual_channels), "signature_threshold": self.signature_threshold,
+                 "actuator_threshold": self.actuator_threshold,
                  "false_alarms_per_hour": self.false_alarms_per_hour, "report": self.report},
                 {f"{prefix}.mean": self.normal.mean, f"{prefix}.precision": self.normal.precision})
 
@@ -213,7 +232,7 @@ class HealthModel:
     def from_state(cls, meta: dict, arrays: dict[str, np.ndarray], prefix: str) -> "HealthModel":
         return cls(Gaussian(arrays[f"{prefix}.mean"], arrays[f"{prefix}.precision"]), float(meta["feature_threshold"]),
                    float(meta["false_alarms_per_hour"]), meta.get("report", {}), tuple(meta["residual_channels"]),
-                   tuple(meta["residual_thresholds"]), meta.get("signature_threshold"))
+                   tuple(meta["residual_thresholds"]), meta.get("signature_threshold"), meta.get("actuator_threshold"))
 
 
 @dataclass
@@ -273,22 +292,28 @@ def isolate(score: np.ndarray, verdict: np.ndarray, groups: np.ndarray,
 
 
 def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: KnownFaults | None,
-             x_in: np.ndarray | None = None, groups: np.ndarray | None = None, signature: np.ndarray | None = None):
+             x_in: np.ndarray | None = None, groups: np.ndarray | None = None,
+             detectors: dict[str, np.ndarray] | None = None):
     """Per window: (health score, verdict). Verdicts are class indices, ``N_CLASSES`` for unknown fault.
 
     Normal where the score is at or below the threshold, or where :func:`isolate` (with
     ``groups``) puts the fault on another joint; else the fault class the network ranks first
-    (normal left out), or unknown where the window is beyond that class's reach.
+    (normal left out; only the actuator faults where the actuator detector flags the window), or
+    unknown where the window is beyond that class's reach.
     """
-    score = health.score(f, x_in, signature, groups)
+    score = health.score(f, x_in, detectors, groups)
     fault = score > health.threshold
     ranked = proba.copy()
     ranked[:, NORMAL_CLASS] = -1.0
     named = ranked.argmax(1)
+    actuator = health.actuator_score(detectors)
+    if actuator is not None:  # the effort unlike the command: an actuator fault, whatever the network reads
+        ranked[:, ~ACTUATOR_CLASSES] = -1.0
+        named = np.where(actuator > health.threshold, ranked.argmax(1), named)
     out = np.where(fault, named, NORMAL_CLASS)
     if known is not None and fault.any():
         out[fault & ~known.is_known(f, named)] = N_CLASSES
-    sensor = health.sensor_score(signature)
+    sensor = health.sensor_score(detectors)
     if sensor is not None:  # an actuator offset with a sensor fault on the same joint: the network reads one joint
         out[(out == ACTUATOR_OFFSET) & (sensor > health.threshold)] = BOTH_OFFSETS  # and cannot see the arm's part
     if groups is not None:

@@ -42,6 +42,7 @@ TRACKING_CHANNEL = "tracking_residual"
 # Not a network input: the health check's sensor-fault detector (TorqueModel.signature_scores), carried in
 # the raw windows after the network's channels, its value at a window's last sample.
 SIGNATURE_CHANNEL = "sensor_signature"
+ACTUATOR_SIGNALS = ("actuator_residual", "command")  # the raw channels the actuator detector reads
 ROBOT_SCALED = ("tracking_error", "velocity_error", "effort", "command", "actuator_residual", *RESIDUAL_CHANNELS,
                 TRACKING_CHANNEL)
 MOTION_SIGNALS = {"reference": ("reference", "reference_velocity"), "position": ("position", "velocity")}
@@ -56,6 +57,27 @@ SIGNATURE_RIDGE = 1e-6  # relative, on the 2 x 2 normal equations (a joint at re
 # 50 Hz log's diagnosis from 1 s to 2.7 s); on development arms 10 Hz and the log's 100 Hz gave the same verdicts
 # to 0.03 points.
 SIGNATURE_RATE_HZ = 10.0
+
+
+def actuator_scores(residual: np.ndarray, command: np.ndarray) -> np.ndarray:
+    """[N]: how well an actuator fault explains windows [N, L] of a joint's actuator residual (effort
+    minus command): the part of it an offset and a gain on the command explain (least squares on
+    [1, command]) over the rest, an F ratio like the sensor signature's.
+
+    A healthy actuator delivers what it is asked, and the residual is the effort sensor's noise: it
+    averages out over a window, while an offset or a gain does not. On an arm whose torques are
+    large against a fault (outside the training ranges) the network's per-sample view misses a
+    gain of 0.8 that this ratio, over a whole window, reads at several times its normal tail.
+    """
+    a, c = np.nan_to_num(residual.astype(np.float64)), np.nan_to_num(command.astype(np.float64))
+    L = a.shape[1]
+    sc, scc, sa, sac = c.sum(1), (c * c).sum(1), a.sum(1), (a * c).sum(1)
+    # relative to each diagonal term, so the scores keep no unit; a constant command's gain is its offset
+    g11, g22 = L * (1 + SIGNATURE_RIDGE), scc * (1 + SIGNATURE_RIDGE) + 1e-12
+    # b' G^-1 b of the normal equations G = [[L, sum c], [sum c, sum c^2]], b = [sum a, sum a c]
+    explained = (g22 * sa ** 2 - 2 * sc * sa * sac + g11 * sac ** 2) / (g11 * g22 - sc ** 2)
+    energy = (a * a).sum(1)
+    return explained / np.maximum(energy - explained, 1e-9 * energy + 1e-12)
 
 
 def couplings(r: np.ndarray, rd: np.ndarray, rdd: np.ndarray) -> np.ndarray:
@@ -470,11 +492,18 @@ class Preprocessor:
         """Raw windows [N, C', L] with the extra channels -> network input."""
         return self.normalizer(x[:, :len(self.input_channels)])
 
-    def signature(self, x: np.ndarray) -> np.ndarray | None:
-        """The sensor signature [N] of raw windows [N, C', L] (its value at their last sample), or None."""
-        if SIGNATURE_CHANNEL not in self.window_channels or self.robot is None or not self.robot.torque.has_signature:
-            return None
-        return x[:, len(self.input_channels), -1].astype(np.float64)
+    def detectors(self, x: np.ndarray) -> dict[str, np.ndarray]:
+        """The health check's own detectors [N] of raw windows [N, C', L], where the model has them:
+        ``"sensor"``, the sensor signature (its value at the windows' last sample), and ``"actuator"``,
+        :func:`actuator_scores` of the windows' actuator residual and command (on arms of several joints)."""
+        out = {}
+        if SIGNATURE_CHANNEL in self.window_channels and self.robot is not None and self.robot.torque.has_signature:
+            out["sensor"] = x[:, len(self.input_channels), -1].astype(np.float64)
+        # On one joint the network reads the joint's every actuator fault itself (F1-F5 >= 95 % on the 1-joint
+        # development arms), and the ratio flagged a 120-s normal run there: no actuator detector.
+        if set(ACTUATOR_SIGNALS) <= set(self.channels) and self.robot is not None and self.robot.joints > 1:
+            out["actuator"] = actuator_scores(*(x[:, self.channels.index(k)] for k in ACTUATOR_SIGNALS))
+        return out
 
     def to_dict(self) -> dict:
         return {"channels": list(self.channels), "robot": self.robot and self.robot.to_dict(),

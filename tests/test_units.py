@@ -6,7 +6,7 @@ import pytest
 from diagnose.diagnosis import detection_delay
 from diagnose.embeddings import _affinities, place
 from diagnose.health import ISOLATION, Gaussian, HealthModel, isolate, tail_threshold, verdicts
-from diagnose.preprocess import TorqueModel
+from diagnose.preprocess import TorqueModel, actuator_scores
 from replay import NORMAL_CLASS, ArmParams, PlanarArm, Resampled
 
 
@@ -111,8 +111,13 @@ def test_the_signature_speaks_only_where_the_arms_own_detectors_are_silent():
     features = np.array([[0, 0], [0, 0], [3, 0], [0, 0]], np.float32)  # joint 1 of time 1: 9 / 2 = 4.5
     signature = np.array([0.0, 50.0, 0.0, 50.0])
     groups = np.array([0, 0, 1, 1])
-    np.testing.assert_allclose(health.score(features, signature=signature, groups=groups), [0, 5, 4.5, 0])
-    np.testing.assert_allclose(health.score(features, signature=signature), [0, 5, 4.5, 5])  # no arm: each alone
+    detectors = {"sensor": signature}
+    np.testing.assert_allclose(health.score(features, detectors=detectors, groups=groups), [0, 5, 4.5, 0])
+    np.testing.assert_allclose(health.score(features, detectors=detectors), [0, 5, 4.5, 5])  # no arm: each alone
+    # the actuator detector is a joint's own: loud on joint 0 of time 0, it silences that arm's signature
+    health.actuator_threshold = 0.1
+    detectors["actuator"] = np.array([0.3, 0.0, 0.0, 0.0])
+    np.testing.assert_allclose(health.score(features, detectors=detectors, groups=groups), [3, 0, 4.5, 0])
 
 
 def test_an_actuator_offset_with_the_joints_sensor_signature_is_both_offsets():
@@ -122,8 +127,25 @@ def test_an_actuator_offset_with_the_joints_sensor_signature_is_both_offsets():
     proba = np.full((3, 10), 0.01, np.float32)
     proba[:, 0] = 0.91  # F1 actuator offset
     features = np.full((3, 2), 3.0, np.float32)  # flagged by the features alone (score 9)
-    _, verdict = verdicts(proba, features, health, None, signature=np.array([0.0, 5.0, 20.0]))
+    _, verdict = verdicts(proba, features, health, None, detectors={"sensor": np.array([0.0, 5.0, 20.0])})
     assert verdict.tolist() == [0, 0, 4]  # F1, F1, F5
+
+
+def test_the_actuator_detector_reads_an_offset_and_a_gain_that_the_samples_hide():
+    """Effort minus command is the effort sensor's noise on a healthy actuator: over a window an offset or a gain
+    of a fraction of that noise stands out, on a command of any scale; the scores depend on neither's units."""
+    rng = np.random.default_rng(5)
+    n, length = 400, 216
+    t = np.arange(length) / 100.0
+    command = 80.0 * np.sin(2 * np.pi * rng.uniform(0.05, 0.5, (n, 1)) * t + rng.uniform(0, 6, (n, 1))) + 40.0
+    noise = 25.0 * rng.standard_normal((n, length))
+    normal = actuator_scores(noise, command)
+    offset = actuator_scores(noise + 10.0, command)  # 0.4 noise std
+    gain = actuator_scores(noise - 0.2 * command, command)  # a gain of 0.8
+    tail = np.quantile(normal, 0.99)
+    assert tail < 0.05 and (offset > tail).mean() > 0.9 and (gain > tail).mean() > 0.9
+    np.testing.assert_allclose(actuator_scores(7 * noise, 3 * command), normal, rtol=1e-6)
+    assert np.isfinite(actuator_scores(np.zeros((2, length)), np.full((2, length), 30.0))).all()  # at rest, exact
 
 
 def test_a_heavy_tail_is_extrapolated_as_one_and_an_exponential_one_as_before():
