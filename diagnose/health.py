@@ -269,7 +269,7 @@ class KnownFaults:
 
 
 def isolate(score: np.ndarray, verdict: np.ndarray, groups: np.ndarray,
-            network_class: np.ndarray | None = None) -> np.ndarray:
+            network_class: np.ndarray | None = None, frozen: np.ndarray | None = None) -> np.ndarray:
     """Single-fault isolation among the windows of one group (the joints of one arm at one time).
 
     A fault on one joint disturbs the others through the coupling (their motion, their torques), but
@@ -277,6 +277,10 @@ def isolate(score: np.ndarray, verdict: np.ndarray, groups: np.ndarray,
     ``ISOLATION`` of the group's largest, or where the network calls it normal while it names a
     fault on another flagged joint of the group (the network was trained on the healthy joints of
     faulty runs as normal). Two joints as abnormal, or none flagged and named, stay flagged.
+    Before all that, a flagged joint whose reading is ``frozen`` (:meth:`Preprocessor.frozen`) is the
+    group's fault, and the others' flags are its coupling: a stuck reading on a light last link opens
+    its loop and shakes the links below it harder than its own residuals show (on a 6-joint
+    development arm the score rule put 510 of an F8 run's windows on the healthy joints).
     """
     if not len(score):
         return verdict
@@ -288,12 +292,17 @@ def isolate(score: np.ndarray, verdict: np.ndarray, groups: np.ndarray,
         named = np.zeros(inv.max() + 1, bool)
         np.logical_or.at(named, inv, (network_class != NORMAL_CLASS) & (verdict != NORMAL_CLASS))
         coupled |= named[inv] & (network_class == NORMAL_CLASS)
-    return np.where((verdict != NORMAL_CLASS) & coupled, NORMAL_CLASS, verdict)
+    out = np.where((verdict != NORMAL_CLASS) & coupled, NORMAL_CLASS, verdict)
+    if frozen is not None:
+        stuck = np.zeros(inv.max() + 1, bool)
+        np.logical_or.at(stuck, inv, frozen & (verdict != NORMAL_CLASS))
+        out = np.where(stuck[inv], np.where(frozen, verdict, NORMAL_CLASS), out)
+    return out
 
 
 def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: KnownFaults | None,
              x_in: np.ndarray | None = None, groups: np.ndarray | None = None,
-             detectors: dict[str, np.ndarray] | None = None):
+             detectors: dict[str, np.ndarray] | None = None, frozen: np.ndarray | None = None):
     """Per window: (health score, verdict). Verdicts are class indices, ``N_CLASSES`` for unknown fault.
 
     Normal where the score is at or below the threshold, or where :func:`isolate` (with
@@ -317,5 +326,5 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
     if sensor is not None:  # an actuator offset with a sensor fault on the same joint: the network reads one joint
         out[(out == ACTUATOR_OFFSET) & (sensor > health.threshold)] = BOTH_OFFSETS  # and cannot see the arm's part
     if groups is not None:
-        out = isolate(score, out, groups, proba.argmax(1))
+        out = isolate(score, out, groups, proba.argmax(1), frozen)
     return score, out

@@ -43,6 +43,9 @@ TRACKING_CHANNEL = "tracking_residual"
 # the raw windows after the network's channels, its value at a window's last sample.
 SIGNATURE_CHANNEL = "sensor_signature"
 ACTUATOR_SIGNALS = ("actuator_residual", "command")  # the raw channels the actuator detector reads
+# A reading that stays exactly the same over a window while its reference moves more than this is frozen: an
+# encoder resolves far less (1e-4 rad and finer), so a joint that follows such a motion reads it.
+FROZEN_MOTION_RAD = 0.01
 ROBOT_SCALED = ("tracking_error", "velocity_error", "effort", "command", "actuator_residual", *RESIDUAL_CHANNELS,
                 TRACKING_CHANNEL)
 MOTION_SIGNALS = {"reference": ("reference", "reference_velocity"), "position": ("position", "velocity")}
@@ -504,6 +507,14 @@ class Preprocessor:
         if set(ACTUATOR_SIGNALS) <= set(self.channels) and self.robot is not None and self.robot.joints > 1:
             out["actuator"] = actuator_scores(*(x[:, self.channels.index(k)] for k in ACTUATOR_SIGNALS))
         return out
+
+    def frozen(self, x: np.ndarray) -> np.ndarray | None:
+        """[N]: whether each raw window's position reading stays exactly the same while its reference moves
+        (more than ``FROZEN_MOTION_RAD``): a stuck or dead encoder, not a joint at rest; None without both."""
+        if not {"position", "reference"} <= set(self.channels):
+            return None
+        position, reference = (x[:, self.channels.index(k)] for k in ("position", "reference"))
+        return (np.ptp(position, axis=1) == 0) & (np.ptp(reference, axis=1) > FROZEN_MOTION_RAD)
 
     def to_dict(self) -> dict:
         return {"channels": list(self.channels), "robot": self.robot and self.robot.to_dict(),

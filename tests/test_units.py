@@ -6,7 +6,7 @@ import pytest
 from diagnose.diagnosis import detection_delay
 from diagnose.embeddings import _affinities, place
 from diagnose.health import ISOLATION, Gaussian, HealthModel, isolate, tail_threshold, verdicts
-from diagnose.preprocess import TorqueModel, actuator_scores
+from diagnose.preprocess import Normalizer, Preprocessor, TorqueModel, actuator_scores
 from replay import NORMAL_CLASS, ArmParams, PlanarArm, Resampled
 
 
@@ -188,3 +188,24 @@ def test_isolation_trusts_the_network_naming_another_joint():
     groups = np.array([0, 0, 1, 1])
     out = isolate(score, verdict, groups, network)
     assert out.tolist() == [2, NORMAL_CLASS, 5, 6]  # time 1: the network names none, the health check decides
+
+
+def test_a_flagged_frozen_reading_takes_its_arms_fault():
+    """A stuck last joint shakes the links below it: they score higher, yet the frozen joint is the fault."""
+    score = np.array([4.0, 3.0, 1.5, 4.0, 3.0, 0.5])
+    verdict = np.array([5, 6, 7, 5, 6, NORMAL_CLASS])
+    frozen = np.array([False, False, True, False, False, True])  # time 1: frozen but not flagged
+    groups = np.array([0, 0, 0, 1, 1, 1])
+    out = isolate(score, verdict, groups, frozen=frozen)
+    assert out.tolist() == [NORMAL_CLASS, NORMAL_CLASS, 7, 5, 6, NORMAL_CLASS]
+    assert isolate(score, verdict, groups).tolist() == [5, 6, NORMAL_CLASS, 5, 6, NORMAL_CLASS]  # the score rule alone
+
+
+def test_a_reading_is_frozen_only_while_its_reference_moves():
+    pre = Preprocessor(("position", "reference", "effort"), None, Normalizer(np.zeros(3), np.ones(3), 1.0))
+    t = np.linspace(0, 1, 50)
+    windows = np.zeros((3, 3, 50), np.float32)
+    windows[0, 0], windows[0, 1] = 0.3, 0.2 * t  # stuck while the reference moves 0.2 rad
+    windows[1, 0] = windows[1, 1] = 0.2 * t  # following it
+    windows[2, 0], windows[2, 1] = 0.1, 0.1 + 1e-4 * t  # at rest, the reference's noise only
+    assert pre.frozen(windows).tolist() == [True, False, False]
