@@ -1,16 +1,31 @@
-"""`jointdiag bench --transfer --quick`: the transfer benchmark end to end, small."""
+"""`jointdiag bench --transfer --quick`: the transfer benchmark end to end, small; and its 3-joint model
+calibrated and used through the CLI as a user would."""
 
 import json
 
+import polars as pl
+import pytest
 
-def test_transfer_quick_writes_a_table_per_condition(cli, tmp_path):
-    proc = cli("bench", "--transfer", "--quick", "--out", tmp_path, check_rc=0)
+from conftest import run_cli
+from diagnose import Diagnoser
+from replay import read_joint_log
+
+
+@pytest.fixture(scope="module")
+def quick_bench(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench")
+    proc = run_cli("bench", "--transfer", "--quick", "--out", out, check_rc=0)
+    return proc, out / "transfer-quick"
+
+
+def test_transfer_quick_writes_a_table_per_condition(quick_bench):
+    proc, folder = quick_bench
     assert "bench --transfer --quick done" in proc.stdout
-    md = (tmp_path / "transfer-quick" / "transfer.md").read_text()
+    md = (folder / "transfer.md").read_text()
     for joints in (1, 3):
         for where in ("inside", "outside"):
             assert f"## {joints} joint(s), target arms {where} the training ranges" in md
-    rows = json.loads((tmp_path / "transfer-quick" / "transfer.json").read_text())["rows"]
+    rows = json.loads((folder / "transfer.json").read_text())["rows"]
     assert {(r["joints"], r["where"]) for r in rows} == {(j, w) for j in (1, 3) for w in ("inside", "outside")}
     for r in rows:
         c = r["calibrated"]
@@ -25,3 +40,24 @@ def test_transfer_quick_writes_a_table_per_condition(cli, tmp_path):
         assert r["novel"]["sensor gain 0.5"]["kin"] in (0, 1) and r["novel"]["sensor noise bursts 0.5 rad"]["kin"] is None
         assert len(r["onset"]["delays_s"]) + r["onset"]["missed"] == 9  # one run of each fault
         assert r["calibration_s"] >= 120  # 5 normal runs of 30 s
+
+
+def test_an_actuator_gain_is_flagged_on_its_joint_of_a_3_joint_arm(quick_bench, tmp_path):
+    """The actuator detector (effort against command over a window) of a calibrated 3-joint model: the
+    bench's run of an actuator gain of 0.5 is a fault on its joint from the first window, the others stay normal."""
+    _, folder = quick_bench
+    model = next(folder.glob("model-j3-*.pt"))
+    calib = next(p for p in (folder / "data").glob("calib-j3-arm-0*") if "-out-" not in p.name)
+    proc = run_cli("calibrate", model, calib, "--out", tmp_path / "robot.pt", check_rc=0)
+    assert ", actuator " in proc.stdout and Diagnoser.load(tmp_path / "robot.pt").health.actuator_threshold > 0
+    runs = sorted(next(p for p in (folder / "data").glob(calib.name.replace("calib-", "novel1-").rsplit("-", 1)[0]
+                                                         + "-*")).glob("*.mcap"))
+    meta = read_joint_log(runs[0]).metadata["jointdiag.run"]
+    assert float(meta["rho"]) == 0.5  # the bench's second fault outside the ten
+    run_cli("batch", runs[0].parent, "--model", tmp_path / "robot.pt", "--out", tmp_path / "report", check_rc=0)
+    run = pl.read_parquet(tmp_path / "report" / "runs.parquet").row(0, named=True)
+    assert run["verdict"] != "F10" and run["first_alarm_joint"] == meta["fault_joint"]
+    windows = pl.read_parquet(tmp_path / "report" / "windows.parquet").filter(pl.col("verdict").is_not_null())
+    faulty = windows.filter(pl.col("joint") == meta["fault_joint"])
+    assert faulty.filter(pl.col("verdict") == "F10").height == 0 and faulty.height > 10
+    assert windows.filter((pl.col("joint") != meta["fault_joint"]) & (pl.col("verdict") != "F10")).height == 0
