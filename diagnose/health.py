@@ -53,6 +53,11 @@ FEATURE_SHARE = 0.1
 SHRINKAGE = 0.1  # covariance shrinkage towards its mean variance: ~300 dimensions from a few thousand windows
 # The classes whose actuator does not deliver what it is asked: the only ones the actuator detector reads.
 ACTUATOR_CLASSES = np.array([f.rho != 1.0 or f.f_a != 0.0 or f.dead_zone != 0.0 for f in FAULTS])
+# The sensor score above which a window named an actuator offset is both offsets. It names a fault already
+# flagged, so it need not clear the false-alarm threshold (1): on the development arms the actuator offsets'
+# own windows scored ~0 there (90 % below 0.03) and half of both offsets' windows below 1; at 0.5 the
+# 3-joint arms' F5 went from 85 / 68 % to 93 / 90 % (F1 97 / 94 % -> 97 / 87 %).
+BOTH_OFFSETS_LEVEL = 0.5
 ACTUATOR_OFFSET, BOTH_OFFSETS = ([f.id for f in FAULTS].index(k) for k in ("F1", "F5"))
 
 
@@ -324,7 +329,7 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
         out[fault & ~known.is_known(f, named)] = N_CLASSES
     sensor = health.sensor_score(detectors)
     if sensor is not None:  # an actuator offset with a sensor fault on the same joint: the network reads one joint
-        out[(out == ACTUATOR_OFFSET) & (sensor > health.threshold)] = BOTH_OFFSETS  # and cannot see the arm's part
+        out[(out == ACTUATOR_OFFSET) & (sensor > BOTH_OFFSETS_LEVEL)] = BOTH_OFFSETS  # and cannot see the arm's part
     if groups is not None:
         out = isolate(score, out, groups, proba.argmax(1), frozen)
     return score, out

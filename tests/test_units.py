@@ -5,7 +5,7 @@ import pytest
 
 from diagnose.diagnosis import detection_delay
 from diagnose.embeddings import _affinities, place
-from diagnose.health import ISOLATION, Gaussian, HealthModel, isolate, tail_threshold, verdicts
+from diagnose.health import BOTH_OFFSETS_LEVEL, ISOLATION, Gaussian, HealthModel, isolate, tail_threshold, verdicts
 from diagnose.preprocess import Normalizer, Preprocessor, TorqueModel, actuator_scores
 from replay import NORMAL_CLASS, ArmParams, PlanarArm, Resampled
 
@@ -124,11 +124,12 @@ def test_an_actuator_offset_with_the_joints_sensor_signature_is_both_offsets():
     """The network reads one joint and names F1; a sensor fault of the same joint in the arm's residuals makes it F5."""
     health = HealthModel(Gaussian(np.zeros(2, np.float32), np.eye(2, dtype=np.float32)), 1.0, 1.0, {},
                          signature_threshold=10.0)
-    proba = np.full((3, 10), 0.01, np.float32)
+    proba = np.full((4, 10), 0.01, np.float32)
     proba[:, 0] = 0.91  # F1 actuator offset
-    features = np.full((3, 2), 3.0, np.float32)  # flagged by the features alone (score 9)
-    _, verdict = verdicts(proba, features, health, None, detectors={"sensor": np.array([0.0, 5.0, 20.0])})
-    assert verdict.tolist() == [0, 0, 4]  # F1, F1, F5
+    features = np.full((4, 2), 3.0, np.float32)  # flagged by the features alone (score 9)
+    _, verdict = verdicts(proba, features, health, None, detectors={"sensor": np.array([0.0, 4.0, 7.0, 20.0])})
+    assert 0.4 < BOTH_OFFSETS_LEVEL < 0.7  # naming a flagged window needs less than flagging it (score 1)
+    assert verdict.tolist() == [0, 0, 4, 4]  # F1, F1, F5, F5
 
 
 def test_the_actuator_detector_reads_an_offset_and_a_gain_that_the_samples_hide():
