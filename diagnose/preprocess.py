@@ -44,7 +44,7 @@ TRACKING_CHANNEL = "tracking_residual"
 SIGNATURE_CHANNEL = "sensor_signature"
 ACTUATOR_SIGNALS = ("actuator_residual", "command")  # the raw channels the actuator detector reads
 # A reading that stays exactly the same over a window while its reference moves more than this is frozen: an
-# encoder resolves far less (1e-4 rad and finer), so a joint that follows such a motion reads it.
+# encoder's steps are far finer (1e-4 rad and less), so a joint that follows such a motion reads it change.
 FROZEN_MOTION_RAD = 0.01
 ROBOT_SCALED = ("tracking_error", "velocity_error", "effort", "command", "actuator_residual", *RESIDUAL_CHANNELS,
                 TRACKING_CHANNEL)
@@ -287,6 +287,9 @@ class TorqueModel:
             out[1:] -= c[:-window]
             return out
 
+        def centred(x, y, sx, sy):  # the window's sum of x * y over the joints, each joint's mean left out
+            return sums((x * y).sum(1)) - (sx * sy).sum(1) / window
+
         sz = sums(z)
         energy = (sums(z ** 2) - sz ** 2 / window).sum(1)  # [W]: the window's centred residual energy
         for k in range(J):
@@ -297,10 +300,6 @@ class TorqueModel:
             g = coarse[lo] * (1 - frac) + coarse[hi] * frac  # [M, J, 2]
             o, s = g[..., 0], g[..., 1]  # the offset's and the gain's signature [M, J]
             so, ss = sums(o), sums(s)
-
-            def centred(x, y, sx, sy):  # the window's sum of x * y over the joints, each joint's mean left out
-                return sums((x * y).sum(1)) - (sx * sy).sum(1) / window
-
             oo, os_, ss_ = centred(o, o, so, so), centred(o, s, so, ss), centred(s, s, ss, ss)
             bo, bs = centred(o, z, so, sz), centred(s, z, ss, sz)
             ridge = SIGNATURE_RIDGE * (oo + ss_) + 1e-12
