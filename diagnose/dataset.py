@@ -19,7 +19,7 @@ from tqdm import tqdm
 from replay import (DEFAULT_STRIDE, DEFAULT_WINDOW, INPUTS, NORMAL_CLASS, ConfigError, LogError, Resampled, WindowSet,
                     file_hash, find_logs, multi_channels, read_arm_logs, require_signals, resample, run_class_of, window_log)
 
-from .preprocess import RobotModel, detector_channels, residual_channels
+from .preprocess import RobotModel, window_channels
 
 ARM_KEY = "arm_id"  # the run metadata key naming a run's robot
 
@@ -88,7 +88,7 @@ class LogSet:
                            Path(self.files[0]) if self.files else None)
         cat = [np.concatenate([p[i] for p in parts]) for i in range(6)]
         arms = self.arms
-        channels = self.channels + residual_channels(self.channels) + detector_channels(self.channels)
+        channels = window_channels(self.channels)
         return WindowSet(cat[0].astype(np.float32), cat[1].astype(np.int64), cat[2].astype(np.int64),
                          cat[3].astype(np.int64), cat[4].astype(bool), cat[5].astype(np.float64), self.files,
                          self.hashes, self.run_class, channels, self.rate_hz, self.length, self.stride,

@@ -34,7 +34,7 @@ from .health import HEALTH_VIEW_ORDER, HealthModel, KnownFaults, health_view, ve
 from .kinds import MODEL_KINDS
 from .metrics import evaluate_predictions
 from .models import ArchConfig
-from .preprocess import Normalizer, Preprocessor, residual_channels
+from .preprocess import Normalizer, Preprocessor, input_channels
 from .train import TrainConfig
 
 FORMAT = "jointdiag-checkpoint"
@@ -264,7 +264,7 @@ def _normal_parts(data: LogSet, ws_raw: WindowSet, train: np.ndarray):
     train_runs = np.unique(ws_raw.run[train])
     robots = {a: data.fit_robot(np.intersect1d(data.runs_of(a), train_runs)) for a in data.arms} if uses_robot else {}
     ws = data.windows(lambda r: robots.get(data.arm[r]), keep_straddling=True)  # as fit_on_windows' ws_raw
-    channels = data.channels + residual_channels(data.channels)
+    channels = input_channels(data.channels)
     x_net = ws.x[:, :len(channels)]  # the health check's own channels are no network input
     pooled = Normalizer.fit(x_net[train], ws.y[train])  # what carries the class: every arm's statistics
     x_in = np.empty_like(x_net)

@@ -62,6 +62,16 @@ SIGNATURE_RIDGE = 1e-6  # relative, on the 2 x 2 normal equations (a joint at re
 SIGNATURE_RATE_HZ = 10.0
 
 
+def _explained(g11, g12, g22, b1, b2):
+    """b' G^-1 b of the 2 x 2 normal equations G = [[g11, g12], [g12, g22]], b = [b1, b2], in closed form."""
+    return (g22 * b1 ** 2 - 2 * g12 * b1 * b2 + g11 * b2 ** 2) / (g11 * g22 - g12 ** 2)
+
+
+def _f_ratio(explained, energy):
+    """The energy explained over the energy left (an F ratio), 0 where a window has none."""
+    return explained / np.maximum(energy - explained, 1e-9 * energy + 1e-12)
+
+
 def actuator_scores(residual: np.ndarray, command: np.ndarray) -> np.ndarray:
     """[N]: how well an actuator fault explains windows [N, L] of a joint's actuator residual (effort
     minus command): the part of it an offset and a gain on the command explain (least squares on
@@ -77,10 +87,7 @@ def actuator_scores(residual: np.ndarray, command: np.ndarray) -> np.ndarray:
     sc, scc, sa, sac = c.sum(1), (c * c).sum(1), a.sum(1), (a * c).sum(1)
     # relative to each diagonal term, so the scores keep no unit; a constant command's gain is its offset
     g11, g22 = L * (1 + SIGNATURE_RIDGE), scc * (1 + SIGNATURE_RIDGE) + 1e-12
-    # b' G^-1 b of the normal equations G = [[L, sum c], [sum c, sum c^2]], b = [sum a, sum a c]
-    explained = (g22 * sa ** 2 - 2 * sc * sa * sac + g11 * sac ** 2) / (g11 * g22 - sc ** 2)
-    energy = (a * a).sum(1)
-    return explained / np.maximum(energy - explained, 1e-9 * energy + 1e-12)
+    return _f_ratio(_explained(g11, sc, g22, sa, sac), (a * a).sum(1))  # G = [[L, sum c], [., sum c^2]]
 
 
 def couplings(r: np.ndarray, rd: np.ndarray, rdd: np.ndarray) -> np.ndarray:
@@ -151,6 +158,16 @@ def detector_channels(channels) -> tuple[str, ...]:
     """The channels a robot model appends to the raw windows for the health check alone, after
     :func:`residual_channels`: the sensor signature, where there is a torque model."""
     return (SIGNATURE_CHANNEL,) if torque_spec(channels) else ()
+
+
+def input_channels(channels) -> tuple[str, ...]:
+    """The network input of a model of raw ``channels``: those, then its residual channels."""
+    return tuple(channels) + residual_channels(channels)
+
+
+def window_channels(channels) -> tuple[str, ...]:
+    """The channels of a model's raw windows: its network input, then the health check's own."""
+    return input_channels(channels) + detector_channels(channels)
 
 
 def _motion(signals: dict[str, np.ndarray], rate_hz: float, motion: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -304,12 +321,11 @@ class TorqueModel:
             bo, bs = centred(o, z, so, sz), centred(s, z, ss, sz)
             ridge = SIGNATURE_RIDGE * (oo + ss_) + 1e-12
             oo, ss_ = oo + ridge, ss_ + ridge
-            # b' G^-1 b of the 2 x 2 normal equations G = [[oo, os], [os, ss]], b = [bo, bs], in closed form
-            scores[window - 1:, k] = (ss_ * bo ** 2 - 2 * os_ * bo * bs + oo * bs ** 2) / (oo * ss_ - os_ ** 2)
+            scores[window - 1:, k] = _explained(oo, os_, ss_, bo, bs)
         best = scores.argmax(1)
         explained = scores[np.arange(M), best][window - 1:]
         ratio = np.zeros(M)
-        ratio[window - 1:] = explained / np.maximum(energy - explained, 1e-9 * energy + 1e-12)
+        ratio[window - 1:] = _f_ratio(explained, energy)
         return np.where(np.arange(J) == best[:, None], ratio[:, None], 0.0)
 
     def residuals(self, res: Resampled) -> np.ndarray:
@@ -461,12 +477,12 @@ class Preprocessor:
     @property
     def input_channels(self) -> tuple[str, ...]:
         """The network's input channels."""
-        return self.channels + residual_channels(self.channels)
+        return input_channels(self.channels)
 
     @property
     def window_channels(self) -> tuple[str, ...]:
         """The channels of the raw windows: the network's, then the health check's own."""
-        return self.input_channels + detector_channels(self.channels)
+        return window_channels(self.channels)
 
     @property
     def residual_indices(self) -> tuple[int, ...]:
