@@ -127,6 +127,8 @@ def calibrate(diag: Diagnoser, data: LogSet, false_alarms_per_hour: float = DEFA
     report = {"files": [str(f) for f in data.files], "hashes": list(data.hashes), "joints": list(data.logs[0].names),
               "seconds": float(sum(len(r.time_ns) for r in data.logs) / diag.rate_hz),
               "windows": {"fit": int(len(w_fit.x)), "held_out": int(len(w_held.x))},
+              # the actuator map's effort per unit of command, per joint (None: the command taken as logged)
+              "actuator_gain": robot_model.actuator and robot_model.actuator.gain.tolist(),
               "feature_threshold": health.feature_threshold, "residual_thresholds": list(health.residual_thresholds),
               "signature_threshold": health.signature_threshold, "actuator_threshold": health.actuator_threshold,
               "false_alarms_per_hour": false_alarms_per_hour,

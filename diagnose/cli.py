@@ -218,6 +218,14 @@ def cmd_evaluate(args) -> int:
     return 0
 
 
+def _actuator_map(gain: list[float] | None) -> str:
+    """The calibrate line's clause on the actuator map (nothing where the command is taken as logged)."""
+    if gain is None:
+        return ""
+    lo, hi = f"{min(gain):.3g}", f"{max(gain):.3g}"
+    return f"the command put in the effort's terms (effort per unit of command {lo}{'' if lo == hi else f'-{hi}'}); "
+
+
 def cmd_calibrate(args) -> int:
     from .calibrate import calibrate, load_calibration
     from .diagnoser import Diagnoser
@@ -228,7 +236,8 @@ def cmd_calibrate(args) -> int:
     calibrated.save(args.out)
     print(f"calibrated {args.model} ({diag.identity}) to {len(data)} log(s) of {', '.join(rep['joints'])}: "
           f"{rep['seconds'] / 60:.1f} min of normal operation, {rep['windows']['fit']:,} windows fitted, "
-          f"{rep['windows']['held_out']:,} held out; health thresholds (features {rep['feature_threshold']:.3g}, "
+          f"{rep['windows']['held_out']:,} held out; " + _actuator_map(rep['actuator_gain'])
+          + f"health thresholds (features {rep['feature_threshold']:.3g}, "
           f"largest residuals {', '.join(f'{t:.3g}' for t in rep['residual_thresholds'])}"
           + ("" if rep["signature_threshold"] is None else f", sensor signature {rep['signature_threshold']:.3g}")
           + ("" if rep["actuator_threshold"] is None else f", actuator {rep['actuator_threshold']:.3g}")

@@ -74,8 +74,8 @@ class LogSet:
         runs = range(len(self)) if runs is None else runs
         parts = []
         for r in runs:
-            res = self.logs[r]
             robot = robot_of_run(r)
+            res = self.logs[r] if robot is None else robot.prepare(self.logs[r])
             w = window_log(res, self.channels, self.length, self.stride, self.files[r],
                            extra=None if robot is None else robot.residuals(res, self.length))
             keep = w.usable & (keep_straddling | ~w.straddle)

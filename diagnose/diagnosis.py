@@ -182,9 +182,10 @@ def diagnose_log(path, diag: Diagnoser, *, sink=None, speed: float | None = None
     check_compatible(log, diag)
     res = resample(log, diag.rate_hz)
     resampled_from = None if abs(log.rate_hz - diag.rate_hz) < 1e-3 * diag.rate_hz else log.rate_hz
-    rec = sink(log, res) if sink else None
-    steps = stream_windows(log, diag.channels, diag.window, diag.replay_stride, resampled=res, speed=speed,
-                           start_s=start_s, end_s=end_s, extra=diag.extra_channels(res))
+    rec = sink(log, res) if sink else None  # the signals as logged
+    model_res = diag.prepare(res)
+    steps = stream_windows(log, diag.channels, diag.window, diag.replay_stride, resampled=model_res, speed=speed,
+                           start_s=start_s, end_s=end_s, extra=diag.extra_channels(model_res))
     starts, ends, probas, scores, verdicts, truths, straddles, lat = [], [], [], [], [], [], [], []
     pending = []
     J = len(log.names)

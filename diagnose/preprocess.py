@@ -18,8 +18,10 @@ position and velocity (noisier, but a frozen or zeroed reading still breaks the 
 reference (a servo's lag, gain and offset, linear in r, r', r'' and 1), appended as
 ``tracking_residual``. A leader-follower pair tracks with a lag that makes the plain tracking
 error as large as a 0.05 rad encoder offset; the residual of the lag model is a few
-milliradians, so a frozen, zeroed or offset reading stands out at once. ``RobotModel`` holds
-both, fitted together on a robot's normal logs.
+milliradians, so a frozen, zeroed or offset reading stands out at once. ``ActuatorModel`` puts
+a robot's command in the terms of its effort sensor (a current, a torque with the gravity the
+robot compensates by itself) before anything compares the two. ``RobotModel`` holds the three,
+fitted together on a robot's normal logs.
 
 ``Normalizer`` standardises every channel against normal behaviour. What depends on the robot
 (the torque-scale channels and the tracking errors, ``ROBOT_SCALED``) is fitted per robot: per
@@ -30,7 +32,7 @@ statistics, so calibration never moves a class.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 
 import numpy as np
@@ -43,6 +45,9 @@ TRACKING_CHANNEL = "tracking_residual"
 # the raw windows after the network's channels, its value at a window's last sample.
 SIGNATURE_CHANNEL = "sensor_signature"
 ACTUATOR_SIGNALS = ("actuator_residual", "command")  # the raw channels the actuator detector reads
+# The actuator map (ActuatorModel) replaces a joint's command as logged where it takes at least this share off the
+# energy of effort minus command on the normal logs: a unit or gravity takes nearly all of it, noise < 1 %.
+ACTUATOR_MAP_MIN_SHARE = 0.05
 # A reading that stays exactly the same over a window while its reference moves more than this is frozen: an
 # encoder's steps are far finer (1e-4 rad and less), so a joint that follows such a motion reads it change.
 FROZEN_MOTION_RAD = 0.01
@@ -184,6 +189,21 @@ def _fit_rows(res: Resampled, *signals: np.ndarray) -> np.ndarray:
     return ok
 
 
+def _fit_samples(logs: list[Resampled], motion: str, *targets: str) -> tuple[np.ndarray, ...]:
+    """The motion (r, r', r'') and the ``targets`` [N, J] on the grid points of normal logs (one rate) a fit
+    may use, every k-th so that at most ``MAX_FIT_ROWS`` remain."""
+    rate = logs[0].rate_hz
+    parts = []
+    for res in logs:
+        motion_parts = _motion(res.signals, rate, motion)
+        ys = [res.signals[t] for t in targets]
+        ok = _fit_rows(res, *ys, motion_parts[0], motion_parts[2])
+        parts.append([a[ok] for a in (*motion_parts, *ys)])
+    cat = [np.concatenate([p[k] for p in parts]) for k in range(len(parts[0]))]
+    keep = slice(None, None, max(1, len(cat[0]) // MAX_FIT_ROWS))
+    return tuple(a[keep] for a in cat)
+
+
 def _ridge_solve(phi: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Least squares of ``y`` on ``phi`` [N, F], the columns standardised and a tiny ridge for conditioning."""
     scale = np.sqrt((phi ** 2).mean(0)) + 1e-12
@@ -216,19 +236,10 @@ class TorqueModel:
     @classmethod
     def fit(cls, logs: list[Resampled], motion: str = "reference", target: str = "command") -> "TorqueModel":
         """Fit on normal logs of one robot (all at one rate, with the motion and target signals)."""
-        rate, J = logs[0].rate_hz, len(logs[0].names)
-        parts = []
-        for res in logs:
-            r, rd, rdd = _motion(res.signals, rate, motion)
-            y = res.signals[target]
-            ok = _fit_rows(res, y, r, rdd)
-            parts.append((r[ok], rd[ok], rdd[ok], y[ok]))
-        r, rd, rdd, cmd = (np.concatenate([p[k] for p in parts]) for k in range(4))
-        keep = slice(None, None, max(1, len(r) // MAX_FIT_ROWS))
-        r, rd, rdd, cmd = r[keep], rd[keep], rdd[keep], cmd[keep]
+        r, rd, rdd, cmd = _fit_samples(logs, motion, target)
         pairs = couplings(r, rd, rdd)
-        weights = [_ridge_solve(regressors(r, rd, rdd, i, pairs), cmd[:, i]) for i in range(J)]
-        model = cls(weights, float(rate), motion, target)
+        weights = [_ridge_solve(regressors(r, rd, rdd, i, pairs), cmd[:, i]) for i in range(r.shape[1])]
+        model = cls(weights, float(logs[0].rate_hz), motion, target)
         model.spread = (cmd - model._torque(r, rd, rdd)).std(0)
         return model
 
@@ -347,6 +358,61 @@ class TorqueModel:
 
 
 @dataclass
+class ActuatorModel:
+    """What a healthy joint's effort sensor reads for a command: ``gain * command + rest(motion)``, each joint
+    fitted by least squares on a robot's normal logs (the torque model's regressors for ``rest``).
+
+    The detectors and the residual channels compare the effort with the command, which only a simulator
+    gives in one unit and frame: a UR's ``/joint_states`` effort is motor current (A) against a
+    controller's torque output (N m), a Franka's measured torque carries the gravity its desired torque
+    leaves to the robot. :meth:`apply` puts the command in the effort's terms, so an actuator that
+    delivers as asked leaves the sensor's noise alone. Where the command already is in those terms (the
+    simulated arms), the map is the identity.
+    """
+
+    gain: np.ndarray  # [J] effort per unit of command
+    rest: TorqueModel  # what the robot adds to the command by itself (gravity, friction), in effort units
+
+    @classmethod
+    def fit(cls, logs: list[Resampled], motion: str = "reference") -> "ActuatorModel | None":
+        """The gain: the effort's slope on the command (the unit, a transmission); ``rest``: what of the
+        effort the motion's regressors then explain (gravity the robot compensates by itself). Not one fit
+        of the effort on the command and the regressors together: the command is nearly a function of the
+        motion, and that fit's gain came out anywhere from 0.05 to 1.4 on simulated arms (where it is 1).
+
+        A joint keeps the identity unless the map takes ``ACTUATOR_MAP_MIN_SHARE`` off the energy of effort
+        minus command: a fit to the sensor's noise alone takes a few tenths of a percent, and would put
+        that noise into a command that has none. None where every joint keeps it."""
+        r, rd, rdd, cmd, effort = _fit_samples(logs, motion, "command", "effort")
+        c, e = cmd - cmd.mean(0), effort - effort.mean(0)
+        gain = (c * e).sum(0) / np.maximum((c * c).sum(0), 1e-300)
+        pairs = couplings(r, rd, rdd)
+        weights = []
+        for i in range(r.shape[1]):
+            phi = regressors(r, rd, rdd, i, pairs)
+            w = _ridge_solve(phi, effort[:, i] - gain[i] * cmd[:, i])
+            left = effort[:, i] - gain[i] * cmd[:, i] - phi @ w
+            if left @ left >= (1 - ACTUATOR_MAP_MIN_SHARE) * np.sum((effort[:, i] - cmd[:, i]) ** 2):
+                gain[i], w = 1.0, np.zeros_like(w)
+            weights.append(w)
+        if np.all(gain == 1.0) and not any(w.any() for w in weights):
+            return None
+        return cls(gain, TorqueModel(weights, float(logs[0].rate_hz), motion, "effort"))
+
+    def apply(self, res: Resampled) -> Resampled:
+        """``res`` with its command replaced by the effort a healthy actuator delivers for it."""
+        command = self.gain * res.signals["command"] + self.rest.predict(res.signals)
+        return replace(res, signals={**res.signals, "command": command})
+
+    def to_dict(self) -> dict:
+        return {"gain": self.gain.tolist(), "rest": self.rest.to_dict()}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "ActuatorModel":
+        return cls(np.asarray(d["gain"], np.float64), TorqueModel.from_dict(d["rest"]))
+
+
+@dataclass
 class TrackingModel:
     """Each joint's position from its own reference: ``weights[j] . [r, r', r'', 1]`` (lag, gain, offset)."""
 
@@ -387,36 +453,49 @@ class TrackingModel:
 
 @dataclass
 class RobotModel:
-    """A robot's normal motion and torque, fitted on its normal logs (each part None where the signals lack)."""
+    """A robot's normal motion and torque, fitted on its normal logs (each part None where the signals lack).
+    Its logs are read through :meth:`prepare` first (the actuator map, where they have a command)."""
 
     torque: TorqueModel | None
     tracking: TrackingModel | None
+    actuator: ActuatorModel | None = None  # None: the command taken as logged (and models saved before it)
 
     @classmethod
     def fit(cls, logs: list[Resampled], channels) -> "RobotModel":
         spec = torque_spec(channels)
-        return cls(None if spec is None else TorqueModel.fit(logs, *spec),
-                   TrackingModel.fit(logs) if tracks(channels) else None)
+        actuator = ActuatorModel.fit(logs, spec[0]) if spec and spec[1] == "command" else None
+        model = cls(None, None, actuator)
+        logs = [model.prepare(res) for res in logs]
+        model.torque = None if spec is None else TorqueModel.fit(logs, *spec)
+        model.tracking = TrackingModel.fit(logs) if tracks(channels) else None
+        return model
+
+    def prepare(self, res: Resampled) -> Resampled:
+        """The log as this robot model reads it: the command in the effort's terms (:class:`ActuatorModel`)."""
+        return res if self.actuator is None else self.actuator.apply(res)
 
     @property
     def joints(self) -> int:
         return self.torque.joints if self.torque else len(self.tracking.weights)
 
     def residuals(self, res: Resampled, window: int) -> np.ndarray:
-        """[M, J, K]: the torque residuals, then the tracking residual (:func:`residual_channels`), then the
-        sensor signature of the window of ``window`` samples ending at each sample (:func:`detector_channels`)."""
+        """[M, J, K] of a log read through :meth:`prepare`: the torque residuals, then the tracking residual
+        (:func:`residual_channels`), then the sensor signature of the window of ``window`` samples ending at
+        each sample (:func:`detector_channels`)."""
         parts = [m.residuals(res) for m in (self.torque, self.tracking) if m is not None]
         if self.torque is not None:  # its target's residual is the first torque residual
             parts.append(self.torque.signature_scores(res, window, parts[0][..., 0])[..., None])
         return np.concatenate(parts, axis=-1)
 
     def to_dict(self) -> dict:
-        return {"torque": self.torque and self.torque.to_dict(), "tracking": self.tracking and self.tracking.to_dict()}
+        return {"torque": self.torque and self.torque.to_dict(), "tracking": self.tracking and self.tracking.to_dict(),
+                "actuator": self.actuator and self.actuator.to_dict()}
 
     @classmethod
     def from_dict(cls, d: dict) -> "RobotModel":
         return cls(d["torque"] and TorqueModel.from_dict(d["torque"]),
-                   d["tracking"] and TrackingModel.from_dict(d["tracking"]))
+                   d["tracking"] and TrackingModel.from_dict(d["tracking"]),
+                   d.get("actuator") and ActuatorModel.from_dict(d["actuator"]))
 
 
 @dataclass
@@ -489,10 +568,23 @@ class Preprocessor:
         """Where the residual channels are in the network input."""
         return tuple(range(len(self.channels), len(self.input_channels)))
 
+    def prepare(self, res: Resampled) -> Resampled:
+        """The log as the model reads it (its robot model's :meth:`RobotModel.prepare`), before windowing."""
+        if not self.uses_robot_model(self.channels):
+            return res
+        self._check(res)
+        return self.robot.prepare(res)
+
     def extra(self, res: Resampled, window: int) -> np.ndarray | None:
-        """The channels computed on the log's grid and appended to the raw ones (the residuals)."""
+        """The channels computed on the grid of a log read through :meth:`prepare` and appended to the raw
+        ones (the residuals)."""
         if not self.uses_robot_model(self.channels):
             return None
+        self._check(res)
+        return self.robot.residuals(res, window)
+
+    def _check(self, res: Resampled) -> None:
+        """That the robot model can read the log: the signals it needs, a robot model of as many joints."""
         spec = torque_spec(self.channels)
         needs = (*MOTION_SIGNALS[spec[0]], spec[1], "effort") if spec else ()
         needs += MOTION_SIGNALS["reference"] + ("position",) if tracks(self.channels) else ()
@@ -504,7 +596,6 @@ class Preprocessor:
             have = "no robot model" if self.robot is None else f"a robot model of a {self.robot.joints}-joint arm"
             raise ValueError(f"the model has {have}; this log's arm has {len(res.names)} joint(s): calibrate the "
                              "model on this robot's normal logs first (jointdiag calibrate)")
-        return self.robot.residuals(res, window)
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         """Raw windows [N, C', L] with the extra channels -> network input."""

@@ -203,16 +203,17 @@ def write_teleop_log(path, *, duration_s: float = 20.0, rate_hz: float = 50.0, j
 
 def write_franka_log(path, *, duration_s: float = 20.0, rate_hz: float = 100.0, seed: int = 3,
                      fault: Fault | None = None) -> Written:
-    """franka_robot_state_broadcaster's measured and desired joint states (same stamps, tau_J ~ tau_J_d)."""
+    """franka_robot_state_broadcaster's measured and desired joint states (same stamps): tau_J is the
+    measured torque, tau_J_d the desired one without the gravity the robot compensates by itself."""
     rng = np.random.default_rng(seed)
     path = Path(path)
     out, log = Written(path), _Log()
     t = sample_times(duration_s, rate_hz, 0.5, (), rng)
     q_d, dq_d = motion(t, 7, seed)
-    tau_d = 5.0 * np.cos(q_d) + 0.5 * dq_d
+    tau_d = 0.5 * dq_d
     q = q_d + rng.normal(0, 1e-4, q_d.shape)
     dq = dq_d + rng.normal(0, 1e-3, q_d.shape)
-    tau = tau_d + rng.normal(0, 0.05, q_d.shape)
+    tau = tau_d + 5.0 * np.cos(q) + rng.normal(0, 0.05, q_d.shape)
     if fault is not None:
         q, dq = apply_reading_fault(t, q, dq, FRANKA_JOINTS.index(fault.joint), fault)
     log_ns, stamp = _clock(t, rng, 0.0)
@@ -246,12 +247,14 @@ JTC_TOPIC = "/scaled_joint_trajectory_controller/controller_state"
 
 
 def write_jtc_bag(path, layout: str, *, output_effort: bool = True, duration_s: float = 10.0,
-                  rate_hz: float = 100.0, seed: int = 5) -> Written:
+                  rate_hz: float = 100.0, seed: int = 5, weak: tuple[str, float, float] | None = None) -> Written:
     """A rosbag2 folder (MCAP storage) by ``rosbags``: ``/joint_states`` and the JTC's controller state.
 
     The set point goes into ``desired`` (``old``), ``reference`` (``jazzy``) or both (``humble``);
     ``output.effort`` holds the commanded torque when ``output_effort`` (an effort-commanded arm),
-    else ``output`` is empty (a position-controlled one), as ros2_controllers fills it.
+    else ``output`` is empty (a position-controlled one), as ros2_controllers fills it. The UR
+    driver's ``/joint_states`` effort is the motor current (A), not the torque. ``weak`` =
+    (joint, onset_s, gain): that joint's drive delivers ``gain`` times its command from then on.
     """
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
@@ -269,7 +272,10 @@ def write_jtc_bag(path, layout: str, *, output_effort: bool = True, duration_s: 
     q = ref + rng.normal(0, 2e-3, ref.shape)
     dq = dref + rng.normal(0, 1e-2, ref.shape)
     torque = 3.0 * np.cos(ref) + 0.2 * dref
-    current = torque / 0.12 + rng.normal(0, 0.1, ref.shape)  # the UR driver logs amperes as effort
+    delivered = torque.copy()
+    if weak is not None:
+        delivered[t >= weak[1], UR_JOINTS.index(weak[0])] *= weak[2]
+    current = delivered / 0.12 + rng.normal(0, 0.1, ref.shape)  # the UR driver logs amperes as effort
     log_ns, stamp = _clock(t, rng, 0.0)
     path = Path(path)
     out = Written(path)

@@ -1,14 +1,17 @@
 """`jointdiag bench --transfer --quick`: the transfer benchmark end to end, small; and its 3-joint model
-calibrated and used through the CLI as a user would."""
+calibrated and used through the CLI as a user would, on a simulated arm and on a UR's bags."""
 
 import json
+from pathlib import Path
 
+import numpy as np
 import polars as pl
 import pytest
 
 from conftest import run_cli
 from diagnose import Diagnoser
 from replay import read_joint_log
+from robots import write_jtc_bag
 
 
 @pytest.fixture(scope="module")
@@ -61,3 +64,26 @@ def test_an_actuator_gain_is_flagged_on_its_joint_of_a_3_joint_arm(quick_bench, 
     faulty = windows.filter(pl.col("joint") == meta["fault_joint"])
     assert faulty.filter(pl.col("verdict") == "F10").height == 0 and faulty.height > 10
     assert windows.filter((pl.col("joint") != meta["fault_joint"]) & (pl.col("verdict") != "F10")).height == 0
+
+
+def test_a_ur_logging_amperes_against_its_torque_command_has_its_weak_drive_flagged(quick_bench, tmp_path):
+    """A UR under an effort-commanding JTC, in rosbag2 bags written by rosbags: its /joint_states effort is
+    motor current (A), the controller's output.effort torque (N m). Calibration fits the actuator map (A per
+    N m), so the actuator detector gets a threshold as on a simulated arm (as logged, effort minus command
+    is mostly the command: the threshold was 1e5); a drive delivering 0.8 of its command from 15 s on is
+    flagged on its joint within a second, and a normal bag stays normal."""
+    _, folder = quick_bench
+    model = next(folder.glob("model-j3-*.pt"))
+    cal = [write_jtc_bag(tmp_path / "cal" / f"ur{k}", "humble", duration_s=70.0, seed=50 + k).path for k in range(3)]
+    write_jtc_bag(tmp_path / "today" / "normal", "jazzy", duration_s=40.0, seed=60)
+    write_jtc_bag(tmp_path / "today" / "weak", "jazzy", duration_s=40.0, seed=61, weak=("elbow_joint", 15.0, 0.8))
+    proc = run_cli("calibrate", model, *cal, "--out", tmp_path / "ur.pt", check_rc=0)
+    ur = Diagnoser.load(tmp_path / "ur.pt")
+    np.testing.assert_allclose(ur.preprocess.robot.actuator.gain, 1 / 0.12, rtol=0.02)  # the fixture's A per N m
+    assert 0 < ur.health.actuator_threshold < 10 and "effort per unit of command 8.3" in proc.stdout
+    run_cli("batch", tmp_path / "today", "--model", tmp_path / "ur.pt", "--out", tmp_path / "report", check_rc=0)
+    runs = {Path(r["file"]).name: r for r in pl.read_parquet(tmp_path / "report" / "runs.parquet").iter_rows(named=True)}
+    assert runs["normal"]["verdict"] == "F10" and runs["normal"]["first_alarm_s"] is None
+    assert runs["weak"]["first_alarm_joint"] == "elbow_joint" and 15.0 <= runs["weak"]["first_alarm_s"] < 16.0
+    windows = pl.read_parquet(tmp_path / "report" / "windows.parquet").filter(pl.col("verdict").is_not_null())
+    assert windows.filter((pl.col("joint") != "elbow_joint") & (pl.col("verdict") != "F10")).height == 0

@@ -6,7 +6,7 @@ import pytest
 from diagnose.diagnosis import detection_delay
 from diagnose.embeddings import _affinities, place
 from diagnose.health import BOTH_OFFSETS_LEVEL, ISOLATION, Gaussian, HealthModel, isolate, tail_threshold, verdicts
-from diagnose.preprocess import Normalizer, Preprocessor, TorqueModel, actuator_scores
+from diagnose.preprocess import Normalizer, Preprocessor, RobotModel, TorqueModel, actuator_scores
 from replay import NORMAL_CLASS, ArmParams, PlanarArm, Resampled
 
 
@@ -147,6 +147,63 @@ def test_the_actuator_detector_reads_an_offset_and_a_gain_that_the_samples_hide(
     assert tail < 0.05 and (offset > tail).mean() > 0.9 and (gain > tail).mean() > 0.9
     np.testing.assert_allclose(actuator_scores(7 * noise, 3 * command), normal, rtol=1e-6)
     assert np.isfinite(actuator_scores(np.zeros((2, length)), np.full((2, length), 30.0))).all()  # at rest, exact
+
+
+def _with_effort(res: Resampled, command: np.ndarray, effort: np.ndarray) -> Resampled:
+    return Resampled(res.time_ns, res.rate_hz, res.names, {**res.signals, "command": command, "effort": effort},
+                     res.valid, res.labels)
+
+
+COMMANDED = ("position", "velocity", "effort", "reference", "reference_velocity", "command")  # raw channels
+
+
+@pytest.mark.parametrize("robot", ["simulated", "amperes", "gravity compensated"])
+def test_the_actuator_map_puts_the_command_in_the_effort_sensors_terms(robot):
+    """What a real robot logs: a simulator's effort is the command delivered; a UR's effort is motor current
+    (A) against a torque command; a Franka's measured torque carries the gravity its desired torque leaves to
+    the robot. Fitted on normal logs, the map leaves only the effort sensor's noise (on the simulated arm it
+    is the identity), and an actuator that delivers half what it is asked stands out of the actuator
+    detector as on the simulated arms."""
+    arm = PlanarArm(ArmParams.uniform(3, mass=1.3, length=0.3))
+    rng = np.random.default_rng(3)
+    sensor_noise = 0.2 / 0.12 if robot == "amperes" else 0.2
+
+    def log(seed, delivered=1.0):
+        res = _resampled(arm, seed=seed, noise=0.3)  # command: the arm's torque and the loop's feedback
+        tau = res.signals["command"]
+        command, effort = {"simulated": (tau, tau), "amperes": (tau, tau / 0.12),
+                           "gravity compensated": (tau - arm.gravity(res.signals["position"]), tau)}[robot]
+        effort = effort * np.array([1.0, delivered, 1.0]) + sensor_noise * rng.standard_normal(tau.shape)
+        return _with_effort(res, command, effort)
+
+    fit = [log(s) for s in range(3)]
+    model = RobotModel.from_dict(RobotModel.fit(fit, COMMANDED).to_dict())
+    assert (model.actuator is None) == (robot == "simulated")
+    if robot == "amperes":
+        np.testing.assert_allclose(model.actuator.gain, 1 / 0.12, rtol=0.02)
+    test = log(9)
+    left = test.signals["effort"] - model.prepare(test).signals["command"]
+    assert np.abs(left[2:-2].std(0) / sensor_noise - 1).max() < 0.1  # the sensor's noise, nothing else
+    if robot != "simulated":  # as logged, the command is another quantity
+        assert (test.signals["effort"] - test.signals["command"]).std(0).min() > 3 * sensor_noise
+    window = 216
+
+    def scores(res):  # joint 2's actuator detector over consecutive windows
+        cmd, eff = res.signals["command"][:, 1], res.signals["effort"][:, 1]
+        cut = slice(2, 2 + window * ((len(cmd) - 4) // window))
+        return actuator_scores((eff - cmd)[cut].reshape(-1, window), cmd[cut].reshape(-1, window))
+
+    assert scores(model.prepare(log(11, delivered=0.5))).min() > 10 * scores(model.prepare(test)).max()
+
+
+def test_a_robot_model_saved_before_the_actuator_map_takes_the_command_as_logged():
+    arm = PlanarArm(ArmParams.uniform(3, mass=1.3, length=0.3))
+    fit = [_with_effort(r, r.signals["command"], r.signals["command"] / 0.12) for r in
+           (_resampled(arm, seed=s, noise=0.3) for s in range(3))]
+    saved = RobotModel.fit(fit, COMMANDED).to_dict()
+    assert saved["actuator"] is not None
+    del saved["actuator"]
+    assert RobotModel.from_dict(saved).prepare(fit[0]) is fit[0]
 
 
 def test_a_heavy_tail_is_extrapolated_as_one_and_an_exponential_one_as_before():
