@@ -14,6 +14,10 @@ refitted, nothing that carries the class, and the network's weights are kept:
 The t-SNE reference maps are of the training windows in the network's feature space and stay
 as they are; the robot's windows are placed into them through its calibrated input.
 
+The range each joint moved over (:func:`motion_envelope`) is recorded: a log that moves beyond
+it is diagnosed by a health check that never saw such motion, and ``replay`` and ``batch`` say
+how long (:func:`beyond_envelope`).
+
 Each log is split in time: its first 70 % fits, its last 30 % is held out for the thresholds;
 with several logs the features' threshold is set on each log scored against the others.
 With several logs, each is checked against the health check fitted on the others: a log that
@@ -39,6 +43,36 @@ from .preprocess import Normalizer, Preprocessor, RobotModel
 FIT_SHARE = 0.7  # of each log, in time; the rest is held out
 MIN_HELD_OUT_WINDOWS = 100  # the threshold's tail is fitted on the top 10 % of these: >= 10 points
 FAULTY_SHARE = 0.5  # a log flagged in more than half its windows by the health check of the other logs is refused
+# A joint is beyond its calibration's motion where its position leaves the calibrated range by more than this
+# share of the range's width, or its speed passes the calibrated top speed by this share.
+ENVELOPE_MARGIN = 0.05
+
+
+def _envelope_signals(channels) -> tuple[str, str]:
+    """The motion the envelope is of: the reference where a model reads one (a sensor fault moves the
+    reading, not the reference), else the measured position; and its velocity."""
+    return ("reference", "reference_velocity") if "reference" in channels else ("position", "velocity")
+
+
+def motion_envelope(logs: list[Resampled], channels) -> dict:
+    """Each joint's range of motion and top speed over the calibration logs' usable samples."""
+    pos, vel = _envelope_signals(channels)
+    q = np.concatenate([np.where(r.valid, r.signals[pos], np.nan) for r in logs])
+    v = np.concatenate([np.where(r.valid, np.abs(r.signals[vel]), np.nan) for r in logs])
+    return {"position": pos, "velocity": vel, "low": np.nanmin(q, 0).tolist(), "high": np.nanmax(q, 0).tolist(),
+            "speed": np.nanmax(v, 0).tolist()}
+
+
+def beyond_envelope(envelope: dict | None, res: Resampled) -> np.ndarray | None:
+    """[J]: seconds of ``res`` each joint spends beyond ``envelope`` (:data:`ENVELOPE_MARGIN`); None without one."""
+    if not envelope:
+        return None
+    low, high, speed = (np.asarray(envelope[k], np.float64) for k in ("low", "high", "speed"))
+    margin = ENVELOPE_MARGIN * (high - low)
+    q = res.signals[envelope["position"]]
+    v = np.abs(res.signals[envelope["velocity"]])
+    beyond = res.valid & ((q < low - margin) | (q > high + margin) | (v > (1 + ENVELOPE_MARGIN) * speed))
+    return beyond.sum(0) / res.rate_hz
 
 
 def _time_slice(res: Resampled, a: float, b: float) -> Resampled:
@@ -126,6 +160,7 @@ def calibrate(diag: Diagnoser, data: LogSet, false_alarms_per_hour: float = DEFA
         health = health_of(slice(None), slice(None), slice(None))
     report = {"files": [str(f) for f in data.files], "hashes": list(data.hashes), "joints": list(data.logs[0].names),
               "seconds": float(sum(len(r.time_ns) for r in data.logs) / diag.rate_hz),
+              "envelope": motion_envelope(data.logs, diag.channels),
               "windows": {"fit": int(len(w_fit.x)), "held_out": int(len(w_held.x))},
               # the actuator map's effort per unit of command, per joint (None: the command taken as logged)
               "actuator_gain": robot_model.actuator and robot_model.actuator.gain.tolist(),

@@ -335,6 +335,9 @@ def cmd_batch(args) -> int:
             print(f"  {n:6d}  {name}")
         for msg in s["error_messages"][:5]:
             print(f"  error: {msg}")
+        if s["beyond_calibration_runs"]:
+            print(f"  {s['beyond_calibration_runs']} logs move beyond their calibration's motion (beyond_calibration_s): "
+                  "the health check never saw such motion; calibrate on logs that cover it")
         if "run_accuracy" in s:
             delay = "" if s["mean_detection_delay_s"] is None else \
                 f"; mean detection delay {s['mean_detection_delay_s']:.2f} s over {s['detected_runs']} runs"

@@ -15,6 +15,7 @@ import numpy as np
 from replay import (FAULT_IDS, N_CLASSES, NO_VERDICT, NO_VERDICT_LABEL, NORMAL_CLASS, UNKNOWN_CLASS, VERDICT_LABELS,
                     JointLog, LogError, read_joint_log, require_signals, resample, stream_windows, verdict_id)
 
+from .calibrate import beyond_envelope
 from .diagnoser import Diagnoser, ModelError
 from .embeddings import place
 
@@ -44,6 +45,9 @@ class RunDiagnosis:
     onset_s: dict = field(default_factory=dict)  # joint -> time the true fault starts
     resampled_from_hz: float | None = None
     topic: str = ""  # the arm's JointState topic: rows are keyed by (topic, joint)
+    # [J] seconds of the log each joint moves beyond its calibration's range (calibrate.beyond_envelope); None:
+    # a model without a calibration's envelope
+    beyond_calibration_s: np.ndarray | None = None
 
     @property
     def predicted(self) -> np.ndarray:
@@ -89,7 +93,9 @@ class RunDiagnosis:
                 "onset_s": onset, "detection_delay_s": delay,
                 "accuracy": float((self.predicted[ok, j] == self.truth[ok, j]).mean()) if ok.any() else None,
                 "windows": len(voted), "fault_windows": int(faulty.sum()),
-                "no_verdict_windows": int((self.verdict[:, j] == NO_VERDICT).sum())}
+                "no_verdict_windows": int((self.verdict[:, j] == NO_VERDICT).sum()),
+                "beyond_calibration_s": None if self.beyond_calibration_s is None
+                else float(self.beyond_calibration_s[j])}
 
     def summary(self) -> dict:
         ok = (self.truth >= 0) & ~self.straddle & (self.verdict != NO_VERDICT)
@@ -234,7 +240,8 @@ def diagnose_log(path, diag: Diagnoser, *, sink=None, speed: float | None = None
     return RunDiagnosis(Path(path), log.run_id, list(log.names), diag.rate_hz, log.duration_s,
                         np.array(starts), np.array(ends), np.stack(probas), np.stack(scores), np.stack(verdicts),
                         diag.health.threshold if diag.health else None, np.stack(truths).astype(np.int64),
-                        np.stack(straddles), np.array(lat), onset, resampled_from, topic=log.topic)
+                        np.stack(straddles), np.array(lat), onset, resampled_from, topic=log.topic,
+                        beyond_calibration_s=beyond_envelope(diag.calibration.get("envelope"), res))
 
 
 def format_run(summary: dict) -> str:
@@ -257,7 +264,12 @@ def format_run(summary: dict) -> str:
         verdict = f"{r['verdict']} {r['verdict_name']}" if r["verdict"] else NO_VERDICT_LABEL
         mine = 0 if shared else r["no_verdict_windows"]
         gaps = f" ({mine} windows touch a gap: no verdict)" if mine else ""
-        lines.append(f"  {r['joint']}: {verdict}{gaps}{first}{truth}")
+        beyond = r.get("beyond_calibration_s") or 0.0
+        beyond = f"; beyond its calibration's motion for {beyond:.1f} s" if beyond else ""
+        lines.append(f"  {r['joint']}: {verdict}{gaps}{first}{truth}{beyond}")
+    if any(r.get("beyond_calibration_s") for r in summary["per_joint"]):
+        lines.append("  the health check never saw motion like that beyond the calibration's (its features may flag "
+                     "the motion itself): calibrate on logs that cover it")
     if summary["latency_ms"]:
         lat = summary["latency_ms"]
         lines.append(f"  verdict latency after a window's last sample: median {lat['median']:.1f} ms, "

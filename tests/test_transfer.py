@@ -11,7 +11,7 @@ import pytest
 from conftest import run_cli
 from diagnose import Diagnoser
 from replay import read_joint_log
-from robots import write_jtc_bag
+from robots import JTC_TOPIC, write_jtc_bag
 
 
 @pytest.fixture(scope="module")
@@ -71,11 +71,13 @@ def test_a_ur_logging_amperes_against_its_torque_command_has_its_weak_drive_flag
     motor current (A), the controller's output.effort torque (N m). Calibration fits the actuator map (A per
     N m), so the actuator detector gets a threshold as on a simulated arm (as logged, effort minus command
     is mostly the command: the threshold was 1e5); a drive delivering 0.8 of its command from 15 s on is
-    flagged on its joint within a second, and a normal bag stays normal."""
+    flagged on its joint within a second, and a normal bag stays normal. The batch tells how long each bag
+    moves beyond the range its calibration covered."""
     _, folder = quick_bench
     model = next(folder.glob("model-j3-*.pt"))
-    cal = [write_jtc_bag(tmp_path / "cal" / f"ur{k}", "humble", duration_s=70.0, seed=50 + k).path for k in range(3)]
-    write_jtc_bag(tmp_path / "today" / "normal", "jazzy", duration_s=40.0, seed=60)
+    written = [write_jtc_bag(tmp_path / "cal" / f"ur{k}", "humble", duration_s=70.0, seed=50 + k) for k in range(3)]
+    cal = [w.path for w in written]
+    normal = write_jtc_bag(tmp_path / "today" / "normal", "jazzy", duration_s=40.0, seed=60).topics[JTC_TOPIC]
     write_jtc_bag(tmp_path / "today" / "weak", "jazzy", duration_s=40.0, seed=61, weak=("elbow_joint", 15.0, 0.8))
     proc = run_cli("calibrate", model, *cal, "--out", tmp_path / "ur.pt", check_rc=0)
     ur = Diagnoser.load(tmp_path / "ur.pt")
@@ -87,3 +89,12 @@ def test_a_ur_logging_amperes_against_its_torque_command_has_its_weak_drive_flag
     assert runs["weak"]["first_alarm_joint"] == "elbow_joint" and 15.0 <= runs["weak"]["first_alarm_s"] < 16.0
     windows = pl.read_parquet(tmp_path / "report" / "windows.parquet").filter(pl.col("verdict").is_not_null())
     assert windows.filter((pl.col("joint") != "elbow_joint") & (pl.col("verdict") != "F10")).height == 0
+    # the calibrated range, from what the fixture wrote: the reference's, 5 % wider, and its top speed
+    ref = np.concatenate([w.topics[JTC_TOPIC].position for w in written])
+    speed = np.abs(np.concatenate([w.topics[JTC_TOPIC].velocity for w in written])).max(0)
+    low, high = ref.min(0), ref.max(0)
+    out = ((normal.position < low - 0.05 * (high - low)) | (normal.position > high + 0.05 * (high - low))
+           | (np.abs(normal.velocity) > 1.05 * speed))
+    expected = out.sum(0).max() / 100.0  # the joint longest beyond, at the bag's 100 Hz
+    assert expected > 1.0  # the fixture's motions differ from bag to bag
+    assert runs["normal"]["beyond_calibration_s"] == pytest.approx(expected, abs=0.1)

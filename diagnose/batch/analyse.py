@@ -74,6 +74,8 @@ def _fill(run: dict, windows: dict, result) -> None:
                windows=summary["windows"],
                verdicts=[r["verdict"] for r in per_joint], first_fault_s=[r["first_fault_s"] for r in per_joint],
                window_accuracy=summary["accuracy"])
+    beyond = [r["beyond_calibration_s"] for r in per_joint if r["beyond_calibration_s"] is not None]
+    run["beyond_calibration_s"] = max(beyond) if beyond else None  # the joint longest beyond its calibrated motion
     faulty = [r for r in per_joint if r["verdict"] not in (NORMAL.id, None)]
     if faulty:  # the run's verdict is that of its most faulty joint: localisation
         worst = max(faulty, key=lambda r: r["fault_windows"])

@@ -45,7 +45,8 @@ RUN_SCHEMA = {"run_id": pl.String, "file": pl.String, "topic": pl.String, "conte
               "first_fault_s": pl.List(pl.Float64), "first_alarm_s": pl.Float64, "first_alarm_joint": pl.String,
               "truth": pl.String,
               "truth_joint": pl.String, "onset_s": pl.Float64, "detection_delay_s": pl.Float64,
-              "window_accuracy": pl.Float64, "model_id": pl.String, "processing_s": pl.Float64}
+              "window_accuracy": pl.Float64, "beyond_calibration_s": pl.Float64, "model_id": pl.String,
+              "processing_s": pl.Float64}
 
 
 def part_key(content_hash: str, model_id: str, read_options: dict | None = None, precision: str = "fp32") -> str:
@@ -98,6 +99,11 @@ def done_keys(parts: Path) -> dict[str, str]:
 ROW_GROUP_BYTES = 1 << 20
 
 
+def _conform(table: pl.DataFrame, schema: dict) -> pl.DataFrame:
+    """A part's rows in the tables' columns: a part written before a column was added has it empty."""
+    return table.select([pl.col(c) if c in table.columns else pl.lit(None, dtype).alias(c) for c, dtype in schema.items()])
+
+
 class Tables:
     """runs.parquet and windows.parquet (at the temporary paths given), written while the batch runs:
     each part's rows as it comes in, only the first part of each log content, gathered into row
@@ -122,8 +128,9 @@ class Tables:
         keys = list(dict.fromkeys(k for k in keys if k not in self.written))
         if not keys:
             return
-        rows = {suffix: pl.read_parquet(self.parts / f"{name}{suffix}").filter(pl.col("key").is_in(keys)).drop("key")
-                for suffix in self._writers}
+        rows = {suffix: _conform(pl.read_parquet(self.parts / f"{name}{suffix}").filter(pl.col("key").is_in(keys))
+                                 .drop("key"), schema) for suffix, schema in ((RUNS_SUFFIX, RUN_SCHEMA),
+                                                                              (WINDOWS_SUFFIX, WINDOW_SCHEMA))}
         known = rows[WINDOWS_SUFFIX].filter(pl.col("truth_id").is_not_null() & pl.col("verdict").is_not_null())
         for suffix, table in rows.items():
             self._pending[suffix].append(table)
@@ -162,7 +169,8 @@ def summarise(runs_path: Path, window_accuracy: float | None) -> dict:
            "verdicts": {VERDICT_LABELS[VERDICT_IDS.index(v)]: n for v, n in
                         sorted(verdicts.items(), key=lambda kv: VERDICT_IDS.index(kv[0])) if v is not None}
            | ({NO_VERDICT_LABEL: verdicts[None]} if None in verdicts else {}),  # no window with all its samples
-           "error_messages": messages["message"].to_list()}
+           "error_messages": messages["message"].to_list(),
+           "beyond_calibration_runs": int(ok.filter(pl.col("beyond_calibration_s") > 0).select(pl.len()).collect().item())}
     labelled = ok.filter(pl.col("truth").is_not_null() & pl.col("verdict").is_not_null())
     pairs = labelled.group_by("truth", "verdict").len().collect()
     if pairs.height:
