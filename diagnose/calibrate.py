@@ -136,8 +136,8 @@ def calibrate(diag: Diagnoser, data: LogSet, false_alarms_per_hour: float = DEFA
         # Each whole log under the torque model of the *other* logs: a model fitted on the same log's first 70 %
         # explains its rest better than a new log (with the in-log threshold, 2 of 50 normal 120-s runs of a
         # held-out 3-joint arm had a fault verdict; with each log's last 30 % under the others' model, 1).
-        others = [RobotModel.fit([g for i, g in enumerate(fit.logs) if i != r], diag.channels)
-                  for r in range(len(data))]
+        others = [RobotModel.fit([g for i, g in enumerate(fit.logs) if i != r], diag.channels, like=robot_model)
+                  for r in range(len(data))]  # the actuator map is no model of the motion: the robot's one
         w_out = data.windows(lambda r: others[r], labelled_only=False)
         det_out, det_run = pre.detectors(w_out.x), w_out.run  # the actuator's needs no model: more windows
     _, feats_fit = network_features(diag.classifier, x_fit_in)

@@ -461,9 +461,13 @@ class RobotModel:
     actuator: ActuatorModel | None = None  # None: the command taken as logged (and models saved before it)
 
     @classmethod
-    def fit(cls, logs: list[Resampled], channels) -> "RobotModel":
+    def fit(cls, logs: list[Resampled], channels, like: "RobotModel | None" = None) -> "RobotModel":
+        """``like``: a model of the same robot whose actuator map to keep instead of fitting one."""
         spec = torque_spec(channels)
-        actuator = ActuatorModel.fit(logs, spec[0]) if spec and spec[1] == "command" else None
+        if like is not None:
+            actuator = like.actuator
+        else:
+            actuator = ActuatorModel.fit(logs, spec[0]) if spec and spec[1] == "command" else None
         model = cls(None, None, actuator)
         logs = [model.prepare(res) for res in logs]
         model.torque = None if spec is None else TorqueModel.fit(logs, *spec)
