@@ -59,6 +59,8 @@ ACTUATOR_CLASSES = np.array([f.rho != 1.0 or f.f_a != 0.0 or f.dead_zone != 0.0 
 # 3-joint arms' F5 went from 85 / 68 % to 93 / 90 % (F1 97 / 94 % -> 97 / 87 %).
 BOTH_OFFSETS_LEVEL = 0.5
 ACTUATOR_OFFSET, BOTH_OFFSETS = ([f.id for f in FAULTS].index(k) for k in ("F1", "F5"))
+# The classes the sensor signature models: a reading offset or scaled that still moves (F5, F6, F7).
+SIGNATURE_CLASSES = np.array([(f.f_b != 0.0 or f.lam != 1.0) and f.lam != 0.0 for f in FAULTS] + [False])
 
 
 def health_view(features: dict[str, np.ndarray]) -> np.ndarray:
@@ -274,7 +276,8 @@ class KnownFaults:
 
 
 def isolate(score: np.ndarray, verdict: np.ndarray, groups: np.ndarray,
-            network_class: np.ndarray | None = None, frozen: np.ndarray | None = None) -> np.ndarray:
+            network_class: np.ndarray | None = None, frozen: np.ndarray | None = None,
+            located: np.ndarray | None = None) -> np.ndarray:
     """Single-fault isolation among the windows of one group (the joints of one arm at one time).
 
     A fault on one joint disturbs the others through the coupling (their motion, their torques), but
@@ -282,6 +285,12 @@ def isolate(score: np.ndarray, verdict: np.ndarray, groups: np.ndarray,
     ``ISOLATION`` of the group's largest, or where the network calls it normal while it names a
     fault on another flagged joint of the group (the network was trained on the healthy joints of
     faulty runs as normal). Two joints as abnormal, or none flagged and named, stay flagged.
+    Over that, where the sensor signature ``located`` a joint's reading (over its threshold: it is
+    the joint that explains the whole arm's residuals, and on the development arms over 90 % of the
+    time the faulty one) and that joint's verdict is a fault of the reading the signature models
+    (``SIGNATURE_CLASSES``), that verdict stands and the others' verdicts of those classes are its
+    coupling: the network reads one joint, and the moved links read as sensor faults of their own
+    (on two 3-joint development arms 5 and 10 % of the healthy joints' windows of such runs).
     Before all that, a flagged joint whose reading is ``frozen`` (:meth:`Preprocessor.frozen`) is the
     group's fault, and the others' flags are its coupling: a stuck reading on a light last link opens
     its loop and shakes the links below it harder than its own residuals show (on a 6-joint
@@ -298,6 +307,13 @@ def isolate(score: np.ndarray, verdict: np.ndarray, groups: np.ndarray,
         np.logical_or.at(named, inv, (network_class != NORMAL_CLASS) & (verdict != NORMAL_CLASS))
         coupled |= named[inv] & (network_class == NORMAL_CLASS)
     out = np.where((verdict != NORMAL_CLASS) & coupled, NORMAL_CLASS, verdict)
+    if located is not None:
+        def reading_fault(v):  # of the classes the signature models (unknown and no verdict are not)
+            return SIGNATURE_CLASSES[np.minimum(v, N_CLASSES)]
+        sure = np.zeros(inv.max() + 1, bool)
+        np.logical_or.at(sure, inv, located & reading_fault(verdict))
+        coupling = sure[inv] & ~located & reading_fault(out)
+        out = np.where(sure[inv] & located, verdict, np.where(coupling, NORMAL_CLASS, out))
     if frozen is not None:
         stuck = np.zeros(inv.max() + 1, bool)
         np.logical_or.at(stuck, inv, frozen & (verdict != NORMAL_CLASS))
@@ -331,5 +347,5 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
     if sensor is not None:  # an actuator offset with a sensor fault on the same joint: the network reads one joint
         out[(out == ACTUATOR_OFFSET) & (sensor > BOTH_OFFSETS_LEVEL)] = BOTH_OFFSETS  # and cannot see the arm's part
     if groups is not None:
-        out = isolate(score, out, groups, proba.argmax(1), frozen)
+        out = isolate(score, out, groups, proba.argmax(1), frozen, None if sensor is None else sensor > health.threshold)
     return score, out

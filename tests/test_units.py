@@ -5,9 +5,10 @@ import pytest
 
 from diagnose.diagnosis import detection_delay
 from diagnose.embeddings import _affinities, place
-from diagnose.health import BOTH_OFFSETS_LEVEL, ISOLATION, Gaussian, HealthModel, isolate, tail_threshold, verdicts
+from diagnose.health import (BOTH_OFFSETS_LEVEL, ISOLATION, SIGNATURE_CLASSES, Gaussian, HealthModel, isolate,
+                             tail_threshold, verdicts)
 from diagnose.preprocess import Normalizer, Preprocessor, RobotModel, TorqueModel, actuator_scores
-from replay import NORMAL_CLASS, ArmParams, PlanarArm, Resampled
+from replay import FAULTS, NORMAL_CLASS, ArmParams, PlanarArm, Resampled
 
 
 def test_affinities_are_distributions_with_the_asked_perplexity():
@@ -257,6 +258,22 @@ def test_a_flagged_frozen_reading_takes_its_arms_fault():
     out = isolate(score, verdict, groups, frozen=frozen)
     assert out.tolist() == [NORMAL_CLASS, NORMAL_CLASS, 7, 5, 6, NORMAL_CLASS]
     assert isolate(score, verdict, groups).tolist() == [5, 6, NORMAL_CLASS, 5, 6, NORMAL_CLASS]  # the score rule alone
+
+
+def test_the_joint_the_sensor_signature_locates_keeps_its_reading_fault_and_the_others_lose_theirs():
+    """A sensor offset on joint 1 moves the links it carries: the network names sensor faults on joints 2 and
+    3 too, louder than its own. The signature names joint 1; an actuator fault elsewhere is left alone."""
+    f6, f7, f3 = ([f.id for f in FAULTS].index(k) for k in ("F6", "F7", "F3"))
+    score = np.array([1.2, 4.0, 3.0, 1.2, 4.0, 3.0, 1.2, 4.0, 3.0])
+    verdict = np.array([f6, f6, f7, NORMAL_CLASS, f6, f7, f6, f3, f6])
+    located = np.array([True, False, False, True, False, False, True, False, False])
+    groups = np.repeat([0, 1, 2], 3)
+    assert isolate(score, verdict, groups).tolist()[:3] == [NORMAL_CLASS, f6, f7]  # the score rule alone: wrong
+    out = isolate(score, verdict, groups, located=located)
+    assert out.tolist() == [f6, NORMAL_CLASS, NORMAL_CLASS,  # the located joint's reading fault stands
+                            NORMAL_CLASS, f6, f7,  # not flagged there: no rule (it only clears and keeps)
+                            f6, f3, NORMAL_CLASS]  # an actuator fault is no coupling of a reading's
+    assert SIGNATURE_CLASSES[[f.id for f in FAULTS].index("F5")] and not SIGNATURE_CLASSES[[f.id for f in FAULTS].index("F8")]
 
 
 def test_a_reading_is_frozen_only_while_its_reference_moves():
