@@ -137,7 +137,8 @@ class Diagnoser:
         if self.health is None:  # a model without a health check: the network's class alone
             return proba, np.full(len(proba), np.nan), proba.argmax(1), feats if with_views else {}
         score, verdict = verdicts(proba, health_view(feats), self.health, self.known, x_in, groups,
-                                  self.preprocess.detectors(x_raw), self.preprocess.frozen(x_raw))
+                                  self.preprocess.detectors(x_raw), self.preprocess.frozen(x_raw),
+                                  self.preprocess.no_torque(x_raw))
         return proba, score, verdict, feats if with_views else {}
 
     def prepare(self, res: Resampled) -> Resampled:

@@ -59,6 +59,7 @@ ACTUATOR_CLASSES = np.array([f.rho != 1.0 or f.f_a != 0.0 or f.dead_zone != 0.0 
 # 3-joint arms' F5 went from 85 / 68 % to 93 / 90 % (F1 97 / 94 % -> 97 / 87 %).
 BOTH_OFFSETS_LEVEL = 0.5
 ACTUATOR_OFFSET, BOTH_OFFSETS = ([f.id for f in FAULTS].index(k) for k in ("F1", "F5"))
+ACTUATOR_STUCK, ACTUATOR_BROKEN = ([f.id for f in FAULTS].index(k) for k in ("F3", "F4"))
 # The classes the sensor signature models: a reading offset or scaled that still moves (F5, F6, F7).
 SIGNATURE_CLASSES = np.array([(f.f_b != 0.0 or f.lam != 1.0) and f.lam != 0.0 for f in FAULTS] + [False])
 
@@ -323,13 +324,18 @@ def isolate(score: np.ndarray, verdict: np.ndarray, groups: np.ndarray,
 
 def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: KnownFaults | None,
              x_in: np.ndarray | None = None, groups: np.ndarray | None = None,
-             detectors: dict[str, np.ndarray] | None = None, frozen: np.ndarray | None = None):
+             detectors: dict[str, np.ndarray] | None = None, frozen: np.ndarray | None = None,
+             no_torque: np.ndarray | None = None):
     """Per window: (health score, verdict). Verdicts are class indices, ``N_CLASSES`` for unknown fault.
 
     Normal where the score is at or below the threshold, or where :func:`isolate` (with
     ``groups``) puts the fault on another joint; else the fault class the network ranks first
     (normal left out; only the actuator faults where the actuator detector flags the window), or
-    unknown where the window is beyond that class's reach.
+    unknown where the window is beyond that class's reach. Between an actuator stuck (F3: it
+    delivers a torque, not the one asked) and broken (F4: it delivers none), what the window's
+    effort shows decides (``no_torque``, :meth:`Preprocessor.no_torque`): on arms whose torques
+    are large the network's own choice between the two was close to a coin's (a 6-joint
+    development arm: 1 of 262 F4 windows named F4).
     """
     score = health.score(f, x_in, detectors, groups)
     fault = score > health.threshold
@@ -340,6 +346,9 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
     if actuator is not None:  # the effort unlike the command: an actuator fault, whatever the network reads
         ranked[:, ~ACTUATOR_CLASSES] = -1.0
         named = np.where(actuator > health.threshold, ranked.argmax(1), named)
+    if no_torque is not None:
+        dead = np.isin(named, (ACTUATOR_STUCK, ACTUATOR_BROKEN))
+        named = np.where(dead, np.where(no_torque, ACTUATOR_BROKEN, ACTUATOR_STUCK), named)
     out = np.where(fault, named, NORMAL_CLASS)
     if known is not None and fault.any():
         out[fault & ~known.is_known(f, named)] = N_CLASSES

@@ -51,6 +51,10 @@ ACTUATOR_MAP_MIN_SHARE = 0.05
 # A reading that stays exactly the same over a window while its reference moves more than this is frozen: an
 # encoder's steps are far finer (1e-4 rad and less), so a joint that follows such a motion reads it change.
 FROZEN_MOTION_RAD = 0.01
+# A window's effort is no torque where its mean is within this many standard errors (its own spread over the
+# root of its length) of zero: a dead drive's reading is its noise; a stuck one's a constant away from it.
+ZERO_TORQUE_SE = 3.0
+ZERO_TORQUE_TAIL = 0.25  # of the window, its last samples: a quarter of the 216 is 0.54 s at 100 Hz
 ROBOT_SCALED = ("tracking_error", "velocity_error", "effort", "command", "actuator_residual", *RESIDUAL_CHANNELS,
                 TRACKING_CHANNEL)
 MOTION_SIGNALS = {"reference": ("reference", "reference_velocity"), "position": ("position", "velocity")}
@@ -625,6 +629,17 @@ class Preprocessor:
             return None
         position, reference = (x[:, self.channels.index(k)] for k in ("position", "reference"))
         return (np.ptp(position, axis=1) == 0) & (np.ptp(reference, axis=1) > FROZEN_MOTION_RAD)
+
+    def no_torque(self, x: np.ndarray) -> np.ndarray | None:
+        """[N]: whether each raw window's effort stays at zero within its own noise over the window's last
+        ``ZERO_TORQUE_TAIL`` (its mean within ``ZERO_TORQUE_SE`` standard errors of 0): an actuator that
+        delivers nothing now; None without effort. The tail, not the window: a window across the onset of a
+        broken actuator holds the torque it delivered before."""
+        if "effort" not in self.channels:
+            return None
+        effort = x[:, self.channels.index("effort"), -max(2, round(ZERO_TORQUE_TAIL * x.shape[-1])):]
+        effort = effort.astype(np.float64)
+        return np.abs(effort.mean(1)) <= ZERO_TORQUE_SE * effort.std(1) / np.sqrt(effort.shape[1])
 
     def to_dict(self) -> dict:
         return {"channels": list(self.channels), "robot": self.robot and self.robot.to_dict(),

@@ -276,6 +276,24 @@ def test_the_joint_the_sensor_signature_locates_keeps_its_reading_fault_and_the_
     assert SIGNATURE_CLASSES[[f.id for f in FAULTS].index("F5")] and not SIGNATURE_CLASSES[[f.id for f in FAULTS].index("F8")]
 
 
+def test_a_dead_actuator_is_stuck_or_broken_by_what_its_effort_shows():
+    """F3 delivers a torque that is not the one asked, F4 none: the window's effort decides between the two
+    names, within its own noise (a dead drive's reading is its noise around 0), whatever the network ranks."""
+    rng = np.random.default_rng(2)
+    pre = Preprocessor(("position", "effort"), None, Normalizer(np.zeros(2), np.ones(2), 1.0))
+    x = np.zeros((4, 2, 216))
+    x[1, 1] = 30.0  # the simulator's stuck actuator: exactly 30 N m
+    x[2, 1] = 0.5 * rng.standard_normal(216)  # a dead drive read through a noisy sensor
+    x[3, 1] = 1.0 + 0.5 * rng.standard_normal(216)  # stuck at 1 N m, as noisy
+    assert pre.no_torque(x).tolist() == [True, False, True, False]
+    f3, f4, f6 = ([f.id for f in FAULTS].index(k) for k in ("F3", "F4", "F6"))
+    health = HealthModel(Gaussian(np.zeros(2, np.float32), np.eye(2, dtype=np.float32)), 1.0, 1.0, {})
+    proba = np.full((4, 10), 0.01, np.float32)
+    proba[[0, 1], f3] = proba[2, f4] = proba[3, f6] = 0.91
+    _, verdict = verdicts(proba, np.full((4, 2), 3.0, np.float32), health, None, no_torque=pre.no_torque(x))
+    assert verdict.tolist() == [f4, f3, f4, f6]  # a sensor fault's name is left alone
+
+
 def test_a_reading_is_frozen_only_while_its_reference_moves():
     pre = Preprocessor(("position", "reference", "effort"), None, Normalizer(np.zeros(3), np.ones(3), 1.0))
     t = np.linspace(0, 1, 50)
