@@ -3,8 +3,8 @@
 No labels are needed: the logs are taken as normal operation. What depends on the robot is
 refitted, nothing that carries the class, and the network's weights are kept:
 
-- the robot model (the whole arm's inverse dynamics, each joint's tracking of its reference) and
-  so the residual channels;
+- the robot model (the whole arm's inverse dynamics, each joint's tracking of its reference, the
+  map from its command to what its effort sensor reads) and so the residual channels;
 - the normalisation of the robot-dependent channels (``preprocess.ROBOT_SCALED``); the
   position channels keep the training statistics (re-standardising them on a few minutes of
   one robot's trajectories would move a sensor stuck at 0.3 rad onto one reading 0);

@@ -525,12 +525,16 @@ def _calibrate_verb(verbs) -> None:
     p = verbs.add_parser("calibrate", help="fit a model's normal part to your robot from its normal logs",
                          formatter_class=_formatter, description=textwrap.dedent("""\
         Fit MODEL to the robot that recorded LOGS (normal operation; no labels needed): its
-        torque model (the whole arm's inverse dynamics), the normalisation of the channels whose
-        scale depends on the robot, and the health check with its false-alarm threshold. The
-        network's weights are kept. Each log's first 70 % fits, its last 30 % sets the threshold;
-        about two minutes of normal operation is the least that works. Writes a checkpoint that
-        every verb takes like any model, recording the logs (and their sha256) it was fitted on.
-        A log whose ground truth or whose windows show a fault is refused."""),
+        torque model (the whole arm's inverse dynamics), the map from its command to what its
+        effort sensor reads (another unit, such as a UR's motor current, or the gravity a Franka
+        compensates by itself), the normalisation of the channels whose scale depends on the
+        robot, and the health check with its false-alarm threshold. The network's weights are
+        kept. Each log's first 70 % fits, its last 30 % sets the threshold; about two minutes of
+        normal operation is the least that works. Writes a checkpoint that every verb takes like
+        any model, recording the logs (and their sha256) it was fitted on and the range each
+        joint moved over (replay and batch say how long a log moves beyond it: calibrate on logs
+        that cover the robot's motions). A log whose ground truth or whose windows show a fault
+        is refused."""),
                          epilog=textwrap.dedent("""\
         examples:
           jointdiag calibrate recordings/any-arm.pt robot/normal/*.mcap --out recordings/my-robot.pt
