@@ -44,8 +44,9 @@ FIT_SHARE = 0.7  # of each log, in time; the rest is held out
 MIN_HELD_OUT_WINDOWS = 100  # the threshold's tail is fitted on the top 10 % of these: >= 10 points
 FAULTY_SHARE = 0.5  # a log flagged in more than half its windows by the health check of the other logs is refused
 # A joint is beyond its calibration's motion where its position leaves the calibrated range by more than this
-# share of the range's width, or its speed passes the calibrated top speed by this share.
+# share of the range's width, or its speed passes the calibrated top speed by this share ...
 ENVELOPE_MARGIN = 0.05
+ENVELOPE_FLOOR = 0.01  # ... and by at least this (rad, rad/s): a joint at rest in calibration has no width
 
 
 def _envelope_signals(channels) -> tuple[str, str]:
@@ -63,15 +64,19 @@ def motion_envelope(logs: list[Resampled], channels) -> dict:
             "speed": np.nanmax(v, 0).tolist()}
 
 
-def beyond_envelope(envelope: dict | None, res: Resampled) -> np.ndarray | None:
-    """[J]: seconds of ``res`` each joint spends beyond ``envelope`` (:data:`ENVELOPE_MARGIN`); None without one."""
+def beyond_envelope(envelope: dict | None, res: Resampled, within: np.ndarray | None = None) -> np.ndarray | None:
+    """[J]: seconds of ``res`` (of its samples ``within`` [M], default all) each joint spends beyond
+    ``envelope`` (:data:`ENVELOPE_MARGIN`, :data:`ENVELOPE_FLOOR`); None without one."""
     if not envelope:
         return None
     low, high, speed = (np.asarray(envelope[k], np.float64) for k in ("low", "high", "speed"))
-    margin = ENVELOPE_MARGIN * (high - low)
+    margin = np.maximum(ENVELOPE_MARGIN * (high - low), ENVELOPE_FLOOR)
     q = res.signals[envelope["position"]]
     v = np.abs(res.signals[envelope["velocity"]])
-    beyond = res.valid & ((q < low - margin) | (q > high + margin) | (v > (1 + ENVELOPE_MARGIN) * speed))
+    beyond = res.valid & ((q < low - margin) | (q > high + margin)
+                          | (v > speed + np.maximum(ENVELOPE_MARGIN * speed, ENVELOPE_FLOOR)))
+    if within is not None:
+        beyond &= within[:, None]
     return beyond.sum(0) / res.rate_hz
 
 

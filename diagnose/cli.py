@@ -223,7 +223,7 @@ def _actuator_map(gain: list[float] | None) -> str:
     if gain is None:
         return ""
     lo, hi = f"{min(gain):.3g}", f"{max(gain):.3g}"
-    return f"the command put in the effort's terms (effort per unit of command {lo}{'' if lo == hi else f'-{hi}'}); "
+    return f"the command put in the effort's terms (effort per unit of command {lo}{'' if lo == hi else f' to {hi}'}); "
 
 
 def cmd_calibrate(args) -> int:
@@ -336,8 +336,8 @@ def cmd_batch(args) -> int:
         for msg in s["error_messages"][:5]:
             print(f"  error: {msg}")
         if s["beyond_calibration_runs"]:
-            print(f"  {s['beyond_calibration_runs']} logs move beyond their calibration's motion (beyond_calibration_s): "
-                  "the health check never saw such motion; calibrate on logs that cover it")
+            print(f"  {s['beyond_calibration_runs']} runs (a log's arm) move beyond their calibration's motion "
+                  "(beyond_calibration_s): the health check never saw such motion; calibrate on logs that cover it")
         if "run_accuracy" in s:
             delay = "" if s["mean_detection_delay_s"] is None else \
                 f"; mean detection delay {s['mean_detection_delay_s']:.2f} s over {s['detected_runs']} runs"

@@ -237,11 +237,13 @@ def diagnose_log(path, diag: Diagnoser, *, sink=None, speed: float | None = None
     if not ends:
         raise LogError("no window falls inside the chosen --start/--end range", log.path)
     onset = log.fault_onsets()
+    t = res.time_s  # the samples of the windows replayed (--start / --end bound the windows' ends)
+    replayed = (t >= starts[0] - 1e-9) & (t <= ends[-1] + 1e-9)
     return RunDiagnosis(Path(path), log.run_id, list(log.names), diag.rate_hz, log.duration_s,
                         np.array(starts), np.array(ends), np.stack(probas), np.stack(scores), np.stack(verdicts),
                         diag.health.threshold if diag.health else None, np.stack(truths).astype(np.int64),
                         np.stack(straddles), np.array(lat), onset, resampled_from, topic=log.topic,
-                        beyond_calibration_s=beyond_envelope(diag.calibration.get("envelope"), res))
+                        beyond_calibration_s=beyond_envelope(diag.calibration.get("envelope"), res, replayed))
 
 
 def format_run(summary: dict) -> str:

@@ -291,8 +291,11 @@ def isolate(score: np.ndarray, verdict: np.ndarray, groups: np.ndarray,
     time the faulty one) and that joint's verdict is a fault of the reading the signature models
     (``SIGNATURE_CLASSES``), that verdict stands and the others' verdicts of those classes are its
     coupling: the network reads one joint, and the moved links read as sensor faults of their own
-    (on two 3-joint development arms 5 and 10 % of the healthy joints' windows of such runs).
-    Before all that, a flagged joint whose reading is ``frozen`` (:meth:`Preprocessor.frozen`) is the
+    (on two 3-joint development arms 5 and 10 % of the healthy joints' windows of such runs). Not
+    where the group holds a fault of another kind (an actuator's, a stuck reading's, unknown): its
+    disturbance of the arm's torques reads as a sensor fault too, the reason the signature is
+    silent in the health score there (:meth:`HealthModel.score`).
+    Above all that, a flagged joint whose reading is ``frozen`` (:meth:`Preprocessor.frozen`) is the
     group's fault, and the others' flags are its coupling: a stuck reading on a light last link opens
     its loop and shakes the links below it harder than its own residuals show (on a 6-joint
     development arm the score rule put 510 of an F8 run's windows on the healthy joints).
@@ -313,6 +316,9 @@ def isolate(score: np.ndarray, verdict: np.ndarray, groups: np.ndarray,
             return SIGNATURE_CLASSES[np.minimum(v, N_CLASSES)]
         sure = np.zeros(inv.max() + 1, bool)
         np.logical_or.at(sure, inv, located & reading_fault(verdict))
+        other = np.zeros(inv.max() + 1, bool)  # another kind of fault flagged: the signature's joint may be its echo
+        np.logical_or.at(other, inv, (verdict != NORMAL_CLASS) & ~reading_fault(verdict))
+        sure &= ~other
         coupling = sure[inv] & ~located & reading_fault(out)
         out = np.where(sure[inv] & located, verdict, np.where(coupling, NORMAL_CLASS, out))
     if frozen is not None:

@@ -55,6 +55,9 @@ FROZEN_MOTION_RAD = 0.01
 # root of its length) of zero: a dead drive's reading is its noise; a stuck one's a constant away from it.
 ZERO_TORQUE_SE = 3.0
 ZERO_TORQUE_TAIL = 0.25  # of the window, its last samples: a quarter of the 216 is 0.54 s at 100 Hz
+# ... or within this share of the robot's normal effort spread: the development arms' stuck actuators (30 N m)
+# were 0.029 of it and more, a dead drive's sensor offset or filtered noise a few thousandths
+ZERO_TORQUE_SHARE = 0.01
 ROBOT_SCALED = ("tracking_error", "velocity_error", "effort", "command", "actuator_residual", *RESIDUAL_CHANNELS,
                 TRACKING_CHANNEL)
 MOTION_SIGNALS = {"reference": ("reference", "reference_velocity"), "position": ("position", "velocity")}
@@ -386,17 +389,19 @@ class ActuatorModel:
 
         A joint keeps the identity unless the map takes ``ACTUATOR_MAP_MIN_SHARE`` off the energy of effort
         minus command: a fit to the sensor's noise alone takes a few tenths of a percent, and would put
-        that noise into a command that has none. None where every joint keeps it."""
+        that noise into a command that has none; so does a joint whose command never varies. None where
+        every joint keeps it."""
         r, rd, rdd, cmd, effort = _fit_samples(logs, motion, "command", "effort")
         c, e = cmd - cmd.mean(0), effort - effort.mean(0)
         gain = (c * e).sum(0) / np.maximum((c * c).sum(0), 1e-300)
+        commanded = c.std(0) > 1e-9 * (1 + np.abs(cmd).max(0))  # a joint never commanded has no gain to fit
         pairs = couplings(r, rd, rdd)
         weights = []
         for i in range(r.shape[1]):
             phi = regressors(r, rd, rdd, i, pairs)
             w = _ridge_solve(phi, effort[:, i] - gain[i] * cmd[:, i])
             left = effort[:, i] - gain[i] * cmd[:, i] - phi @ w
-            if left @ left >= (1 - ACTUATOR_MAP_MIN_SHARE) * np.sum((effort[:, i] - cmd[:, i]) ** 2):
+            if not commanded[i] or left @ left >= (1 - ACTUATOR_MAP_MIN_SHARE) * np.sum((effort[:, i] - cmd[:, i]) ** 2):
                 gain[i], w = 1.0, np.zeros_like(w)
             weights.append(w)
         if np.all(gain == 1.0) and not any(w.any() for w in weights):
@@ -631,15 +636,18 @@ class Preprocessor:
         return (np.ptp(position, axis=1) == 0) & (np.ptp(reference, axis=1) > FROZEN_MOTION_RAD)
 
     def no_torque(self, x: np.ndarray) -> np.ndarray | None:
-        """[N]: whether each raw window's effort stays at zero within its own noise over the window's last
-        ``ZERO_TORQUE_TAIL`` (its mean within ``ZERO_TORQUE_SE`` standard errors of 0): an actuator that
-        delivers nothing now; None without effort. The tail, not the window: a window across the onset of a
-        broken actuator holds the torque it delivered before."""
+        """[N]: whether each raw window's effort is zero over the window's last ``ZERO_TORQUE_TAIL``: its mean
+        within ``ZERO_TORQUE_SE`` standard errors of 0 (its own noise) or within ``ZERO_TORQUE_SHARE`` of the
+        robot's normal effort spread (a sensor's offset, filtered noise whose samples are not independent):
+        an actuator that delivers nothing now; None without effort. The tail, not the window: a window
+        across the onset of a broken actuator holds the torque it delivered before."""
         if "effort" not in self.channels:
             return None
-        effort = x[:, self.channels.index("effort"), -max(2, round(ZERO_TORQUE_TAIL * x.shape[-1])):]
-        effort = effort.astype(np.float64)
-        return np.abs(effort.mean(1)) <= ZERO_TORQUE_SE * effort.std(1) / np.sqrt(effort.shape[1])
+        k = self.channels.index("effort")
+        effort = x[:, k, -max(2, round(ZERO_TORQUE_TAIL * x.shape[-1])):].astype(np.float64)
+        floor = np.maximum(ZERO_TORQUE_SE * effort.std(1) / np.sqrt(effort.shape[1]),
+                           ZERO_TORQUE_SHARE * float(self.normalizer.std[k]))
+        return np.abs(effort.mean(1)) <= floor
 
     def to_dict(self) -> dict:
         return {"channels": list(self.channels), "robot": self.robot and self.robot.to_dict(),

@@ -262,7 +262,8 @@ def test_a_flagged_frozen_reading_takes_its_arms_fault():
 
 def test_the_joint_the_sensor_signature_locates_keeps_its_reading_fault_and_the_others_lose_theirs():
     """A sensor offset on joint 1 moves the links it carries: the network names sensor faults on joints 2 and
-    3 too, louder than its own. The signature names joint 1; an actuator fault elsewhere is left alone."""
+    3 too, louder than its own. The signature names joint 1. Where the arm shows an actuator fault, whose
+    disturbance reads as a sensor fault too, the rule stands aside."""
     f6, f7, f3 = ([f.id for f in FAULTS].index(k) for k in ("F6", "F7", "F3"))
     score = np.array([1.2, 4.0, 3.0, 1.2, 4.0, 3.0, 1.2, 4.0, 3.0])
     verdict = np.array([f6, f6, f7, NORMAL_CLASS, f6, f7, f6, f3, f6])
@@ -272,7 +273,7 @@ def test_the_joint_the_sensor_signature_locates_keeps_its_reading_fault_and_the_
     out = isolate(score, verdict, groups, located=located)
     assert out.tolist() == [f6, NORMAL_CLASS, NORMAL_CLASS,  # the located joint's reading fault stands
                             NORMAL_CLASS, f6, f7,  # not flagged there: no rule (it only clears and keeps)
-                            f6, f3, NORMAL_CLASS]  # an actuator fault is no coupling of a reading's
+                            NORMAL_CLASS, f3, f6]  # an actuator fault in the arm: the score rule alone
     assert SIGNATURE_CLASSES[[f.id for f in FAULTS].index("F5")] and not SIGNATURE_CLASSES[[f.id for f in FAULTS].index("F8")]
 
 
@@ -286,6 +287,13 @@ def test_a_dead_actuator_is_stuck_or_broken_by_what_its_effort_shows():
     x[2, 1] = 0.5 * rng.standard_normal(216)  # a dead drive read through a noisy sensor
     x[3, 1] = 1.0 + 0.5 * rng.standard_normal(216)  # stuck at 1 N m, as noisy
     assert pre.no_torque(x).tolist() == [True, False, True, False]
+    # a dead drive's sensor with an offset, and filtered (its samples not independent): within 1 % of the
+    # robot's normal effort spread (here 20 N m) it is no torque still
+    smooth = np.convolve(0.5 * rng.standard_normal(226), np.ones(10) / 10, "valid")[:216]
+    robot = Preprocessor(("position", "effort"), None, Normalizer(np.zeros(2), np.array([1.0, 20.0]), 1.0))
+    dead = np.zeros((2, 2, 216))
+    dead[0, 1], dead[1, 1] = 0.15 + 0.5 * rng.standard_normal(216), smooth
+    assert robot.no_torque(dead).all() and not robot.no_torque(x[[1, 3]]).any()
     f3, f4, f6 = ([f.id for f in FAULTS].index(k) for k in ("F3", "F4", "F6"))
     health = HealthModel(Gaussian(np.zeros(2, np.float32), np.eye(2, dtype=np.float32)), 1.0, 1.0, {})
     proba = np.full((4, 10), 0.01, np.float32)
