@@ -38,7 +38,7 @@ from .diagnoser import Diagnoser
 from .embeddings import network_features
 from .health import HealthModel, health_view, out_of_group_scores
 from .kinds import DEFAULT_FALSE_ALARMS_PER_HOUR
-from .preprocess import Normalizer, Preprocessor, RobotModel
+from .preprocess import MOTION_SIGNALS, Normalizer, Preprocessor, RobotModel
 
 FIT_SHARE = 0.7  # of each log, in time; the rest is held out
 MIN_HELD_OUT_WINDOWS = 100  # the threshold's tail is fitted on the top 10 % of these: >= 10 points
@@ -49,15 +49,11 @@ ENVELOPE_MARGIN = 0.05
 ENVELOPE_FLOOR = 0.01  # ... and by at least this (rad, rad/s): a joint at rest in calibration has no width
 
 
-def _envelope_signals(channels) -> tuple[str, str]:
-    """The motion the envelope is of: the reference where a model reads one (a sensor fault moves the
-    reading, not the reference), else the measured position; and its velocity."""
-    return ("reference", "reference_velocity") if "reference" in channels else ("position", "velocity")
-
-
 def motion_envelope(logs: list[Resampled], channels) -> dict:
-    """Each joint's range of motion and top speed over the calibration logs' usable samples."""
-    pos, vel = _envelope_signals(channels)
+    """Each joint's range of motion and top speed over the calibration logs' usable samples: of the
+    reference where a model reads one (a sensor fault moves the reading, not the reference), else of
+    the measured position."""
+    pos, vel = MOTION_SIGNALS["reference" if "reference" in channels else "position"]
     q = np.concatenate([np.where(r.valid, r.signals[pos], np.nan) for r in logs])
     v = np.concatenate([np.where(r.valid, np.abs(r.signals[vel]), np.nan) for r in logs])
     return {"position": pos, "velocity": vel, "low": np.nanmin(q, 0).tolist(), "high": np.nanmax(q, 0).tolist(),

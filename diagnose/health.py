@@ -214,9 +214,7 @@ class HealthModel:
             return s
         if groups is not None:
             _, inv = np.unique(groups, return_inverse=True)
-            loud = np.zeros(inv.max() + 1 if len(inv) else 0, bool)
-            np.logical_or.at(loud, inv, s > self.threshold)
-            sig = np.where(loud[inv], 0.0, sig)
+            sig = np.where(_in_group(inv, s > self.threshold), 0.0, sig)
         return np.maximum(s, sig)
 
     def actuator_score(self, detectors: dict[str, np.ndarray] | None) -> np.ndarray | None:
@@ -276,6 +274,13 @@ class KnownFaults:
         return cls(Gaussian(arrays[f"{prefix}.means"], arrays[f"{prefix}.precision"]), arrays[f"{prefix}.reach"])
 
 
+def _in_group(inv: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """[N]: whether ``mask`` holds for any window of each window's group (``inv``: the group index of each)."""
+    hit = np.zeros(inv.max() + 1 if len(inv) else 0, bool)
+    np.logical_or.at(hit, inv, mask)
+    return hit[inv]
+
+
 def isolate(score: np.ndarray, verdict: np.ndarray, groups: np.ndarray,
             network_class: np.ndarray | None = None, frozen: np.ndarray | None = None,
             located: np.ndarray | None = None) -> np.ndarray:
@@ -307,24 +312,19 @@ def isolate(score: np.ndarray, verdict: np.ndarray, groups: np.ndarray,
     np.maximum.at(top, inv, np.nan_to_num(score, nan=0.0))
     coupled = score < ISOLATION * top[inv]
     if network_class is not None:
-        named = np.zeros(inv.max() + 1, bool)
-        np.logical_or.at(named, inv, (network_class != NORMAL_CLASS) & (verdict != NORMAL_CLASS))
-        coupled |= named[inv] & (network_class == NORMAL_CLASS)
+        named = _in_group(inv, (network_class != NORMAL_CLASS) & (verdict != NORMAL_CLASS))
+        coupled |= named & (network_class == NORMAL_CLASS)
     out = np.where((verdict != NORMAL_CLASS) & coupled, NORMAL_CLASS, verdict)
     if located is not None:
         def reading_fault(v):  # of the classes the signature models (unknown and no verdict are not)
             return SIGNATURE_CLASSES[np.minimum(v, N_CLASSES)]
-        sure = np.zeros(inv.max() + 1, bool)
-        np.logical_or.at(sure, inv, located & reading_fault(verdict))
-        other = np.zeros(inv.max() + 1, bool)  # another kind of fault flagged: the signature's joint may be its echo
-        np.logical_or.at(other, inv, (verdict != NORMAL_CLASS) & ~reading_fault(verdict))
-        sure &= ~other
-        coupling = sure[inv] & ~located & reading_fault(out)
-        out = np.where(sure[inv] & located, verdict, np.where(coupling, NORMAL_CLASS, out))
+        # a located reading fault, where no fault of another kind is flagged (the signature's joint may be its echo)
+        sure = (_in_group(inv, located & reading_fault(verdict))
+                & ~_in_group(inv, (verdict != NORMAL_CLASS) & ~reading_fault(verdict)))
+        out = np.where(sure & located, verdict, np.where(sure & ~located & reading_fault(out), NORMAL_CLASS, out))
     if frozen is not None:
-        stuck = np.zeros(inv.max() + 1, bool)
-        np.logical_or.at(stuck, inv, frozen & (verdict != NORMAL_CLASS))
-        out = np.where(stuck[inv], np.where(frozen, verdict, NORMAL_CLASS), out)
+        stuck = _in_group(inv, frozen & (verdict != NORMAL_CLASS))
+        out = np.where(stuck, np.where(frozen, verdict, NORMAL_CLASS), out)
     return out
 
 

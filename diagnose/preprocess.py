@@ -394,17 +394,19 @@ class ActuatorModel:
         r, rd, rdd, cmd, effort = _fit_samples(logs, motion, "command", "effort")
         c, e = cmd - cmd.mean(0), effort - effort.mean(0)
         gain = (c * e).sum(0) / np.maximum((c * c).sum(0), 1e-300)
-        commanded = c.std(0) > 1e-9 * (1 + np.abs(cmd).max(0))  # a joint never commanded has no gain to fit
+        mapped = c.std(0) > 1e-9 * (1 + np.abs(cmd).max(0))  # a joint never commanded has no gain to fit
         pairs = couplings(r, rd, rdd)
         weights = []
         for i in range(r.shape[1]):
             phi = regressors(r, rd, rdd, i, pairs)
-            w = _ridge_solve(phi, effort[:, i] - gain[i] * cmd[:, i])
-            left = effort[:, i] - gain[i] * cmd[:, i] - phi @ w
-            if not commanded[i] or left @ left >= (1 - ACTUATOR_MAP_MIN_SHARE) * np.sum((effort[:, i] - cmd[:, i]) ** 2):
+            y = effort[:, i] - gain[i] * cmd[:, i]
+            w = _ridge_solve(phi, y)
+            left = y - phi @ w
+            mapped[i] &= left @ left < (1 - ACTUATOR_MAP_MIN_SHARE) * np.sum((effort[:, i] - cmd[:, i]) ** 2)
+            if not mapped[i]:
                 gain[i], w = 1.0, np.zeros_like(w)
             weights.append(w)
-        if np.all(gain == 1.0) and not any(w.any() for w in weights):
+        if not mapped.any():
             return None
         return cls(gain, TorqueModel(weights, float(logs[0].rate_hz), motion, "effort"))
 
