@@ -362,5 +362,6 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
     if sensor is not None:  # an actuator offset with a sensor fault on the same joint: the network reads one joint
         out[(out == ACTUATOR_OFFSET) & (sensor > BOTH_OFFSETS_LEVEL)] = BOTH_OFFSETS  # and cannot see the arm's part
     if groups is not None:
-        out = isolate(score, out, groups, proba.argmax(1), frozen, None if sensor is None else sensor > health.threshold)
+        located = None if sensor is None else sensor > health.threshold
+        out = isolate(score, out, groups, proba.argmax(1), frozen, located)
     return score, out
