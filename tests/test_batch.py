@@ -1,10 +1,12 @@
 """`jointdiag batch`: tables read with Polars, bad logs as error rows, resume, both engines agree."""
 
 import json
+import shutil
 import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import polars as pl
 import pytest
@@ -91,6 +93,17 @@ def test_rerun_skips_what_is_done(cli, setup, tmp_path):
     assert "10 processed, 0 skipped" in proc.stdout
     bf16 = pl.read_parquet(out / "runs.parquet").sort("file")
     assert bf16["verdict"].to_list() == before["verdict"].to_list()
+    # Other code (an upgrade, an edited verdict rule) is another result too: the sources copied, one comment
+    # added, run from there.
+    src = tmp_path / "src"
+    for package in ("replay", "diagnose"):
+        shutil.copytree(Path(__import__(package).__file__).parent, src / package,
+                        ignore=shutil.ignore_patterns("__pycache__"))
+    with open(src / "diagnose" / "health.py", "a") as f:
+        f.write("# edited\n")
+    proc = cli("batch", logs, "--model", model, "--out", out, check_rc=0, cwd=src)
+    assert "10 processed, 0 skipped" in proc.stdout
+    assert pl.read_parquet(out / "runs.parquet").sort("file")["verdict"].to_list() == before["verdict"].to_list()
 
 
 def _logs_in_parts(parts) -> int:

@@ -1,6 +1,6 @@
 """Batch parts and tables: one part per finished chunk of logs, its rows keyed by each log's content,
-the model, the reading options and the precision; the tables written from the parts as they come in,
-and the summary of a batch.
+the model, the code, the reading options and the precision; the tables written from the parts as they
+come in, and the summary of a batch.
 
 A chunk leaves ``DIR/parts/<name>.windows.parquet`` then ``<name>.runs.parquet`` (each written
 atomically, the runs file last: its presence marks the chunk's logs done). Both carry a ``key``
@@ -17,6 +17,7 @@ import hashlib
 import json
 import os
 import uuid
+from functools import cache
 from itertools import chain
 from pathlib import Path
 
@@ -49,10 +50,25 @@ RUN_SCHEMA = {"run_id": pl.String, "file": pl.String, "topic": pl.String, "conte
               "processing_s": pl.Float64}
 
 
+@cache
+def code_digest() -> str:
+    """A digest of the sources that make a log's rows (the replay and diagnose packages as installed): rows
+    written by other code (an upgrade, an edit of the verdict rules) are not reused, they are made again."""
+    import diagnose
+    import replay
+
+    h = hashlib.sha256()
+    for package in (replay, diagnose):
+        root = Path(package.__file__).parent
+        for f in sorted(root.rglob("*.py")):
+            h.update(f.relative_to(root.parent).as_posix().encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()[:8]
+
+
 def part_key(content_hash: str, model_id: str, read_options: dict | None = None, precision: str = "fp32") -> str:
-    """The rows of a log diagnosed by a model; other read options (other topics or joints) and a precision
-    other than fp32 (its numbers differ) are other rows."""
-    key = f"{content_hash[:20]}-{model_id}"
+    """The rows of a log diagnosed by a model with this code (:func:`code_digest`); other read options (other
+    topics or joints) and a precision other than fp32 (its numbers differ) are other rows."""
+    key = f"{content_hash[:20]}-{model_id}-{code_digest()}"
     if read_options:
         key += "-" + hashlib.sha256(json.dumps(read_options, sort_keys=True, default=str).encode()).hexdigest()[:8]
     return key + ("" if precision == "fp32" else f"-{precision}")
