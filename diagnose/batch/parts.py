@@ -115,11 +115,6 @@ def done_keys(parts: Path) -> dict[str, str]:
 ROW_GROUP_BYTES = 1 << 20
 
 
-def _conform(table: pl.DataFrame, schema: dict) -> pl.DataFrame:
-    """A part's rows in the tables' columns: a part written before a column was added has it empty."""
-    return table.select([pl.col(c) if c in table.columns else pl.lit(None, dtype).alias(c) for c, dtype in schema.items()])
-
-
 class Tables:
     """runs.parquet and windows.parquet (at the temporary paths given), written while the batch runs:
     each part's rows as it comes in, only the first part of each log content, gathered into row
@@ -144,9 +139,9 @@ class Tables:
         keys = list(dict.fromkeys(k for k in keys if k not in self.written))
         if not keys:
             return
-        rows = {suffix: _conform(pl.read_parquet(self.parts / f"{name}{suffix}").filter(pl.col("key").is_in(keys))
-                                 .drop("key"), schema) for suffix, schema in ((RUNS_SUFFIX, RUN_SCHEMA),
-                                                                              (WINDOWS_SUFFIX, WINDOW_SCHEMA))}
+        # a part's columns are the tables' (parts of other code have other keys: never read here)
+        rows = {suffix: pl.read_parquet(self.parts / f"{name}{suffix}").filter(pl.col("key").is_in(keys))
+                .select(list(schema)) for suffix, schema in ((RUNS_SUFFIX, RUN_SCHEMA), (WINDOWS_SUFFIX, WINDOW_SCHEMA))}
         known = rows[WINDOWS_SUFFIX].filter(pl.col("truth_id").is_not_null() & pl.col("verdict").is_not_null())
         for suffix, table in rows.items():
             self._pending[suffix].append(table)
