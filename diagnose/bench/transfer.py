@@ -93,6 +93,11 @@ def _window_metrics(diag: Diagnoser, data) -> dict:
             "normal_window_fpr": m["health"]["normal_windows_false_alarms"], "localised": m["localisation"]["share"]}
 
 
+def _is_fault(verdict: str | None) -> bool:
+    """A joint's run verdict names a fault (known or unknown); None: the joint had no verdict at all."""
+    return verdict not in (None, NORMAL.id)
+
+
 def _run_verdicts(diag: Diagnoser, files) -> list[dict]:
     return [diagnose_log(f, diag).summary() for f in files]
 
@@ -171,15 +176,15 @@ class Transfer:
                            [arm], seed + 2)
         runs = _run_verdicts(cal, sorted(normal.glob("*.mcap")))
         nd = diag.read_logs(normal, progress=False)
-        row["normal_runs"] = {"runs": len(runs), "with_fault_verdict": sum(any(j["verdict"] != NORMAL.id for j in r[
+        row["normal_runs"] = {"runs": len(runs), "with_fault_verdict": sum(any(_is_fault(j["verdict"]) for j in r[
             "per_joint"]) for r in runs), "window_fpr": _window_metrics(cal, nd)["normal_window_fpr"]}
         novel = {}
         for n, (name, fault) in enumerate(NOVEL_FAULTS.items()):
             folder = self._sim(f"novel{n}-{tag}", [fault], p.novel_runs, self._config(joints), [arm], seed + 3 + n)
             rs = _run_verdicts(cal, sorted(folder.glob("*.mcap")))
             verdicts = [max(r["per_joint"], key=lambda j: j["fault_windows"])["verdict"] for r in rs]
-            wrong = set(verdicts) - {"unknown", NORMAL.id, NOVEL_KIN.get(name)}
-            novel[name] = {"runs": len(rs), "fault": sum(v != NORMAL.id for v in verdicts),
+            wrong = set(verdicts) - {None, "unknown", NORMAL.id, NOVEL_KIN.get(name)}  # the wrong known classes
+            novel[name] = {"runs": len(rs), "fault": sum(map(_is_fault, verdicts)),
                            "unknown": sum(v == "unknown" for v in verdicts),
                            "kin": verdicts.count(NOVEL_KIN[name]) if name in NOVEL_KIN else None,
                            "top_wrong": max([verdicts.count(v) for v in wrong], default=0),
