@@ -14,9 +14,8 @@ refitted, nothing that carries the class, and the network's weights are kept:
 The t-SNE reference maps are of the training windows in the network's feature space and stay
 as they are; the robot's windows are placed into them through its calibrated input.
 
-The range each joint moved over (:func:`motion_envelope`) is recorded: a log that moves beyond
-it is diagnosed by a health check that never saw such motion, and ``replay`` and ``batch`` say
-how long (:func:`beyond_envelope`).
+The range each joint moved over (:func:`envelope.motion_envelope`) is recorded: a log that moves
+beyond it is diagnosed by a health check that never saw such motion (see :mod:`envelope`).
 
 Each log is split in time: its first 70 % fits, its last 30 % is held out for the thresholds;
 with several logs the features' threshold is set on each log scored against the others.
@@ -36,46 +35,14 @@ from replay import CLASS_LABELS, NORMAL_CLASS, ConfigError, Resampled
 from .dataset import LogSet
 from .diagnoser import Diagnoser
 from .embeddings import network_features
+from .envelope import motion_envelope
 from .health import HealthModel, health_view, out_of_group_scores
 from .kinds import DEFAULT_FALSE_ALARMS_PER_HOUR
-from .preprocess import MOTION_SIGNALS, Normalizer, Preprocessor, RobotModel
+from .preprocess import Normalizer, Preprocessor, RobotModel
 
 FIT_SHARE = 0.7  # of each log, in time; the rest is held out
 MIN_HELD_OUT_WINDOWS = 100  # the threshold's tail is fitted on the top 10 % of these: >= 10 points
 FAULTY_SHARE = 0.5  # a log flagged in more than half its windows by the health check of the other logs is refused
-# A joint is beyond its calibration's motion where its position leaves the calibrated range by more than this
-# share of the range's width, or its speed passes the calibrated top speed by this share ...
-ENVELOPE_MARGIN = 0.05
-ENVELOPE_FLOOR = 0.01  # ... and by at least this (rad, rad/s): a joint at rest in calibration has no width
-
-
-def motion_envelope(logs: list[Resampled], channels) -> dict:
-    """Each joint's range of motion and top speed over the calibration logs' usable samples: of the
-    reference where a model reads one (a sensor fault moves the reading, not the reference), else of
-    the measured position."""
-    pos, vel = MOTION_SIGNALS["reference" if "reference" in channels else "position"]
-    q = np.concatenate([np.where(r.valid, r.signals[pos], np.nan) for r in logs])
-    v = np.concatenate([np.where(r.valid, np.abs(r.signals[vel]), np.nan) for r in logs])
-    return {"position": pos, "velocity": vel, "low": np.nanmin(q, 0).tolist(), "high": np.nanmax(q, 0).tolist(),
-            "speed": np.nanmax(v, 0).tolist()}
-
-
-def beyond_envelope(envelope: dict | None, res: Resampled, within: np.ndarray | None = None) -> np.ndarray | None:
-    """[J]: seconds of ``res`` (of its samples ``within`` [M], default all) each joint spends beyond
-    ``envelope`` (:data:`ENVELOPE_MARGIN`, :data:`ENVELOPE_FLOOR`); None without one."""
-    if not envelope:
-        return None
-    low, high, speed = (np.asarray(envelope[k], np.float64) for k in ("low", "high", "speed"))
-    margin = np.maximum(ENVELOPE_MARGIN * (high - low), ENVELOPE_FLOOR)
-    q = res.signals[envelope["position"]]
-    v = np.abs(res.signals[envelope["velocity"]])
-    beyond = res.valid & ((q < low - margin) | (q > high + margin)
-                          | (v > speed + np.maximum(ENVELOPE_MARGIN * speed, ENVELOPE_FLOOR)))
-    if within is not None:
-        beyond &= within[:, None]
-    return beyond.sum(0) / res.rate_hz
-
-
 def _time_slice(res: Resampled, a: float, b: float) -> Resampled:
     m = len(res.time_ns)
     sl = slice(int(a * m), int(b * m))

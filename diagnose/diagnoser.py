@@ -30,6 +30,7 @@ from replay import (DEFAULT_STRIDE, FAULTS, NORMAL_CLASS, ConfigError, JointDiag
 from .classifier import Classifier, classifier_from_state, make_classifier
 from .dataset import LogSet, load_windows
 from .embeddings import network_features
+from .envelope import windows_beyond
 from .health import HEALTH_VIEW_ORDER, HealthModel, KnownFaults, health_view, verdicts
 from .kinds import MODEL_KINDS
 from .metrics import evaluate_predictions
@@ -125,12 +126,15 @@ class Diagnoser:
         """Class index (0..9, ``replay.FAULTS[i]``) of windows [N, C, L] (see :meth:`predict_proba`)."""
         return self.predict_proba(x_raw).argmax(1)
 
-    def assess(self, x_raw: np.ndarray, with_views: bool = False, groups: np.ndarray | None = None):
+    def assess(self, x_raw: np.ndarray, with_views: bool = False, groups: np.ndarray | None = None,
+               joints: np.ndarray | None = None):
         """(probabilities [N, 10], health score [N], verdict [N], views) of windows [N, C, L].
 
         The verdict is a class index, ``replay.UNKNOWN_CLASS`` for an unknown fault; views
         are every feature view (for the t-SNE maps) when ``with_views``, else {}. ``groups`` [N]
-        names the windows of one arm at one time (its joints), for the fault's isolation.
+        names the windows of one arm at one time (its joints), for the fault's isolation; ``joints``
+        [N] each window's joint (index in the log), to hold its reference against the calibration's
+        motion (:mod:`envelope`).
         """
         x_in = self.preprocess(x_raw)
         proba, feats = network_features(self.classifier, x_in, views=None if with_views else HEALTH_VIEW_ORDER)
@@ -138,7 +142,8 @@ class Diagnoser:
             return proba, np.full(len(proba), np.nan), proba.argmax(1), feats if with_views else {}
         score, verdict = verdicts(proba, health_view(feats), self.health, self.known, x_in, groups,
                                   self.preprocess.detectors(x_raw), self.preprocess.frozen(x_raw),
-                                  self.preprocess.no_torque(x_raw))
+                                  self.preprocess.no_torque(x_raw),
+                                  windows_beyond(self.calibration.get("envelope"), self.channels, x_raw, joints))
         return proba, score, verdict, feats if with_views else {}
 
     def prepare(self, res: Resampled) -> Resampled:
@@ -167,7 +172,7 @@ class Diagnoser:
     def assess_windows(self, ws: WindowSet):
         """:meth:`assess` of a window set, the joints of each run at each time isolated together."""
         groups = np.unique(np.stack([ws.run.astype(np.float64), ws.end_s]), axis=1, return_inverse=True)[1]
-        return self.assess(ws.x, groups=np.asarray(groups).reshape(-1))
+        return self.assess(ws.x, groups=np.asarray(groups).reshape(-1), joints=ws.joint)
 
     def windows(self, data: LogSet) -> WindowSet:
         """The labelled windows of ``data`` as this model reads them (with its own robot model)."""

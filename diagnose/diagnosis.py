@@ -15,7 +15,7 @@ import numpy as np
 from replay import (FAULT_IDS, N_CLASSES, NO_VERDICT, NO_VERDICT_LABEL, NORMAL_CLASS, UNKNOWN_CLASS, VERDICT_LABELS,
                     JointLog, LogError, read_joint_log, require_signals, resample, stream_windows, verdict_id)
 
-from .calibrate import beyond_envelope
+from .envelope import beyond_envelope
 from .diagnoser import Diagnoser, ModelError
 from .embeddings import place
 
@@ -45,7 +45,7 @@ class RunDiagnosis:
     onset_s: dict = field(default_factory=dict)  # joint -> time the true fault starts
     resampled_from_hz: float | None = None
     topic: str = ""  # the arm's JointState topic: rows are keyed by (topic, joint)
-    # [J] seconds of the log each joint moves beyond its calibration's range (calibrate.beyond_envelope); None:
+    # [J] seconds of the log each joint moves beyond its calibration's range (envelope.beyond_envelope); None:
     # a model without a calibration's envelope
     beyond_calibration_s: np.ndarray | None = None
 
@@ -204,10 +204,11 @@ def diagnose_log(path, diag: Diagnoser, *, sink=None, speed: float | None = None
         proba, score = np.full((len(x), N_CLASSES), np.nan, np.float32), np.full(len(x), np.nan)
         verdict, pos = np.full(len(x), NO_VERDICT), {}
         if whole.any():
-            groups = np.repeat(np.arange(len(batch)), J)
+            groups, joints = np.repeat(np.arange(len(batch)), J), np.tile(np.arange(J), len(batch))
             if not whole.all():  # no copy where nothing is missing
-                x, groups = x[whole], groups[whole]
-            proba[whole], score[whole], verdict[whole], views = diag.assess(x, with_views=maps, groups=groups)
+                x, groups, joints = x[whole], groups[whole], joints[whole]
+            proba[whole], score[whole], verdict[whole], views = diag.assess(x, with_views=maps, groups=groups,
+                                                                            joints=joints)
             for view, p in (place(diag.tsne, views) if maps else {}).items():
                 pos[view] = np.full((len(whole), 2), np.nan, np.float32)
                 pos[view][whole] = p

@@ -193,9 +193,10 @@ class HealthModel:
                    ratios.get("sensor"), ratios.get("actuator"))
 
     def score(self, f: np.ndarray, x_in: np.ndarray | None = None, detectors: dict[str, np.ndarray] | None = None,
-              groups: np.ndarray | None = None) -> np.ndarray:
+              groups: np.ndarray | None = None, beyond: np.ndarray | None = None) -> np.ndarray:
         """The health score of windows (features ``f``, network input ``x_in``, ``detectors``:
-        :meth:`Preprocessor.detectors`): a fault above 1.
+        :meth:`Preprocessor.detectors`): a fault above 1. Where ``beyond`` [N] (the window's reference
+        leaves the calibration's motion, :func:`envelope.windows_beyond`) the features do not count.
 
         With ``groups`` (the joints of one arm at one time) the sensor signature speaks only where
         every joint's own detectors (features, residuals, actuator) are silent: a sensor fault hides
@@ -203,6 +204,8 @@ class HealthModel:
         disturbance of the whole arm's torques would read as a sensor fault of another joint.
         """
         s = self.normal.score(f) / self.feature_threshold
+        if beyond is not None:
+            s = np.where(beyond, 0.0, s)
         if self.residual_channels and x_in is not None:
             r = largest_residuals(x_in, self.residual_channels) / np.asarray(self.residual_thresholds)
             s = np.maximum(s, r.max(axis=1))
@@ -331,7 +334,7 @@ def isolate(score: np.ndarray, verdict: np.ndarray, groups: np.ndarray,
 def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: KnownFaults | None,
              x_in: np.ndarray | None = None, groups: np.ndarray | None = None,
              detectors: dict[str, np.ndarray] | None = None, frozen: np.ndarray | None = None,
-             no_torque: np.ndarray | None = None):
+             no_torque: np.ndarray | None = None, beyond: np.ndarray | None = None):
     """Per window: (health score, verdict). Verdicts are class indices, ``N_CLASSES`` for unknown fault.
 
     Normal where the score is at or below the threshold, or where :func:`isolate` (with
@@ -341,9 +344,9 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
     delivers a torque, not the one asked) and broken (F4: it delivers none), what the window's
     effort shows decides (``no_torque``, :meth:`Preprocessor.no_torque`): on arms whose torques
     are large the network's own choice between the two was close to a coin's (a 6-joint
-    development arm: 1 of 262 F4 windows named F4).
+    development arm: 1 of 262 F4 windows named F4). ``beyond``: :meth:`HealthModel.score`'s.
     """
-    score = health.score(f, x_in, detectors, groups)
+    score = health.score(f, x_in, detectors, groups, beyond)
     fault = score > health.threshold
     ranked = proba.copy()
     ranked[:, NORMAL_CLASS] = -1.0

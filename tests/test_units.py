@@ -5,6 +5,7 @@ import pytest
 
 from diagnose.diagnosis import detection_delay
 from diagnose.embeddings import _affinities, place
+from diagnose.envelope import windows_beyond
 from diagnose.health import (BOTH_OFFSETS_LEVEL, ISOLATION, SIGNATURE_CLASSES, Gaussian, HealthModel, isolate,
                              tail_threshold, verdicts)
 from diagnose.preprocess import Normalizer, Preprocessor, RobotModel, TorqueModel, actuator_scores
@@ -119,6 +120,29 @@ def test_the_signature_speaks_only_where_the_arms_own_detectors_are_silent():
     health.actuator_threshold = 0.1
     detectors["actuator"] = np.array([0.3, 0.0, 0.0, 0.0])
     np.testing.assert_allclose(health.score(features, detectors=detectors, groups=groups), [3, 0, 4.5, 0])
+
+
+def test_beyond_the_calibrated_reference_the_features_alone_flag_nothing():
+    """A window whose reference leaves the calibration's range (or top speed) by more than the margin is judged
+    without the features (their far vector is the new motion's); the physics detectors still flag it."""
+    envelope = {"position": "reference", "velocity": "reference_velocity", "low": [0.0, -1.0], "high": [1.0, 1.0],
+                "speed": [1.0, 2.0]}
+    channels = ("position", "reference", "reference_velocity")
+    x = np.zeros((4, 3, 5), np.float32)
+    x[0, 1] = 1.04  # joint 0: within the 5 % margin of its range
+    x[1, 1, 2] = 1.06  # joint 0: one sample beyond
+    x[2, 2, -1] = -2.2  # joint 1: faster than 2 rad/s by more than 5 %
+    x[3, 1] = -1.05  # joint 1: within its margin (0.1 rad)
+    joints = np.array([0, 0, 1, 1])
+    assert windows_beyond(envelope, channels, x, joints).tolist() == [False, True, True, False]
+    assert windows_beyond(dict(envelope, position="position"), channels, x, joints) is None  # a fault moves that
+    assert windows_beyond(envelope, channels, x, None) is None and windows_beyond({}, channels, x, joints) is None
+    health = HealthModel(Gaussian(np.zeros(2, np.float32), np.eye(2, dtype=np.float32)), 1.0, 1.0, {},
+                         actuator_threshold=1.0)
+    features = np.full((4, 2), 3.0, np.float32)  # far from normal: score 9
+    actuator = np.array([0.0, 0.0, 2.0, 0.0])
+    beyond = np.array([False, True, True, False])
+    np.testing.assert_allclose(health.score(features, detectors={"actuator": actuator}, beyond=beyond), [9, 0, 2, 9])
 
 
 def test_an_actuator_offset_with_the_joints_sensor_signature_is_both_offsets():
