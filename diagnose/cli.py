@@ -532,9 +532,10 @@ def _calibrate_verb(verbs) -> None:
         kept. Each log's first 70 % fits, its last 30 % sets the threshold; about two minutes of
         normal operation is the least that works. Writes a checkpoint that every verb takes like
         any model, recording the logs (and their sha256) it was fitted on and the range each
-        joint moved over (replay and batch say how long a log moves beyond it: calibrate on logs
-        that cover the robot's motions). A log whose ground truth or whose windows show a fault
-        is refused."""),
+        joint moved over (replay and batch say how long a log moves beyond it, and where the
+        reference leaves it the network's features raise no alarm: calibrate on logs that cover
+        the robot's motions). A log whose ground truth or whose windows show a fault is
+        refused."""),
                          epilog=textwrap.dedent("""\
         examples:
           jointdiag calibrate recordings/any-arm.pt robot/normal/*.mcap --out recordings/my-robot.pt

@@ -196,7 +196,8 @@ class HealthModel:
               groups: np.ndarray | None = None, beyond: np.ndarray | None = None) -> np.ndarray:
         """The health score of windows (features ``f``, network input ``x_in``, ``detectors``:
         :meth:`Preprocessor.detectors`): a fault above 1. Where ``beyond`` [N] (the window's reference
-        leaves the calibration's motion, :func:`envelope.windows_beyond`) the features do not count.
+        leaves the calibration's motion, :func:`envelope.windows_beyond`) the features do not count,
+        nor do they silence the signature (below) there: they read the new motion, not a fault.
 
         With ``groups`` (the joints of one arm at one time) the sensor signature speaks only where
         every joint's own detectors (features, residuals, actuator) are silent: a sensor fault hides
@@ -360,7 +361,8 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
         named = np.where(dead, np.where(no_torque, ACTUATOR_BROKEN, ACTUATOR_STUCK), named)
     out = np.where(fault, named, NORMAL_CLASS)
     if known is not None and fault.any():
-        out[fault & ~known.is_known(f, named)] = N_CLASSES
+        # beyond the calibrated reference the features are the motion's: no say in the reach either
+        out[fault & ~known.is_known(f, named) & (True if beyond is None else ~beyond)] = N_CLASSES
     sensor = health.sensor_score(detectors)
     if sensor is not None:  # an actuator offset with a sensor fault on the same joint: the network reads one joint
         out[(out == ACTUATOR_OFFSET) & (sensor > BOTH_OFFSETS_LEVEL)] = BOTH_OFFSETS  # and cannot see the arm's part

@@ -93,12 +93,14 @@ def test_rerun_skips_what_is_done(cli, setup, tmp_path):
     assert "10 processed, 0 skipped" in proc.stdout
     bf16 = pl.read_parquet(out / "runs.parquet").sort("file")
     assert bf16["verdict"].to_list() == before["verdict"].to_list()
-    # Other code (an upgrade, an edited verdict rule) is another result too: the sources copied, one comment
-    # added, run from there.
+    # Other code (an upgrade, an edited verdict rule) is another result too: the sources copied, run from
+    # there (the same code elsewhere: the same rows), then with one comment added.
     src = tmp_path / "src"
     for package in ("replay", "diagnose"):
         shutil.copytree(Path(__import__(package).__file__).parent, src / package,
                         ignore=shutil.ignore_patterns("__pycache__"))
+    proc = cli("batch", logs, "--model", model, "--out", out, check_rc=0, cwd=src)
+    assert "0 processed, 10 skipped" in proc.stdout
     with open(src / "diagnose" / "health.py", "a") as f:
         f.write("# edited\n")
     proc = cli("batch", logs, "--model", model, "--out", out, check_rc=0, cwd=src)

@@ -6,8 +6,8 @@ import pytest
 from diagnose.diagnosis import detection_delay
 from diagnose.embeddings import _affinities, place
 from diagnose.envelope import windows_beyond
-from diagnose.health import (BOTH_OFFSETS_LEVEL, ISOLATION, SIGNATURE_CLASSES, Gaussian, HealthModel, isolate,
-                             tail_threshold, verdicts)
+from diagnose.health import (BOTH_OFFSETS_LEVEL, ISOLATION, SIGNATURE_CLASSES, Gaussian, HealthModel, KnownFaults,
+                             isolate, tail_threshold, verdicts)
 from diagnose.preprocess import Normalizer, Preprocessor, RobotModel, TorqueModel, actuator_scores
 from replay import FAULTS, NORMAL_CLASS, ArmParams, PlanarArm, Resampled
 
@@ -143,6 +143,22 @@ def test_beyond_the_calibrated_reference_the_features_alone_flag_nothing():
     actuator = np.array([0.0, 0.0, 2.0, 0.0])
     beyond = np.array([False, True, True, False])
     np.testing.assert_allclose(health.score(features, detectors={"actuator": actuator}, beyond=beyond), [9, 0, 2, 9])
+    # nor do they silence the arm's sensor signature there, nor judge the reach of the class named
+    health.signature_threshold = 10.0
+    groups, signature = np.array([0, 0, 1, 1]), np.array([0.0, 50.0, 0.0, 0.0])
+    detectors = {"actuator": np.zeros(4), "sensor": signature}
+    far_on_joint_0 = np.array([[3, 3], [0, 0], [0, 0], [0, 0]], np.float32)
+    assert health.score(far_on_joint_0, detectors=detectors, groups=groups)[1] == 0  # joint 0's features silence it
+    assert health.score(far_on_joint_0, detectors=detectors, groups=groups,
+                        beyond=np.array([True, False, False, False]))[1] == 5  # joint 0 beyond: they do not
+    proba = np.full((4, 10), 0.01, np.float32)
+    proba[:, 1] = 0.91  # F2 actuator gain
+    known = KnownFaults(Gaussian(np.zeros((10, 2), np.float32), np.eye(2, dtype=np.float32)), np.full(10, 1.0, np.float32))
+    detectors = {"actuator": np.array([0.0, 2.0, 2.0, 0.0])}
+    _, verdict = verdicts(proba, features, health, known, detectors=detectors)
+    assert verdict.tolist() == [10, 10, 10, 10]  # every window far from F2's reach: unknown
+    _, verdict = verdicts(proba, features, health, known, detectors=detectors, beyond=np.array([False, True, False, False]))
+    assert verdict.tolist() == [10, 1, 10, 10]  # beyond, flagged by its actuator detector: named F2
 
 
 def test_an_actuator_offset_with_the_joints_sensor_signature_is_both_offsets():

@@ -57,10 +57,12 @@ def code_digest() -> str:
     import diagnose
     import replay
 
-    h = hashlib.sha256()
+    h = hashlib.sha256(replay.__version__.encode())  # all there is where the sources are not files (a zip)
     for package in (replay, diagnose):
         root = Path(package.__file__).parent
         for f in sorted(root.rglob("*.py")):
+            if f.name.startswith(".") or not f.is_file():  # an editor's lock file or a dangling link
+                continue
             h.update(f.relative_to(root.parent).as_posix().encode() + b"\0" + f.read_bytes())
     return h.hexdigest()[:8]
 
