@@ -337,7 +337,8 @@ def cmd_batch(args) -> int:
             print(f"  error: {msg}")
         if s["beyond_calibration_runs"]:
             print(f"  {s['beyond_calibration_runs']} runs (a log's arm) move beyond their calibration's motion "
-                  "(beyond_calibration_s): the health check never saw such motion; calibrate on logs that cover it")
+                  "(beyond_calibration_s): the health check never saw such motion (where the reference leaves it, "
+                  "only its physics detectors judge); calibrate on logs that cover it")
         if "run_accuracy" in s:
             delay = "" if s["mean_detection_delay_s"] is None else \
                 f"; mean detection delay {s['mean_detection_delay_s']:.2f} s over {s['detected_runs']} runs"

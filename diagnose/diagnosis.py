@@ -48,6 +48,7 @@ class RunDiagnosis:
     # [J] seconds of the log each joint moves beyond its calibration's range (envelope.beyond_envelope); None:
     # a model without a calibration's envelope
     beyond_calibration_s: np.ndarray | None = None
+    beyond_of: str | None = None  # the envelope's signal: "reference" (the features judge nothing beyond) or "position"
 
     @property
     def predicted(self) -> np.ndarray:
@@ -104,7 +105,7 @@ class RunDiagnosis:
                 "windows": int(len(self.end_s)),
                 "duration_s": self.duration_s, "rate_hz": self.rate_hz, "resampled_from_hz": self.resampled_from_hz,
                 "accuracy": float((self.predicted[ok] == self.truth[ok]).mean()) if ok.any() else None,
-                "per_joint": self.joint_summary(),
+                "per_joint": self.joint_summary(), "beyond_calibration_of": self.beyond_of,
                 "latency_ms": {"median": float(np.median(lat) * 1e3), "p95": float(np.percentile(lat, 95) * 1e3),
                                "max": float(lat.max() * 1e3)} if len(lat) else None}
 
@@ -244,7 +245,8 @@ def diagnose_log(path, diag: Diagnoser, *, sink=None, speed: float | None = None
                         np.array(starts), np.array(ends), np.stack(probas), np.stack(scores), np.stack(verdicts),
                         diag.health.threshold if diag.health else None, np.stack(truths).astype(np.int64),
                         np.stack(straddles), np.array(lat), onset, resampled_from, topic=log.topic,
-                        beyond_calibration_s=beyond_envelope(diag.calibration.get("envelope"), res, replayed))
+                        beyond_calibration_s=beyond_envelope(diag.calibration.get("envelope"), res, replayed),
+                        beyond_of=diag.calibration.get("envelope", {}).get("position"))
 
 
 def format_run(summary: dict) -> str:
@@ -271,8 +273,10 @@ def format_run(summary: dict) -> str:
         beyond = f"; beyond its calibration's motion for {beyond:.1f} s" if beyond else ""
         lines.append(f"  {r['joint']}: {verdict}{gaps}{first}{truth}{beyond}")
     if any(r.get("beyond_calibration_s") for r in summary["per_joint"]):
-        lines.append("  the health check never saw motion like that beyond the calibration's (its features may flag "
-                     "the motion itself): calibrate on logs that cover it")
+        how = ("only its physics detectors judge there (the network's features would read the new motion)"
+               if summary.get("beyond_calibration_of") == "reference" else "its features may flag the motion itself")
+        lines.append(f"  the health check never saw motion like that beyond the calibration's: {how}; calibrate on "
+                     "logs that cover it")
     if summary["latency_ms"]:
         lat = summary["latency_ms"]
         lines.append(f"  verdict latency after a window's last sample: median {lat['median']:.1f} ms, "

@@ -9,7 +9,7 @@ import polars as pl
 import pytest
 
 from conftest import run_cli
-from diagnose import Diagnoser
+from diagnose import Diagnoser, diagnose_log
 from replay import read_joint_log
 from robots import JTC_TOPIC, write_jtc_bag
 
@@ -98,3 +98,5 @@ def test_a_ur_logging_amperes_against_its_torque_command_has_its_weak_drive_flag
     expected = out.sum(0).max() / 100.0  # the joint longest beyond, at the bag's 100 Hz
     assert expected > 1.0  # the fixture's motions differ from bag to bag
     assert runs["normal"]["beyond_calibration_s"] == pytest.approx(expected, abs=0.1)
+    # the range is the reference's: beyond it the features judge nothing (replay says so)
+    assert diagnose_log(tmp_path / "today" / "normal", ur).summary()["beyond_calibration_of"] == "reference"
