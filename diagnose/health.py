@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from replay import FAULTS, N_CLASSES, NORMAL_CLASS
+from replay import FAULTS, N_CLASSES, NORMAL_CLASS, class_index
 
 from .kinds import DEFAULT_FALSE_ALARMS_PER_HOUR
 
@@ -58,8 +58,7 @@ ACTUATOR_CLASSES = np.array([f.rho != 1.0 or f.f_a != 0.0 or f.dead_zone != 0.0 
 # own windows scored ~0 there (90 % below 0.03) and half of both offsets' windows below 1; at 0.5 the
 # 3-joint arms' F5 went from 85 / 68 % to 93 / 90 % (F1 97 / 94 % -> 97 / 87 %).
 BOTH_OFFSETS_LEVEL = 0.5
-ACTUATOR_OFFSET, BOTH_OFFSETS = ([f.id for f in FAULTS].index(k) for k in ("F1", "F5"))
-ACTUATOR_STUCK, ACTUATOR_BROKEN = ([f.id for f in FAULTS].index(k) for k in ("F3", "F4"))
+ACTUATOR_OFFSET, ACTUATOR_STUCK, ACTUATOR_BROKEN, BOTH_OFFSETS = map(class_index, ("F1", "F3", "F4", "F5"))
 # The classes the sensor signature models: a reading offset or scaled that still moves (F5, F6, F7).
 SIGNATURE_CLASSES = np.array([(f.f_b != 0.0 or f.lam != 1.0) and f.lam != 0.0 for f in FAULTS] + [False])
 
