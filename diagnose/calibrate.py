@@ -133,7 +133,9 @@ def calibrate(diag: Diagnoser, data: LogSet, false_alarms_per_hour: float = DEFA
               # the actuator map's effort per unit of command, per joint (None: the command taken as logged)
               "actuator_gain": robot_model.actuator and robot_model.actuator.gain.tolist(),
               "feature_threshold": health.feature_threshold, "residual_thresholds": list(health.residual_thresholds),
-              "signature_threshold": health.signature_threshold, "actuator_threshold": health.actuator_threshold,
+              "signature_threshold": health.signature_threshold,
+              "signature_long_threshold": health.signature_long_threshold,
+              "actuator_threshold": health.actuator_threshold,
               "false_alarms_per_hour": false_alarms_per_hour,
               "held_out_normal_verdicts": float((health.score(f_held, x_held_in, det_held) <= health.threshold).mean()),
               "held_out_network_normal": float((proba_held.argmax(1) == NORMAL_CLASS).mean()),

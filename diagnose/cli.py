@@ -229,6 +229,7 @@ def _actuator_map(gain: list[float] | None) -> str:
 def cmd_calibrate(args) -> int:
     from .calibrate import calibrate, load_calibration
     from .diagnoser import Diagnoser
+    from .preprocess import SIGNATURE_LONG_WINDOWS
 
     diag = Diagnoser.load(args.model)
     data = load_calibration(diag, args.logs, **read_options(args))
@@ -240,6 +241,8 @@ def cmd_calibrate(args) -> int:
           + f"health thresholds (features {rep['feature_threshold']:.3g}, "
           f"largest residuals {', '.join(f'{t:.3g}' for t in rep['residual_thresholds'])}"
           + ("" if rep["signature_threshold"] is None else f", sensor signature {rep['signature_threshold']:.3g}")
+          + ("" if rep["signature_long_threshold"] is None
+             else f" (over {SIGNATURE_LONG_WINDOWS} windows {rep['signature_long_threshold']:.3g})")
           + ("" if rep["actuator_threshold"] is None else f", actuator {rep['actuator_threshold']:.3g}")
           + ") for "
           f"{rep['false_alarms_per_hour']:g} false alarms an hour a joint ({100 * rep['held_out_normal_verdicts']:.2f} % "

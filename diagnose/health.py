@@ -15,8 +15,10 @@ classes apart:
   threshold) and extrapolated to the rate. A third detector, where the robot has a torque model,
   is the sensor signature (``preprocess.TorqueModel.signature_scores``): the whole arm's torque
   residuals read as a position-sensor fault of one joint, which the network, reading one joint at
-  a time, cannot see on a multi-joint arm; it shares the residuals' part of the rate, its tail
-  fitted by a generalised Pareto law (a ratio's tail is heavier than exponential). A fourth, on an
+  a time, cannot see on a multi-joint arm; over the window and, with a threshold of its own, over
+  ``SIGNATURE_LONG_WINDOWS`` of them (a small lasting fault's evidence adds up), each sharing the
+  residuals' part of the rate, its tail fitted by a generalised Pareto law (a ratio's tail is
+  heavier than exponential). A fourth, on an
   arm of several joints with a command, is the actuator detector (``preprocess.actuator_scores``):
   the part of a joint's effort minus command that an offset and a gain explain over a window, a
   joint's own detector like the residuals; where it flags a window the fault is named among the
@@ -154,6 +156,7 @@ class HealthModel:
     residual_thresholds: tuple[float, ...] = ()  # one a residual channel (their tails differ: torque, tracking)
     signature_threshold: float | None = None  # of the sensor signature; None: no such detector
     actuator_threshold: float | None = None  # of the actuator detector (preprocess.actuator_scores); None: none
+    signature_long_threshold: float | None = None  # of the signature over SIGNATURE_LONG_WINDOWS; None: none
 
     threshold = 1.0  # of the health score: each detector's score over its own threshold
 
@@ -189,7 +192,7 @@ class HealthModel:
         for name, held_out in detectors.items():
             ratios[name], report[name] = tail_threshold(np.asarray(held_out, np.float64), p_physics, heavy=True)
         return cls(normal, threshold, false_alarms_per_hour, report, residual_channels, tuple(thresholds),
-                   ratios.get("sensor"), ratios.get("actuator"))
+                   ratios.get("sensor"), ratios.get("actuator"), ratios.get("sensor_long"))
 
     def score(self, f: np.ndarray, x_in: np.ndarray | None = None, detectors: dict[str, np.ndarray] | None = None,
               groups: np.ndarray | None = None, beyond: np.ndarray | None = None) -> np.ndarray:
@@ -226,14 +229,20 @@ class HealthModel:
         return None if self.actuator_threshold is None or actuator is None else actuator / self.actuator_threshold
 
     def sensor_score(self, detectors: dict[str, np.ndarray] | None) -> np.ndarray | None:
-        """The sensor signature over its threshold (a position-sensor fault of the joint above 1), or None."""
-        signature = (detectors or {}).get("sensor")
-        return None if self.signature_threshold is None or signature is None else signature / self.signature_threshold
+        """The sensor signature over its threshold (a position-sensor fault of the joint above 1), or None: the
+        larger of the window's and the longer span's, each over its own (a model fitted before the longer span
+        has only the window's)."""
+        detectors = detectors or {}
+        scores = [detectors[k] / t for k, t in (("sensor", self.signature_threshold),
+                                                 ("sensor_long", self.signature_long_threshold))
+                  if t is not None and k in detectors]
+        return np.maximum.reduce(scores) if scores else None
 
     def state(self, prefix: str) -> tuple[dict, dict[str, np.ndarray]]:
         return ({"feature_threshold": self.feature_threshold, "residual_thresholds": list(self.residual_thresholds),
                  "residual_channels": list(self.residual_channels), "signature_threshold": self.signature_threshold,
                  "actuator_threshold": self.actuator_threshold,
+                 "signature_long_threshold": self.signature_long_threshold,
                  "false_alarms_per_hour": self.false_alarms_per_hour, "report": self.report},
                 {f"{prefix}.mean": self.normal.mean, f"{prefix}.precision": self.normal.precision})
 
@@ -241,7 +250,8 @@ class HealthModel:
     def from_state(cls, meta: dict, arrays: dict[str, np.ndarray], prefix: str) -> "HealthModel":
         return cls(Gaussian(arrays[f"{prefix}.mean"], arrays[f"{prefix}.precision"]), float(meta["feature_threshold"]),
                    float(meta["false_alarms_per_hour"]), meta.get("report", {}), tuple(meta["residual_channels"]),
-                   tuple(meta["residual_thresholds"]), meta.get("signature_threshold"), meta.get("actuator_threshold"))
+                   tuple(meta["residual_thresholds"]), meta.get("signature_threshold"), meta.get("actuator_threshold"),
+                   meta.get("signature_long_threshold"))
 
 
 @dataclass

@@ -44,6 +44,13 @@ TRACKING_CHANNEL = "tracking_residual"
 # Not a network input: the health check's sensor-fault detector (TorqueModel.signature_scores), carried in
 # the raw windows after the network's channels, its value at a window's last sample.
 SIGNATURE_CHANNEL = "sensor_signature"
+# The same over a span of this many windows ending at the window's last sample, a detector of its own: a small
+# reading fault that lasts (an offset of 0.1 rad on a 6-joint arm's torques at 10 dB) stays below the threshold
+# over one window, while over several its evidence adds up and the noise averages out. Chosen on the 14
+# multi-joint development arms (seeds 80,000 and 90,000), both spans together: 3, 5 and 8 windows gave +0.7, +0.9
+# and +0.5 points on average; the longer span alone in the window's place cost two 3-joint arms 1 and 2 points.
+SIGNATURE_LONG_CHANNEL = "sensor_signature_long"
+SIGNATURE_LONG_WINDOWS = 5
 ACTUATOR_SIGNALS = ("actuator_residual", "command")  # the raw channels the actuator detector reads
 # The actuator map (ActuatorModel) replaces a joint's command as logged where it takes at least this share off the
 # energy of effort minus command on the normal logs: a unit or gravity takes nearly all of it, noise < 1 %.
@@ -77,6 +84,11 @@ SIGNATURE_RATE_HZ = 10.0
 def _explained(g11, g12, g22, b1, b2):
     """b' G^-1 b of the 2 x 2 normal equations G = [[g11, g12], [g12, g22]], b = [b1, b2], in closed form."""
     return (g22 * b1 ** 2 - 2 * g12 * b1 * b2 + g11 * b2 ** 2) / (g11 * g22 - g12 ** 2)
+
+
+def _rowdot(x, y):
+    """[M]: each row's dot product of [M, J] arrays (no [M, J] product in between)."""
+    return np.einsum("mj,mj->m", x, y)
 
 
 def _f_ratio(explained, energy):
@@ -168,8 +180,9 @@ def residual_channels(channels) -> tuple[str, ...]:
 
 def detector_channels(channels) -> tuple[str, ...]:
     """The channels a robot model appends to the raw windows for the health check alone, after
-    :func:`residual_channels`: the sensor signature, where there is a torque model."""
-    return (SIGNATURE_CHANNEL,) if torque_spec(channels) else ()
+    :func:`residual_channels`: the sensor signature over the window and over ``SIGNATURE_LONG_WINDOWS``,
+    where there is a torque model."""
+    return (SIGNATURE_CHANNEL, SIGNATURE_LONG_CHANNEL) if torque_spec(channels) else ()
 
 
 def input_channels(channels) -> tuple[str, ...]:
@@ -281,9 +294,11 @@ class TorqueModel:
         """The model's torque [M, J] for the reference motion in ``signals``."""
         return self._torque(*_motion(signals, self.rate_hz, self.motion))
 
-    def signature_scores(self, res: Resampled, window: int, residual: np.ndarray | None = None) -> np.ndarray:
-        """[M, J]: how well a position-sensor fault of joint j explains the whole arm's torque residual in the
-        window of ``window`` samples ending at each sample; 0 except on the joint that explains it best.
+    def signature_scores(self, res: Resampled, spans: tuple[int, ...], residual: np.ndarray | None = None
+                         ) -> np.ndarray:
+        """[M, J, S]: how well a position-sensor fault of joint j explains the whole arm's torque residual in the
+        window of each of the ``spans`` (samples) ending at each sample; 0 except on the joint that explains it
+        best, and before a log holds the span.
 
         A sensor fault hides from the tracking (the controller tracks the faulty reading) and moves the
         arm off its reference: every joint carrying the moved links needs another torque, the faulty
@@ -300,8 +315,9 @@ class TorqueModel:
         (:meth:`residuals`), where it is at hand.
         """
         M, J = len(res.time_ns), self.joints
-        scores = np.zeros((M, J))
-        if M < window or not self.has_signature:
+        scores = np.zeros((M, J, len(spans)))
+        spans = [(n, span) for n, span in enumerate(spans) if span <= M]
+        if not spans or not self.has_signature:
             return scores
         r, rd, rdd = _motion(res.signals, self.rate_hz, self.motion)
         if residual is None:
@@ -316,17 +332,15 @@ class TorqueModel:
         base = self._torque(r, rd, rdd)
         h = SIGNATURE_STEP
 
-        def sums(a):  # sums over each window, along time: [M - window + 1, ...]
-            c = np.cumsum(a, axis=0)
-            out = c[window - 1:].copy()
-            out[1:] -= c[:-window]
-            return out
+        def cumulative(a):  # along time, after a row of zeros: every span's sum is a difference of two rows
+            return np.concatenate([np.zeros((1, *a.shape[1:])), np.cumsum(a, axis=0)])
 
-        def centred(x, y, sx, sy):  # the window's sum of x * y over the joints, each joint's mean left out
-            return sums((x * y).sum(1)) - (sx * sy).sum(1) / window
+        def spanned(c, span):  # the sums over each span of samples ending at a sample: [M - span + 1, ...]
+            return c[span:] - c[:-span]
 
-        sz = sums(z)
-        energy = (sums(z ** 2) - sz ** 2 / window).sum(1)  # [W]: the window's centred residual energy
+        cz, czz = cumulative(z), cumulative(z ** 2)
+        sz = {span: spanned(cz, span) for _, span in spans}
+        explained = {span: np.zeros((M - span + 1, J)) for _, span in spans}  # T_k of each span ending at a sample
         for k in range(J):
             e = np.eye(J)[k]  # joint k's reading: offset (q_k + h), then gain (q_k, q'_k, q''_k times 1 + h)
             coarse = np.stack([self._torque(r + h * e, rd, rdd) - base,
@@ -334,17 +348,26 @@ class TorqueModel:
             coarse = np.nan_to_num(coarse / (h * spread[:, None]))
             g = coarse[lo] * (1 - frac) + coarse[hi] * frac  # [M, J, 2]
             o, s = g[..., 0], g[..., 1]  # the offset's and the gain's signature [M, J]
-            so, ss = sums(o), sums(s)
-            oo, os_, ss_ = centred(o, o, so, so), centred(o, s, so, ss), centred(s, s, ss, ss)
-            bo, bs = centred(o, z, so, sz), centred(s, z, ss, sz)
-            ridge = SIGNATURE_RIDGE * (oo + ss_) + 1e-12
-            oo, ss_ = oo + ridge, ss_ + ridge
-            scores[window - 1:, k] = _explained(oo, os_, ss_, bo, bs)
-        best = scores.argmax(1)
-        explained = scores[np.arange(M), best][window - 1:]
-        ratio = np.zeros(M)
-        ratio[window - 1:] = _f_ratio(explained, energy)
-        return np.where(np.arange(J) == best[:, None], ratio[:, None], 0.0)
+            co, cs = cumulative(o), cumulative(s)
+            # the products summed over the joints, each span's sums of them centred (each joint's mean left out)
+            c_oo, c_os, c_ss, c_oz, c_sz = (cumulative(_rowdot(x, y)) for x, y in ((o, o), (o, s), (s, s), (o, z),
+                                                                                   (s, z)))
+            for _, span in spans:
+                so, ss = spanned(co, span), spanned(cs, span)
+
+                def centred(c_xy, sx, sy):
+                    return spanned(c_xy, span) - _rowdot(sx, sy) / span  # noqa: B023 (used at once)
+
+                oo, os_, ss_ = centred(c_oo, so, so), centred(c_os, so, ss), centred(c_ss, ss, ss)
+                bo, bs = centred(c_oz, so, sz[span]), centred(c_sz, ss, sz[span])
+                ridge = SIGNATURE_RIDGE * (oo + ss_) + 1e-12
+                explained[span][:, k] = _explained(oo + ridge, os_, ss_ + ridge, bo, bs)
+        for n, span in spans:
+            energy = (spanned(czz, span) - sz[span] ** 2 / span).sum(1)  # the span's centred residual energy
+            best = explained[span].argmax(1)
+            ratio = _f_ratio(explained[span][np.arange(len(best)), best], energy)
+            scores[span - 1:, :, n] = np.where(np.arange(J) == best[:, None], ratio[:, None], 0.0)
+        return scores
 
     def residuals(self, res: Resampled) -> np.ndarray:
         """[M, J, K]: the command (when it is the target) and the delivered effort, each minus the model's torque."""
@@ -496,10 +519,11 @@ class RobotModel:
     def residuals(self, res: Resampled, window: int) -> np.ndarray:
         """[M, J, K] of a log read through :meth:`prepare`: the torque residuals, then the tracking residual
         (:func:`residual_channels`), then the sensor signature of the window of ``window`` samples ending at
-        each sample (:func:`detector_channels`)."""
+        each sample and of ``SIGNATURE_LONG_WINDOWS`` of them (:func:`detector_channels`)."""
         parts = [m.residuals(res) for m in (self.torque, self.tracking) if m is not None]
         if self.torque is not None:  # its target's residual is the first torque residual
-            parts.append(self.torque.signature_scores(res, window, parts[0][..., 0])[..., None])
+            spans = (window, SIGNATURE_LONG_WINDOWS * window)
+            parts.append(self.torque.signature_scores(res, spans, parts[0][..., 0]))
         return np.concatenate(parts, axis=-1)
 
     def to_dict(self) -> dict:
@@ -618,11 +642,13 @@ class Preprocessor:
 
     def detectors(self, x: np.ndarray) -> dict[str, np.ndarray]:
         """The health check's own detectors [N] of raw windows [N, C', L], where the model has them:
-        ``"sensor"``, the sensor signature (its value at the windows' last sample), and ``"actuator"``,
+        ``"sensor"`` and ``"sensor_long"``, the sensor signature over the window and over
+        ``SIGNATURE_LONG_WINDOWS`` (their values at the windows' last sample), and ``"actuator"``,
         :func:`actuator_scores` of the windows' actuator residual and command (on arms of several joints)."""
         out = {}
         if SIGNATURE_CHANNEL in self.window_channels and self.robot is not None and self.robot.torque.has_signature:
-            out["sensor"] = x[:, len(self.input_channels), -1].astype(np.float64)
+            for key, channel in (("sensor", SIGNATURE_CHANNEL), ("sensor_long", SIGNATURE_LONG_CHANNEL)):
+                out[key] = x[:, self.window_channels.index(channel), -1].astype(np.float64)
         # On one joint the network reads the joint's every actuator fault itself (F1-F5 >= 95 % on the 1-joint
         # development arms), and the ratio flagged a 120-s normal run there: no actuator detector.
         if set(ACTUATOR_SIGNALS) <= set(self.channels) and self.robot is not None and self.robot.joints > 1:

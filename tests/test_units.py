@@ -8,7 +8,8 @@ from diagnose.embeddings import _affinities, place
 from diagnose.envelope import windows_beyond
 from diagnose.health import (BOTH_OFFSETS_LEVEL, ISOLATION, SIGNATURE_CLASSES, Gaussian, HealthModel, KnownFaults,
                              isolate, tail_threshold, verdicts)
-from diagnose.preprocess import Normalizer, Preprocessor, RobotModel, TorqueModel, actuator_scores
+from diagnose.preprocess import (SIGNATURE_LONG_WINDOWS, Normalizer, Preprocessor, RobotModel, TorqueModel,
+                                 actuator_scores)
 from replay import FAULTS, NORMAL_CLASS, ArmParams, PlanarArm, Resampled
 
 
@@ -94,15 +95,44 @@ def test_the_sensor_signature_names_the_joint_of_an_offset_reading_not_the_joint
     arm = PlanarArm(ArmParams.uniform(3, mass=1.3, length=0.3))
     model = TorqueModel.fit([_resampled(arm, seed=s, noise=0.2) for s in range(3)])
     window = 200
-    normal = model.signature_scores(_resampled(arm, seed=9, noise=0.2), window)[window - 1:]
+    normal = model.signature_scores(_resampled(arm, seed=9, noise=0.2), (window,))[window - 1:, :, 0]
     faulty = model.signature_scores(_resampled(arm, seed=9, noise=0.2, reading_offset=np.array([0, 0.05, 0])),
-                                    window)[window - 1:]
+                                    (window,))[window - 1:, :, 0]
     assert ((normal > 0).sum(1) <= 1).all() and ((faulty > 0).sum(1) <= 1).all()  # one joint at a time
     assert (faulty.argmax(1) == 1).mean() > 0.95
     assert (faulty.max(1) > 3 * normal.max()).mean() > 0.9 and np.median(faulty.max(1)) > 5 * normal.max()
     again = TorqueModel.from_dict(model.to_dict())
-    np.testing.assert_allclose(again.signature_scores(_resampled(arm, seed=9), window), model.signature_scores(
-        _resampled(arm, seed=9), window))
+    np.testing.assert_allclose(again.signature_scores(_resampled(arm, seed=9), (window,)), model.signature_scores(
+        _resampled(arm, seed=9), (window,)))
+
+
+def test_over_several_windows_the_signature_finds_a_small_lasting_offset_that_one_window_misses():
+    """A reading offset of 0.02 rad: over one window most of its scores stay among normal runs' own,
+    over SIGNATURE_LONG_WINDOWS every one is above them, on the offset joint."""
+    arm = PlanarArm(ArmParams.uniform(3, mass=1.3, length=0.3))
+    model = TorqueModel.fit([_resampled(arm, seed=s, noise=0.2) for s in range(3)])
+    window = 200
+    spans = (window, SIGNATURE_LONG_WINDOWS * window)
+    start = spans[1] - 1  # where both spans are scored
+    normal = np.concatenate([model.signature_scores(_resampled(arm, seed=s, noise=0.2), spans)[start:].max(1)
+                             for s in (9, 10, 11)])
+    faulty = model.signature_scores(_resampled(arm, seed=12, noise=0.2, reading_offset=np.array([0, 0.02, 0])),
+                                    spans)[start:]
+    above = faulty.max(1) > normal.max(0)
+    assert above[:, 0].mean() < 0.5 and above[:, 1].all()
+    assert (faulty[:, :, 1].argmax(1) == 1).all()
+    assert (model.signature_scores(_resampled(arm, seed=12), spans)[:spans[1] - 1, :, 1] == 0).all()  # not yet held
+
+
+def test_the_sensor_score_is_the_larger_of_the_two_spans_each_over_its_own_threshold():
+    health = HealthModel(Gaussian(np.zeros(2, np.float32), np.eye(2, dtype=np.float32)), 1.0, 1.0, {},
+                         signature_threshold=10.0, signature_long_threshold=2.0)
+    detectors = {"sensor": np.array([5.0, 20.0, 0.0]), "sensor_long": np.array([3.0, 1.0, 0.0])}
+    np.testing.assert_allclose(health.sensor_score(detectors), [1.5, 2.0, 0.0])
+    again = HealthModel.from_state(*health.state("h"), "h")
+    assert again.signature_long_threshold == 2.0
+    health.signature_long_threshold = None  # a model fitted before the longer span: the window's alone
+    np.testing.assert_allclose(health.sensor_score(detectors), [0.5, 2.0, 0.0])
 
 
 def test_the_signature_speaks_only_where_the_arms_own_detectors_are_silent():

@@ -58,8 +58,8 @@ def main() -> None:
         diag = Diagnoser.load(cal)
         with_signature = TorqueModel.signature_scores
 
-        def without_signature(self, res, window, residual=None):
-            return np.zeros((len(res.time_ns), self.joints))
+        def without_signature(self, res, spans, residual=None):
+            return np.zeros((len(res.time_ns), self.joints, len(spans)))
 
         _time(runs[:1], diag)  # one-off costs (imports, torch's first call)
         times: dict[str, list[float]] = {"with": [], "without": []}
