@@ -143,7 +143,8 @@ class Diagnoser:
         score, verdict = verdicts(proba, health_view(feats), self.health, self.known, x_in, groups,
                                   self.preprocess.detectors(x_raw), self.preprocess.frozen(x_raw),
                                   self.preprocess.no_torque(x_raw),
-                                  windows_beyond(self.calibration.get("envelope"), self.channels, x_raw, joints))
+                                  windows_beyond(self.calibration.get("envelope"), self.channels, x_raw, joints),
+                                  self.preprocess.reading_gain(x_raw))
         return proba, score, verdict, feats if with_views else {}
 
     def prepare(self, res: Resampled) -> Resampled:

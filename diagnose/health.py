@@ -60,7 +60,13 @@ ACTUATOR_CLASSES = np.array([f.rho != 1.0 or f.f_a != 0.0 or f.dead_zone != 0.0 
 # own windows scored ~0 there (90 % below 0.03) and half of both offsets' windows below 1; at 0.5 the
 # 3-joint arms' F5 went from 85 / 68 % to 93 / 90 % (F1 97 / 94 % -> 97 / 87 %).
 BOTH_OFFSETS_LEVEL = 0.5
-ACTUATOR_OFFSET, ACTUATOR_STUCK, ACTUATOR_BROKEN, BOTH_OFFSETS = map(class_index, ("F1", "F3", "F4", "F5"))
+ACTUATOR_OFFSET, ACTUATOR_STUCK, ACTUATOR_BROKEN, BOTH_OFFSETS, SENSOR_OFFSET, SENSOR_GAIN = map(
+    class_index, ("F1", "F3", "F4", "F5", "F6", "F7"))
+# A reading's offset or gain, where the sensor signature points at the joint: a gain where the gain's signature
+# alone explains more of the arm's residuals than the offset's alone (preprocess.TorqueModel.signature_scores).
+# The network, reading one joint, named the two apart in 70-90 % of such windows on the multi-joint development
+# arms (seeds 80,000 and 90,000), the split in 98-100 % (at 0.3 or 0.7 instead of the even split: 53-100 %).
+READING_GAIN_SHARE = 0.5
 # The classes the sensor signature models: a reading offset or scaled that still moves (F5, F6, F7).
 SIGNATURE_CLASSES = np.array([(f.f_b != 0.0 or f.lam != 1.0) and f.lam != 0.0 for f in FAULTS] + [False])
 
@@ -344,7 +350,8 @@ def isolate(score: np.ndarray, verdict: np.ndarray, groups: np.ndarray,
 def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: KnownFaults | None,
              x_in: np.ndarray | None = None, groups: np.ndarray | None = None,
              detectors: dict[str, np.ndarray] | None = None, frozen: np.ndarray | None = None,
-             no_torque: np.ndarray | None = None, beyond: np.ndarray | None = None):
+             no_torque: np.ndarray | None = None, beyond: np.ndarray | None = None,
+             reading_gain: np.ndarray | None = None):
     """Per window: (health score, verdict). Verdicts are class indices, ``N_CLASSES`` for unknown fault.
 
     Normal where the score is at or below the threshold, or where :func:`isolate` (with
@@ -354,7 +361,10 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
     delivers a torque, not the one asked) and broken (F4: it delivers none), what the window's
     effort shows decides (``no_torque``, :meth:`Preprocessor.no_torque`): on arms whose torques
     are large the network's own choice between the two was close to a coin's (a 6-joint
-    development arm: 1 of 262 F4 windows named F4). ``beyond``: :meth:`HealthModel.score`'s.
+    development arm: 1 of 262 F4 windows named F4). Between a reading's offset (F6) and gain (F7) on
+    the joint the sensor signature points at, its own split decides (``reading_gain``,
+    :meth:`Preprocessor.reading_gain`, above ``READING_GAIN_SHARE``: a gain). ``beyond``:
+    :meth:`HealthModel.score`'s.
     """
     score = health.score(f, x_in, detectors, groups, beyond)
     fault = score > health.threshold
@@ -373,6 +383,9 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
         # beyond the calibrated reference the features are the motion's: no say in the reach either
         out[fault & ~known.is_known(f, named) & (True if beyond is None else ~beyond)] = N_CLASSES
     sensor = health.sensor_score(detectors)
+    if reading_gain is not None and sensor is not None:
+        pointed = np.isin(out, (SENSOR_OFFSET, SENSOR_GAIN)) & (detectors["sensor"] > 0)
+        out = np.where(pointed, np.where(reading_gain > READING_GAIN_SHARE, SENSOR_GAIN, SENSOR_OFFSET), out)
     if sensor is not None:  # an actuator offset with a sensor fault on the same joint: the network reads one joint
         out[(out == ACTUATOR_OFFSET) & (sensor > BOTH_OFFSETS_LEVEL)] = BOTH_OFFSETS  # and cannot see the arm's part
     if groups is not None:

@@ -51,6 +51,9 @@ SIGNATURE_CHANNEL = "sensor_signature"
 # and +0.5 points on average; the longer span alone in the window's place cost two 3-joint arms 1 and 2 points.
 SIGNATURE_LONG_CHANNEL = "sensor_signature_long"
 SIGNATURE_LONG_WINDOWS = 5
+# And over the window, how much of what the two signatures explain the gain's alone explains against the offset's
+# alone (TorqueModel.signature_scores): which of the two reading faults it is (health.READING_GAIN_SHARE).
+SIGNATURE_GAIN_CHANNEL = "sensor_gain_share"
 ACTUATOR_SIGNALS = ("actuator_residual", "command")  # the raw channels the actuator detector reads
 # The actuator map (ActuatorModel) replaces a joint's command as logged where it takes at least this share off the
 # energy of effort minus command on the normal logs: a unit or gravity takes nearly all of it, noise < 1 %.
@@ -181,8 +184,8 @@ def residual_channels(channels) -> tuple[str, ...]:
 def detector_channels(channels) -> tuple[str, ...]:
     """The channels a robot model appends to the raw windows for the health check alone, after
     :func:`residual_channels`: the sensor signature over the window and over ``SIGNATURE_LONG_WINDOWS``,
-    where there is a torque model."""
-    return (SIGNATURE_CHANNEL, SIGNATURE_LONG_CHANNEL) if torque_spec(channels) else ()
+    and its gain share over the window, where there is a torque model."""
+    return (SIGNATURE_CHANNEL, SIGNATURE_LONG_CHANNEL, SIGNATURE_GAIN_CHANNEL) if torque_spec(channels) else ()
 
 
 def input_channels(channels) -> tuple[str, ...]:
@@ -295,10 +298,10 @@ class TorqueModel:
         return self._torque(*_motion(signals, self.rate_hz, self.motion))
 
     def signature_scores(self, res: Resampled, spans: tuple[int, ...], residual: np.ndarray | None = None
-                         ) -> np.ndarray:
-        """[M, J, S]: how well a position-sensor fault of joint j explains the whole arm's torque residual in the
-        window of each of the ``spans`` (samples) ending at each sample; 0 except on the joint that explains it
-        best, and before a log holds the span.
+                         ) -> tuple[np.ndarray, np.ndarray]:
+        """[M, J, S] twice: how well a position-sensor fault of joint j explains the whole arm's torque residual
+        in the window of each of the ``spans`` (samples) ending at each sample, and the gain's share (below);
+        0 except on the joint that explains it best, and before a log holds the span.
 
         A sensor fault hides from the tracking (the controller tracks the faulty reading) and moves the
         arm off its reference: every joint carrying the moved links needs another torque, the faulty
@@ -311,14 +314,15 @@ class TorqueModel:
         statistic). Not T_k alone: a motion faster than the calibration's leaves a model error that
         T_k partly explains, and on development arms its 120-s normal runs reached 4x the threshold
         of T_k set on the calibration, while their ratio stayed below that of the calibration.
-        A single fault sits on the joint of the largest T_k. ``residual`` [M, J]: the target's residual
-        (:meth:`residuals`), where it is at hand.
+        A single fault sits on the joint of the largest T_k. Which of the two faults it is, the gain's
+        share says: what the gain's signature alone explains over that and the offset's alone (above 0.5,
+        a gain). ``residual`` [M, J]: the target's residual (:meth:`residuals`), where it is at hand.
         """
         M, J = len(res.time_ns), self.joints
-        scores = np.zeros((M, J, len(spans)))
+        scores, gain = np.zeros((M, J, len(spans))), np.zeros((M, J, len(spans)))
         spans = [(n, span) for n, span in enumerate(spans) if span <= M]
         if not spans or not self.has_signature:
-            return scores
+            return scores, gain
         r, rd, rdd = _motion(res.signals, self.rate_hz, self.motion)
         if residual is None:
             residual = res.signals[self.target] - self._torque(r, rd, rdd)
@@ -341,6 +345,7 @@ class TorqueModel:
         cz, czz = cumulative(z), cumulative(z ** 2)
         sz = {span: spanned(cz, span) for _, span in spans}
         explained = {span: np.zeros((M - span + 1, J)) for _, span in spans}  # T_k of each span ending at a sample
+        gain_share = {span: np.zeros((M - span + 1, J)) for _, span in spans}
         for k in range(J):
             e = np.eye(J)[k]  # joint k's reading: offset (q_k + h), then gain (q_k, q'_k, q''_k times 1 + h)
             coarse = np.stack([self._torque(r + h * e, rd, rdd) - base,
@@ -362,12 +367,16 @@ class TorqueModel:
                 bo, bs = centred(c_oz, so, sz[span]), centred(c_sz, ss, sz[span])
                 ridge = SIGNATURE_RIDGE * (oo + ss_) + 1e-12
                 explained[span][:, k] = _explained(oo + ridge, os_, ss_ + ridge, bo, bs)
+                alone_o, alone_s = bo ** 2 / (oo + ridge), bs ** 2 / (ss_ + ridge)  # each signature fitted alone
+                gain_share[span][:, k] = alone_s / (alone_o + alone_s + 1e-300)
         for n, span in spans:
             energy = (spanned(czz, span) - sz[span] ** 2 / span).sum(1)  # the span's centred residual energy
             best = explained[span].argmax(1)
+            on_best = np.arange(J) == best[:, None]
             ratio = _f_ratio(explained[span][np.arange(len(best)), best], energy)
-            scores[span - 1:, :, n] = np.where(np.arange(J) == best[:, None], ratio[:, None], 0.0)
-        return scores
+            scores[span - 1:, :, n] = np.where(on_best, ratio[:, None], 0.0)
+            gain[span - 1:, :, n] = np.where(on_best, gain_share[span], 0.0)
+        return scores, gain
 
     def residuals(self, res: Resampled) -> np.ndarray:
         """[M, J, K]: the command (when it is the target) and the delivered effort, each minus the model's torque."""
@@ -519,11 +528,12 @@ class RobotModel:
     def residuals(self, res: Resampled, window: int) -> np.ndarray:
         """[M, J, K] of a log read through :meth:`prepare`: the torque residuals, then the tracking residual
         (:func:`residual_channels`), then the sensor signature of the window of ``window`` samples ending at
-        each sample and of ``SIGNATURE_LONG_WINDOWS`` of them (:func:`detector_channels`)."""
+        each sample and of ``SIGNATURE_LONG_WINDOWS`` of them, and the window's gain share
+        (:func:`detector_channels`)."""
         parts = [m.residuals(res) for m in (self.torque, self.tracking) if m is not None]
         if self.torque is not None:  # its target's residual is the first torque residual
-            spans = (window, SIGNATURE_LONG_WINDOWS * window)
-            parts.append(self.torque.signature_scores(res, spans, parts[0][..., 0]))
+            scores, gain = self.torque.signature_scores(res, (window, SIGNATURE_LONG_WINDOWS * window), parts[0][..., 0])
+            parts += [scores, gain[..., :1]]
         return np.concatenate(parts, axis=-1)
 
     def to_dict(self) -> dict:
@@ -654,6 +664,14 @@ class Preprocessor:
         if set(ACTUATOR_SIGNALS) <= set(self.channels) and self.robot is not None and self.robot.joints > 1:
             out["actuator"] = actuator_scores(*(x[:, self.channels.index(k)] for k in ACTUATOR_SIGNALS))
         return out
+
+    def reading_gain(self, x: np.ndarray) -> np.ndarray | None:
+        """[N]: the sensor signature's gain share over each raw window (its value at the last sample; 0 on the
+        joints it does not point at); None where the model has no signature."""
+        if SIGNATURE_GAIN_CHANNEL not in self.window_channels or self.robot is None or \
+                not self.robot.torque.has_signature:
+            return None
+        return x[:, self.window_channels.index(SIGNATURE_GAIN_CHANNEL), -1].astype(np.float64)
 
     def frozen(self, x: np.ndarray) -> np.ndarray | None:
         """[N]: whether each raw window's position reading stays exactly the same while its reference moves

@@ -6,8 +6,8 @@ import pytest
 from diagnose.diagnosis import detection_delay
 from diagnose.embeddings import _affinities, place
 from diagnose.envelope import windows_beyond
-from diagnose.health import (BOTH_OFFSETS_LEVEL, ISOLATION, SIGNATURE_CLASSES, Gaussian, HealthModel, KnownFaults,
-                             isolate, tail_threshold, verdicts)
+from diagnose.health import (BOTH_OFFSETS_LEVEL, ISOLATION, READING_GAIN_SHARE, SIGNATURE_CLASSES, Gaussian,
+                             HealthModel, KnownFaults, isolate, tail_threshold, verdicts)
 from diagnose.preprocess import (SIGNATURE_LONG_WINDOWS, Normalizer, Preprocessor, RobotModel, TorqueModel,
                                  actuator_scores)
 from replay import FAULTS, NORMAL_CLASS, ArmParams, PlanarArm, Resampled
@@ -39,10 +39,11 @@ def test_a_window_lands_inside_the_island_of_its_neighbours():
 
 
 def _resampled(arm: PlanarArm, seconds: float = 30.0, rate: float = 100.0, seed: int = 0,
-               effort_offset: float = 0.0, reading_offset: np.ndarray | float = 0.0, noise: float = 0.0) -> Resampled:
+               effort_offset: float = 0.0, reading_offset: np.ndarray | float = 0.0, noise: float = 0.0,
+               reading_gain: np.ndarray | float = 1.0) -> Resampled:
     """A log on a grid whose command is the arm's exact inverse dynamics along a random motion (``noise``
-    N m on it); the position reads it ``reading_offset`` [J] above where the arm is (a sensor offset the
-    loop tracks: the arm moves below the reference)."""
+    N m on it); the position reads it ``reading_gain`` [J] times where the arm is, plus ``reading_offset``
+    [J] (a sensor fault the loop tracks: the arm moves off the reference)."""
     rng = np.random.default_rng(seed)
     t = np.arange(int(seconds * rate)) / rate
     J = arm.n
@@ -51,9 +52,10 @@ def _resampled(arm: PlanarArm, seconds: float = 30.0, rate: float = 100.0, seed:
     q = (amp[None] * np.sin(arg)).sum(-1)
     qd = (amp[None] * 2 * np.pi * freq[None] * np.cos(arg)).sum(-1)
     qdd = np.gradient(qd, 1 / rate, axis=0)  # as the model differentiates the reference velocity
-    true = q - reading_offset
-    tau = (np.einsum("mkl,ml->mk", arm.inertia(true), qdd) + np.einsum("mkl,ml->mk", arm.coriolis(true, qd), qd)
-           + arm.gravity(true) + arm.friction(qd)) + (rng.normal(0, noise, q.shape) if noise else 0.0)
+    true, true_d, true_dd = (q - reading_offset) / reading_gain, qd / reading_gain, qdd / reading_gain
+    tau = (np.einsum("mkl,ml->mk", arm.inertia(true), true_dd)
+           + np.einsum("mkl,ml->mk", arm.coriolis(true, true_d), true_d)
+           + arm.gravity(true) + arm.friction(true_d)) + (rng.normal(0, noise, q.shape) if noise else 0.0)
     signals = {"reference": q, "reference_velocity": qd, "position": q, "velocity": qd, "command": tau,
                "effort": tau + effort_offset}
     return Resampled((t * 1e9).astype(np.int64), rate, [f"joint_{i + 1}" for i in range(J)], signals,
@@ -95,15 +97,15 @@ def test_the_sensor_signature_names_the_joint_of_an_offset_reading_not_the_joint
     arm = PlanarArm(ArmParams.uniform(3, mass=1.3, length=0.3))
     model = TorqueModel.fit([_resampled(arm, seed=s, noise=0.2) for s in range(3)])
     window = 200
-    normal = model.signature_scores(_resampled(arm, seed=9, noise=0.2), (window,))[window - 1:, :, 0]
+    normal = model.signature_scores(_resampled(arm, seed=9, noise=0.2), (window,))[0][window - 1:, :, 0]
     faulty = model.signature_scores(_resampled(arm, seed=9, noise=0.2, reading_offset=np.array([0, 0.05, 0])),
-                                    (window,))[window - 1:, :, 0]
+                                    (window,))[0][window - 1:, :, 0]
     assert ((normal > 0).sum(1) <= 1).all() and ((faulty > 0).sum(1) <= 1).all()  # one joint at a time
     assert (faulty.argmax(1) == 1).mean() > 0.95
     assert (faulty.max(1) > 3 * normal.max()).mean() > 0.9 and np.median(faulty.max(1)) > 5 * normal.max()
     again = TorqueModel.from_dict(model.to_dict())
-    np.testing.assert_allclose(again.signature_scores(_resampled(arm, seed=9), (window,)), model.signature_scores(
-        _resampled(arm, seed=9), (window,)))
+    np.testing.assert_allclose(again.signature_scores(_resampled(arm, seed=9), (window,))[0], model.signature_scores(
+        _resampled(arm, seed=9), (window,))[0])
 
 
 def test_over_several_windows_the_signature_finds_a_small_lasting_offset_that_one_window_misses():
@@ -114,14 +116,14 @@ def test_over_several_windows_the_signature_finds_a_small_lasting_offset_that_on
     window = 200
     spans = (window, SIGNATURE_LONG_WINDOWS * window)
     start = spans[1] - 1  # where both spans are scored
-    normal = np.concatenate([model.signature_scores(_resampled(arm, seed=s, noise=0.2), spans)[start:].max(1)
+    normal = np.concatenate([model.signature_scores(_resampled(arm, seed=s, noise=0.2), spans)[0][start:].max(1)
                              for s in (9, 10, 11)])
     faulty = model.signature_scores(_resampled(arm, seed=12, noise=0.2, reading_offset=np.array([0, 0.02, 0])),
-                                    spans)[start:]
+                                    spans)[0][start:]
     above = faulty.max(1) > normal.max(0)
     assert above[:, 0].mean() < 0.5 and above[:, 1].all()
     assert (faulty[:, :, 1].argmax(1) == 1).all()
-    assert (model.signature_scores(_resampled(arm, seed=12), spans)[:spans[1] - 1, :, 1] == 0).all()  # not yet held
+    assert (model.signature_scores(_resampled(arm, seed=12), spans)[0][:spans[1] - 1, :, 1] == 0).all()  # not held yet
 
 
 def test_the_sensor_score_is_the_larger_of_the_two_spans_each_over_its_own_threshold():
@@ -201,6 +203,38 @@ def test_an_actuator_offset_with_the_joints_sensor_signature_is_both_offsets():
     _, verdict = verdicts(proba, features, health, None, detectors={"sensor": np.array([0.0, 4.0, 7.0, 20.0])})
     assert 0.4 < BOTH_OFFSETS_LEVEL < 0.7  # naming a flagged window needs less than flagging it (score 1)
     assert verdict.tolist() == [0, 0, 4, 4]  # F1, F1, F5, F5
+
+
+def test_the_signatures_split_tells_a_readings_gain_from_its_offset():
+    """On the joint the signature points at, the gain's signature alone explains more than the offset's alone
+    where the reading is scaled, less where it is offset, on either joint."""
+    arm = PlanarArm(ArmParams.uniform(3, mass=1.3, length=0.3))
+    model = TorqueModel.fit([_resampled(arm, seed=s, noise=0.2) for s in range(3)])
+    window = 200
+    for joint in (0, 1):
+        fault = np.eye(3)[joint]
+        for kind, log in (("offset", _resampled(arm, seed=12, noise=0.2, reading_offset=0.05 * fault)),
+                          ("gain", _resampled(arm, seed=12, noise=0.2, reading_gain=1 - 0.2 * fault))):
+            scores, gain = (a[window - 1:, :, 0] for a in model.signature_scores(log, (window,)))
+            on_joint = scores.argmax(1) == joint
+            assert on_joint.mean() > 0.75
+            gain_named = gain[on_joint, joint] > READING_GAIN_SHARE
+            assert gain_named.mean() > 0.85 if kind == "gain" else gain_named.mean() < 0.15
+            assert (gain[np.arange(len(gain)), (joint + 1) % 3][on_joint] == 0).all()  # 0 off the joint pointed at
+
+
+def test_a_reading_fault_is_named_offset_or_gain_by_the_signature_on_the_joint_it_points_at():
+    health = HealthModel(Gaussian(np.zeros(2, np.float32), np.eye(2, dtype=np.float32)), 1.0, 1.0, {},
+                         signature_threshold=10.0)
+    proba = np.full((4, 10), 0.01, np.float32)
+    proba[:, 5] = 0.91  # F6 sensor offset, as the network ranks it
+    features = np.full((4, 2), 3.0, np.float32)  # flagged by the features alone (score 9)
+    sensor, gain = np.array([0.0, 4.0, 4.0, 20.0]), np.array([0.9, 0.9, 0.2, 0.7])
+    _, verdict = verdicts(proba, features, health, None, detectors={"sensor": sensor}, reading_gain=gain)
+    assert verdict.tolist() == [5, 6, 5, 6]  # F6 where the signature points elsewhere; else its split: F7, F6, F7
+    proba[:, [5, 6]] = proba[:, [6, 5]]  # the network ranks F7 first: its name where not pointed at, else the same
+    assert verdicts(proba, features, health, None, detectors={"sensor": sensor}, reading_gain=gain)[1].tolist() == [
+        6, 6, 5, 6]
 
 
 def test_the_actuator_detector_reads_an_offset_and_a_gain_that_the_samples_hide():
