@@ -210,7 +210,9 @@ class HealthModel:
         With ``groups`` (the joints of one arm at one time) the sensor signature speaks only where
         every joint's own detectors (features, residuals, actuator) are silent: a sensor fault hides
         from them, while an actuator fault or a frozen reading shows there first, and its
-        disturbance of the whole arm's torques would read as a sensor fault of another joint.
+        disturbance of the whole arm's torques would read as a sensor fault of another joint (where
+        only the network's normal and its own features or residuals speak on the flagged joints,
+        :func:`verdicts` gives the signature its say back).
         """
         s = self.normal.score(f) / self.feature_threshold
         if beyond is not None:
@@ -347,6 +349,20 @@ def isolate(score: np.ndarray, verdict: np.ndarray, groups: np.ndarray,
     return out
 
 
+def _reading_coupling(score, fault, sensor, network_normal, own_fault, groups, threshold):
+    """(fault, score) where a reading fault's coupling had silenced its signature (:meth:`HealthModel.score`):
+    in a group whose sensor signature locates a joint (over the threshold) and whose other flagged joints are
+    flagged by their features or residuals alone (the network calls them normal, and ``own_fault`` shows
+    nothing: the actuator detector, a frozen reading), the located joint is the fault, at its signature's
+    score, and the others' flags are its coupling: a reading fault moves the links, and the joints carrying
+    them read it in their own residuals."""
+    _, inv = np.unique(groups, return_inverse=True)
+    located = sensor > threshold
+    weak = fault & network_normal & ~own_fault
+    mine = _in_group(inv, located) & ~_in_group(inv, fault & ~weak & ~located)
+    return np.where(mine, located, fault), np.where(mine & located, np.maximum(score, sensor), score)
+
+
 def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: KnownFaults | None,
              x_in: np.ndarray | None = None, groups: np.ndarray | None = None,
              detectors: dict[str, np.ndarray] | None = None, frozen: np.ndarray | None = None,
@@ -354,8 +370,10 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
              reading_gain: np.ndarray | None = None):
     """Per window: (health score, verdict). Verdicts are class indices, ``N_CLASSES`` for unknown fault.
 
-    Normal where the score is at or below the threshold, or where :func:`isolate` (with
-    ``groups``) puts the fault on another joint; else the fault class the network ranks first
+    Normal where the score is at or below the threshold, where a reading fault located by the
+    sensor signature explains the group's other flags (:func:`_reading_coupling`: on the 14
+    multi-joint development arms +0 to +1.8 points, none lower), or where
+    :func:`isolate` (with ``groups``) puts the fault on another joint; else the fault class the network ranks first
     (normal left out; only the actuator faults where the actuator detector flags the window), or
     unknown where the window is beyond that class's reach. Between an actuator stuck (F3: it
     delivers a torque, not the one asked) and broken (F4: it delivers none), what the window's
@@ -378,11 +396,17 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
     if no_torque is not None:
         dead = np.isin(named, (ACTUATOR_STUCK, ACTUATOR_BROKEN))
         named = np.where(dead, np.where(no_torque, ACTUATOR_BROKEN, ACTUATOR_STUCK), named)
+    sensor = health.sensor_score(detectors)
+    if groups is not None and sensor is not None:
+        own_fault = np.zeros(len(score), bool) if actuator is None else actuator > health.threshold
+        if frozen is not None:
+            own_fault |= frozen
+        fault, score = _reading_coupling(score, fault, sensor, proba.argmax(1) == NORMAL_CLASS, own_fault, groups,
+                                         health.threshold)
     out = np.where(fault, named, NORMAL_CLASS)
     if known is not None and fault.any():
         # beyond the calibrated reference the features are the motion's: no say in the reach either
         out[fault & ~known.is_known(f, named) & (True if beyond is None else ~beyond)] = N_CLASSES
-    sensor = health.sensor_score(detectors)
     if reading_gain is not None and sensor is not None:
         pointed = np.isin(out, (SENSOR_OFFSET, SENSOR_GAIN)) & (detectors["sensor"] > 0)
         out = np.where(pointed, np.where(reading_gain > READING_GAIN_SHARE, SENSOR_GAIN, SENSOR_OFFSET), out)

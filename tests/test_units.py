@@ -154,6 +154,28 @@ def test_the_signature_speaks_only_where_the_arms_own_detectors_are_silent():
     np.testing.assert_allclose(health.score(features, detectors=detectors, groups=groups), [3, 0, 4.5, 0])
 
 
+def test_a_reading_faults_coupling_on_other_joints_gives_the_signature_its_say_back():
+    """A sensor fault on joint 2 moves the links: joint 0's own features flag it while the network calls it normal,
+    which silenced the arm's signature. The signature locating joint 2 makes joint 2 the fault, joint 0 normal;
+    not where joint 0 shows a fault of its own (the network names one, or its reading is frozen)."""
+    health = HealthModel(Gaussian(np.zeros(2, np.float32), np.eye(2, dtype=np.float32)), 1.0, 1.0, {},
+                         signature_threshold=10.0)
+    features = np.array([[3, 0], [0, 0], [0, 0]], np.float32)  # joint 0 flagged by its features (9 / 2 = 4.5)
+    detectors, groups = {"sensor": np.array([0.0, 0.0, 50.0])}, np.zeros(3, int)
+    proba = np.full((3, 10), 0.01, np.float32)
+    proba[:, NORMAL_CLASS] = 0.9
+    proba[2, 5] = 0.05  # on joint 2 the network ranks F6 first among the faults
+    assert health.score(features, detectors=detectors, groups=groups).tolist() == [4.5, 0, 0]  # silenced
+    score, verdict = verdicts(proba, features, health, None, groups=groups, detectors=detectors)
+    assert verdict.tolist() == [NORMAL_CLASS, NORMAL_CLASS, 5] and score[2] == 5.0
+    frozen = np.array([True, False, False])
+    assert verdicts(proba, features, health, None, groups=groups, detectors=detectors, frozen=frozen)[1].tolist() == [
+        0, NORMAL_CLASS, NORMAL_CLASS]  # joint 0's frozen reading is the fault (named by the network's ranking)
+    proba[0, NORMAL_CLASS], proba[0, 1] = 0.01, 0.9  # the network names an actuator gain on joint 0
+    assert verdicts(proba, features, health, None, groups=groups, detectors=detectors)[1].tolist() == [
+        1, NORMAL_CLASS, NORMAL_CLASS]
+
+
 def test_beyond_the_calibrated_reference_the_features_alone_flag_nothing():
     """A window whose reference leaves the calibration's range (or top speed) by more than the margin is judged
     without the features (their far vector is the new motion's); the physics detectors still flag it."""
