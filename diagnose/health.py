@@ -52,6 +52,7 @@ ISOLATION = 0.5  # a flagged joint scoring below this share of its arm's worst j
 # with the trajectory (another day's motion reads as less normal), the residuals are fitted physics, and
 # on the teleop rig they flagged every fault of the reading no later than the features did.
 FEATURE_SHARE = 0.1
+MIN_TAIL_WINDOWS = 100  # held-out windows a detector's threshold is fitted on, at least (10 in its tail)
 SHRINKAGE = 0.1  # covariance shrinkage towards its mean variance: ~300 dimensions from a few thousand windows
 # The classes whose actuator does not deliver what it is asked: the only ones the actuator detector reads.
 ACTUATOR_CLASSES = np.array([f.rho != 1.0 or f.f_a != 0.0 or f.dead_zone != 0.0 for f in FAULTS])
@@ -173,8 +174,8 @@ class HealthModel:
             detectors_held_out: dict[str, np.ndarray] | None = None) -> "HealthModel":
         """Gaussian on ``f_fit``, thresholds on ``f_held_out`` and ``x_held_out`` (normal windows' features and
         network input; the residual detector only with ``residual_channels``) and ``detectors_held_out`` (normal
-        windows' sensor signature and actuator detector, :meth:`Preprocessor.detectors`, not necessarily the
-        same windows). ``feature_scores``: held-out feature scores to set the features' threshold on instead
+        windows' sensor signatures over both spans and actuator detector, :meth:`Preprocessor.detectors`, not
+        necessarily the same windows). ``feature_scores``: held-out feature scores to set the features' threshold on instead
         (:func:`out_of_group_scores`)."""
         normal = Gaussian.fit(f_fit[_sample(len(f_fit))])
         p = false_alarms_per_hour / windows_per_hour(rate_hz, stride)
@@ -182,7 +183,10 @@ class HealthModel:
         # The features take their share of the rate and the physics detectors (residual channels, signature,
         # actuator) share the rest, so the union of all the detectors stays within the rate.
         residuals = [*largest_residuals(x_held_out, residual_channels).T] if residual_channels else []
-        detectors = detectors_held_out or {}
+        # a detector's windows where the log held its span (not NOT_HELD); none with too few to set it on
+        detectors = {k: v[v >= 0] for k, v in ((k, np.asarray(v, np.float64)) for k, v in
+                                                (detectors_held_out or {}).items())}
+        detectors = {k: v for k, v in detectors.items() if len(v) >= MIN_TAIL_WINDOWS}
         physics = len(residuals) + len(detectors)
         p_features = p * FEATURE_SHARE if physics else p
         p_physics = p * (1 - FEATURE_SHARE) / max(1, physics)
@@ -196,7 +200,7 @@ class HealthModel:
             report["residuals"].append(rep)
         ratios = {}  # ratios of energies: their tails are heavier than exponential
         for name, held_out in detectors.items():
-            ratios[name], report[name] = tail_threshold(np.asarray(held_out, np.float64), p_physics, heavy=True)
+            ratios[name], report[name] = tail_threshold(held_out, p_physics, heavy=True)
         return cls(normal, threshold, false_alarms_per_hour, report, residual_channels, tuple(thresholds),
                    ratios.get("sensor"), ratios.get("actuator"), ratios.get("sensor_long"))
 
@@ -223,7 +227,7 @@ class HealthModel:
         actuator = self.actuator_score(detectors)
         if actuator is not None:
             s = np.maximum(s, actuator)
-        sig = self.sensor_score(detectors)
+        sig = self.sensor_score(detectors, groups)
         if sig is None:
             return s
         if groups is not None:
@@ -236,15 +240,25 @@ class HealthModel:
         actuator = (detectors or {}).get("actuator")
         return None if self.actuator_threshold is None or actuator is None else actuator / self.actuator_threshold
 
-    def sensor_score(self, detectors: dict[str, np.ndarray] | None) -> np.ndarray | None:
+    def sensor_score(self, detectors: dict[str, np.ndarray] | None, groups: np.ndarray | None = None
+                     ) -> np.ndarray | None:
         """The sensor signature over its threshold (a position-sensor fault of the joint above 1), or None: the
         larger of the window's and the longer span's, each over its own (a model fitted before the longer span
-        has only the window's)."""
+        has only the window's). With ``groups`` (the joints of one arm at one time) only each group's largest
+        stands: the two spans may point at two joints, and the signature models one faulty reading."""
         detectors = detectors or {}
-        scores = [detectors[k] / t for k, t in (("sensor", self.signature_threshold),
-                                                 ("sensor_long", self.signature_long_threshold))
+        scores = [np.maximum(detectors[k], 0.0) / t for k, t in (("sensor", self.signature_threshold),
+                                                                  ("sensor_long", self.signature_long_threshold))
                   if t is not None and k in detectors]
-        return np.maximum.reduce(scores) if scores else None
+        if not scores:
+            return None
+        score = np.maximum.reduce(scores)
+        if groups is not None and len(score):
+            _, inv = np.unique(groups, return_inverse=True)
+            top = np.zeros(inv.max() + 1)
+            np.maximum.at(top, inv, score)
+            score = np.where(score < top[inv], 0.0, score)
+        return score
 
     def state(self, prefix: str) -> tuple[dict, dict[str, np.ndarray]]:
         return ({"feature_threshold": self.feature_threshold, "residual_thresholds": list(self.residual_thresholds),
@@ -353,9 +367,9 @@ def _reading_coupling(score, fault, sensor, network_normal, own_fault, groups, t
     """(fault, score) where a reading fault's coupling had silenced its signature (:meth:`HealthModel.score`):
     in a group whose sensor signature locates a joint (over the threshold) and whose other flagged joints are
     flagged by their features or residuals alone (the network calls them normal, and ``own_fault`` shows
-    nothing: the actuator detector, a frozen reading), the located joint is the fault, at its signature's
-    score, and the others' flags are its coupling: a reading fault moves the links, and the joints carrying
-    them read it in their own residuals."""
+    nothing: the actuator detector, a frozen reading), the located joint is the fault, its score at least its
+    signature's, and the others' flags are its coupling: a reading fault moves the links, and the joints
+    carrying them read it in their own residuals. :func:`verdicts` names it among the reading faults."""
     _, inv = np.unique(groups, return_inverse=True)
     located = sensor > threshold
     weak = fault & network_normal & ~own_fault
@@ -367,7 +381,7 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
              x_in: np.ndarray | None = None, groups: np.ndarray | None = None,
              detectors: dict[str, np.ndarray] | None = None, frozen: np.ndarray | None = None,
              no_torque: np.ndarray | None = None, beyond: np.ndarray | None = None,
-             reading_gain: np.ndarray | None = None):
+             gain_share: np.ndarray | None = None):
     """Per window: (health score, verdict). Verdicts are class indices, ``N_CLASSES`` for unknown fault.
 
     Normal where the score is at or below the threshold, where a reading fault located by the
@@ -380,9 +394,9 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
     effort shows decides (``no_torque``, :meth:`Preprocessor.no_torque`): on arms whose torques
     are large the network's own choice between the two was close to a coin's (a 6-joint
     development arm: 1 of 262 F4 windows named F4). Between a reading's offset (F6) and gain (F7) on
-    the joint the sensor signature points at, its own split decides (``reading_gain``,
-    :meth:`Preprocessor.reading_gain`, above ``READING_GAIN_SHARE``: a gain). ``beyond``:
-    :meth:`HealthModel.score`'s.
+    the joint the sensor signature points at, its own split decides (``gain_share``,
+    :meth:`Preprocessor.gain_share`, above ``READING_GAIN_SHARE``: a gain), before the test of the
+    name's reach. ``beyond``: :meth:`HealthModel.score`'s.
     """
     score = health.score(f, x_in, detectors, groups, beyond)
     fault = score > health.threshold
@@ -396,20 +410,24 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
     if no_torque is not None:
         dead = np.isin(named, (ACTUATOR_STUCK, ACTUATOR_BROKEN))
         named = np.where(dead, np.where(no_torque, ACTUATOR_BROKEN, ACTUATOR_STUCK), named)
-    sensor = health.sensor_score(detectors)
+    sensor = health.sensor_score(detectors, groups)
     if groups is not None and sensor is not None:
         own_fault = np.zeros(len(score), bool) if actuator is None else actuator > health.threshold
         if frozen is not None:
             own_fault |= frozen
+        was = fault
         fault, score = _reading_coupling(score, fault, sensor, proba.argmax(1) == NORMAL_CLASS, own_fault, groups,
                                          health.threshold)
+        reading = proba.copy()  # a joint the signature made the fault: among the reading faults it models
+        reading[:, ~SIGNATURE_CLASSES[:N_CLASSES]] = -1.0
+        named = np.where(fault & ~was, reading.argmax(1), named)
+    if gain_share is not None and sensor is not None:  # on the joint the window's signature points at
+        pointed = np.isin(named, (SENSOR_OFFSET, SENSOR_GAIN)) & (detectors.get("sensor", 0.0) > 0)
+        named = np.where(pointed, np.where(gain_share > READING_GAIN_SHARE, SENSOR_GAIN, SENSOR_OFFSET), named)
     out = np.where(fault, named, NORMAL_CLASS)
     if known is not None and fault.any():
         # beyond the calibrated reference the features are the motion's: no say in the reach either
         out[fault & ~known.is_known(f, named) & (True if beyond is None else ~beyond)] = N_CLASSES
-    if reading_gain is not None and sensor is not None:
-        pointed = np.isin(out, (SENSOR_OFFSET, SENSOR_GAIN)) & (detectors["sensor"] > 0)
-        out = np.where(pointed, np.where(reading_gain > READING_GAIN_SHARE, SENSOR_GAIN, SENSOR_OFFSET), out)
     if sensor is not None:  # an actuator offset with a sensor fault on the same joint: the network reads one joint
         out[(out == ACTUATOR_OFFSET) & (sensor > BOTH_OFFSETS_LEVEL)] = BOTH_OFFSETS  # and cannot see the arm's part
     if groups is not None:

@@ -54,6 +54,7 @@ SIGNATURE_LONG_WINDOWS = 5
 # And over the window, how much of what the two signatures explain the gain's alone explains against the offset's
 # alone (TorqueModel.signature_scores): which of the two reading faults it is (health.READING_GAIN_SHARE).
 SIGNATURE_GAIN_CHANNEL = "sensor_gain_share"
+NOT_HELD = -1.0  # a signature's score where the log does not yet hold its span (a ratio is >= 0): no say there
 ACTUATOR_SIGNALS = ("actuator_residual", "command")  # the raw channels the actuator detector reads
 # The actuator map (ActuatorModel) replaces a joint's command as logged where it takes at least this share off the
 # energy of effort minus command on the normal logs: a unit or gravity takes nearly all of it, noise < 1 %.
@@ -299,9 +300,10 @@ class TorqueModel:
 
     def signature_scores(self, res: Resampled, spans: tuple[int, ...], residual: np.ndarray | None = None
                          ) -> tuple[np.ndarray, np.ndarray]:
-        """[M, J, S] twice: how well a position-sensor fault of joint j explains the whole arm's torque residual
-        in the window of each of the ``spans`` (samples) ending at each sample, and the gain's share (below);
-        0 except on the joint that explains it best, and before a log holds the span.
+        """([M, J, S], [M, J]): how well a position-sensor fault of joint j explains the whole arm's torque
+        residual in the window of each of the ``spans`` (samples) ending at each sample, 0 except on the joint
+        that explains it best and ``NOT_HELD`` before the log holds the span; and over the first span, that
+        joint's gain share (below), 0 elsewhere.
 
         A sensor fault hides from the tracking (the controller tracks the faulty reading) and moves the
         arm off its reference: every joint carrying the moved links needs another torque, the faulty
@@ -319,9 +321,11 @@ class TorqueModel:
         a gain). ``residual`` [M, J]: the target's residual (:meth:`residuals`), where it is at hand.
         """
         M, J = len(res.time_ns), self.joints
-        scores, gain = np.zeros((M, J, len(spans))), np.zeros((M, J, len(spans)))
-        spans = [(n, span) for n, span in enumerate(spans) if span <= M]
-        if not spans or not self.has_signature:
+        scores, gain = np.zeros((M, J, len(spans))), np.zeros((M, J))
+        for n, span in enumerate(spans):
+            scores[:span - 1, :, n] = NOT_HELD
+        held = [(n, span) for n, span in enumerate(spans) if span <= M]
+        if not held or not self.has_signature:
             return scores, gain
         r, rd, rdd = _motion(res.signals, self.rate_hz, self.motion)
         if residual is None:
@@ -343,9 +347,9 @@ class TorqueModel:
             return c[span:] - c[:-span]
 
         cz, czz = cumulative(z), cumulative(z ** 2)
-        sz = {span: spanned(cz, span) for _, span in spans}
-        explained = {span: np.zeros((M - span + 1, J)) for _, span in spans}  # T_k of each span ending at a sample
-        gain_share = {span: np.zeros((M - span + 1, J)) for _, span in spans}
+        sz = {span: spanned(cz, span) for _, span in held}
+        explained = {span: np.zeros((M - span + 1, J)) for _, span in held}  # T_k of each span ending at a sample
+        gain_share = np.zeros((M - spans[0] + 1, J))  # over the first span
         for k in range(J):
             e = np.eye(J)[k]  # joint k's reading: offset (q_k + h), then gain (q_k, q'_k, q''_k times 1 + h)
             coarse = np.stack([self._torque(r + h * e, rd, rdd) - base,
@@ -357,7 +361,7 @@ class TorqueModel:
             # the products summed over the joints, each span's sums of them centred (each joint's mean left out)
             c_oo, c_os, c_ss, c_oz, c_sz = (cumulative(_rowdot(x, y)) for x, y in ((o, o), (o, s), (s, s), (o, z),
                                                                                    (s, z)))
-            for _, span in spans:
+            for n, span in held:
                 so, ss = spanned(co, span), spanned(cs, span)
 
                 def centred(c_xy, sx, sy):
@@ -367,15 +371,17 @@ class TorqueModel:
                 bo, bs = centred(c_oz, so, sz[span]), centred(c_sz, ss, sz[span])
                 ridge = SIGNATURE_RIDGE * (oo + ss_) + 1e-12
                 explained[span][:, k] = _explained(oo + ridge, os_, ss_ + ridge, bo, bs)
-                alone_o, alone_s = bo ** 2 / (oo + ridge), bs ** 2 / (ss_ + ridge)  # each signature fitted alone
-                gain_share[span][:, k] = alone_s / (alone_o + alone_s + 1e-300)
-        for n, span in spans:
+                if n == 0:
+                    alone_o, alone_s = bo ** 2 / (oo + ridge), bs ** 2 / (ss_ + ridge)  # each signature alone
+                    gain_share[:, k] = alone_s / (alone_o + alone_s + 1e-300)
+        for n, span in held:
             energy = (spanned(czz, span) - sz[span] ** 2 / span).sum(1)  # the span's centred residual energy
             best = explained[span].argmax(1)
             on_best = np.arange(J) == best[:, None]
             ratio = _f_ratio(explained[span][np.arange(len(best)), best], energy)
             scores[span - 1:, :, n] = np.where(on_best, ratio[:, None], 0.0)
-            gain[span - 1:, :, n] = np.where(on_best, gain_share[span], 0.0)
+            if n == 0:
+                gain[span - 1:] = np.where(on_best, gain_share, 0.0)
         return scores, gain
 
     def residuals(self, res: Resampled) -> np.ndarray:
@@ -533,7 +539,7 @@ class RobotModel:
         parts = [m.residuals(res) for m in (self.torque, self.tracking) if m is not None]
         if self.torque is not None:  # its target's residual is the first torque residual
             scores, gain = self.torque.signature_scores(res, (window, SIGNATURE_LONG_WINDOWS * window), parts[0][..., 0])
-            parts += [scores, gain[..., :1]]
+            parts += [scores, gain[..., None]]
         return np.concatenate(parts, axis=-1)
 
     def to_dict(self) -> dict:
@@ -653,7 +659,8 @@ class Preprocessor:
     def detectors(self, x: np.ndarray) -> dict[str, np.ndarray]:
         """The health check's own detectors [N] of raw windows [N, C', L], where the model has them:
         ``"sensor"`` and ``"sensor_long"``, the sensor signature over the window and over
-        ``SIGNATURE_LONG_WINDOWS`` (their values at the windows' last sample), and ``"actuator"``,
+        ``SIGNATURE_LONG_WINDOWS`` windows (their values at the windows' last sample; ``NOT_HELD`` before a
+        log holds the span), and ``"actuator"``,
         :func:`actuator_scores` of the windows' actuator residual and command (on arms of several joints)."""
         out = {}
         if SIGNATURE_CHANNEL in self.window_channels and self.robot is not None and self.robot.torque.has_signature:
@@ -665,7 +672,7 @@ class Preprocessor:
             out["actuator"] = actuator_scores(*(x[:, self.channels.index(k)] for k in ACTUATOR_SIGNALS))
         return out
 
-    def reading_gain(self, x: np.ndarray) -> np.ndarray | None:
+    def gain_share(self, x: np.ndarray) -> np.ndarray | None:
         """[N]: the sensor signature's gain share over each raw window (its value at the last sample; 0 on the
         joints it does not point at); None where the model has no signature."""
         if SIGNATURE_GAIN_CHANNEL not in self.window_channels or self.robot is None or \

@@ -8,8 +8,8 @@ from diagnose.embeddings import _affinities, place
 from diagnose.envelope import windows_beyond
 from diagnose.health import (BOTH_OFFSETS_LEVEL, ISOLATION, READING_GAIN_SHARE, SIGNATURE_CLASSES, Gaussian,
                              HealthModel, KnownFaults, isolate, tail_threshold, verdicts)
-from diagnose.preprocess import (SIGNATURE_LONG_WINDOWS, Normalizer, Preprocessor, RobotModel, TorqueModel,
-                                 actuator_scores)
+from diagnose.preprocess import (NOT_HELD, SIGNATURE_LONG_WINDOWS, Normalizer, Preprocessor, RobotModel,
+                                 TorqueModel, actuator_scores)
 from replay import FAULTS, NORMAL_CLASS, ArmParams, PlanarArm, Resampled
 
 
@@ -123,7 +123,7 @@ def test_over_several_windows_the_signature_finds_a_small_lasting_offset_that_on
     above = faulty.max(1) > normal.max(0)
     assert above[:, 0].mean() < 0.5 and above[:, 1].all()
     assert (faulty[:, :, 1].argmax(1) == 1).all()
-    assert (model.signature_scores(_resampled(arm, seed=12), spans)[0][:spans[1] - 1, :, 1] == 0).all()  # not held yet
+    assert (model.signature_scores(_resampled(arm, seed=12), spans)[0][:spans[1] - 1, :, 1] == NOT_HELD).all()
 
 
 def test_the_sensor_score_is_the_larger_of_the_two_spans_each_over_its_own_threshold():
@@ -133,8 +133,24 @@ def test_the_sensor_score_is_the_larger_of_the_two_spans_each_over_its_own_thres
     np.testing.assert_allclose(health.sensor_score(detectors), [1.5, 2.0, 0.0])
     again = HealthModel.from_state(*health.state("h"), "h")
     assert again.signature_long_threshold == 2.0
+    # the two spans may point at two joints of one arm: only the group's largest stands
+    np.testing.assert_allclose(health.sensor_score(detectors, groups=np.array([0, 0, 1])), [0.0, 2.0, 0.0])
     health.signature_long_threshold = None  # a model fitted before the longer span: the window's alone
     np.testing.assert_allclose(health.sensor_score(detectors), [0.5, 2.0, 0.0])
+
+
+def test_a_detector_is_fitted_only_where_the_logs_held_its_span():
+    """Windows before a log holds the longer span (NOT_HELD) do not count; too few that do: no such detector
+    (held-out logs shorter than the span would otherwise set its threshold at ~0 and flag every later window)."""
+    rng = np.random.default_rng(0)
+    f = rng.normal(size=(400, 2)).astype(np.float32)
+    short = {"sensor": rng.exponential(0.01, 400), "sensor_long": np.full(400, NOT_HELD)}
+    health = HealthModel.fit(f[:200], f[200:], 100.0, 29, detectors_held_out=short)
+    assert health.signature_threshold > 0 and health.signature_long_threshold is None
+    mixed = dict(short, sensor_long=np.r_[np.full(200, NOT_HELD), rng.exponential(0.01, 200)])
+    again = HealthModel.fit(f[:200], f[200:], 100.0, 29, detectors_held_out=mixed)
+    assert again.signature_long_threshold == HealthModel.fit(f[:200], f[200:], 100.0, 29, detectors_held_out=dict(
+        short, sensor_long=mixed["sensor_long"][200:])).signature_long_threshold
 
 
 def test_the_signature_speaks_only_where_the_arms_own_detectors_are_silent():
@@ -237,7 +253,8 @@ def test_the_signatures_split_tells_a_readings_gain_from_its_offset():
         fault = np.eye(3)[joint]
         for kind, log in (("offset", _resampled(arm, seed=12, noise=0.2, reading_offset=0.05 * fault)),
                           ("gain", _resampled(arm, seed=12, noise=0.2, reading_gain=1 - 0.2 * fault))):
-            scores, gain = (a[window - 1:, :, 0] for a in model.signature_scores(log, (window,)))
+            scores, gain = model.signature_scores(log, (window,))
+            scores, gain = scores[window - 1:, :, 0], gain[window - 1:]
             on_joint = scores.argmax(1) == joint
             assert on_joint.mean() > 0.75
             gain_named = gain[on_joint, joint] > READING_GAIN_SHARE
@@ -252,10 +269,10 @@ def test_a_reading_fault_is_named_offset_or_gain_by_the_signature_on_the_joint_i
     proba[:, 5] = 0.91  # F6 sensor offset, as the network ranks it
     features = np.full((4, 2), 3.0, np.float32)  # flagged by the features alone (score 9)
     sensor, gain = np.array([0.0, 4.0, 4.0, 20.0]), np.array([0.9, 0.9, 0.2, 0.7])
-    _, verdict = verdicts(proba, features, health, None, detectors={"sensor": sensor}, reading_gain=gain)
+    _, verdict = verdicts(proba, features, health, None, detectors={"sensor": sensor}, gain_share=gain)
     assert verdict.tolist() == [5, 6, 5, 6]  # F6 where the signature points elsewhere; else its split: F7, F6, F7
     proba[:, [5, 6]] = proba[:, [6, 5]]  # the network ranks F7 first: its name where not pointed at, else the same
-    assert verdicts(proba, features, health, None, detectors={"sensor": sensor}, reading_gain=gain)[1].tolist() == [
+    assert verdicts(proba, features, health, None, detectors={"sensor": sensor}, gain_share=gain)[1].tolist() == [
         6, 6, 5, 6]
 
 

@@ -59,7 +59,7 @@ def main() -> None:
         with_signature = TorqueModel.signature_scores
 
         def without_signature(self, res, spans, residual=None):
-            return (np.zeros((len(res.time_ns), self.joints, len(spans))),) * 2
+            return np.zeros((len(res.time_ns), self.joints, len(spans))), np.zeros((len(res.time_ns), self.joints))
 
         _time(runs[:1], diag)  # one-off costs (imports, torch's first call)
         times: dict[str, list[float]] = {"with": [], "without": []}
