@@ -175,18 +175,20 @@ class HealthModel:
         """Gaussian on ``f_fit``, thresholds on ``f_held_out`` and ``x_held_out`` (normal windows' features and
         network input; the residual detector only with ``residual_channels``) and ``detectors_held_out`` (normal
         windows' sensor signatures over both spans and actuator detector, :meth:`Preprocessor.detectors`, not
-        necessarily the same windows). ``feature_scores``: held-out feature scores to set the features' threshold on instead
-        (:func:`out_of_group_scores`)."""
+        necessarily the same windows). ``feature_scores``: held-out feature scores to set the features'
+        threshold on instead (:func:`out_of_group_scores`)."""
         normal = Gaussian.fit(f_fit[_sample(len(f_fit))])
         p = false_alarms_per_hour / windows_per_hour(rate_hz, stride)
         residual_channels = tuple(residual_channels) if x_held_out is not None else ()
         # The features take their share of the rate and the physics detectors (residual channels, signature,
         # actuator) share the rest, so the union of all the detectors stays within the rate.
         residuals = [*largest_residuals(x_held_out, residual_channels).T] if residual_channels else []
-        # a detector's windows where the log held its span (not NOT_HELD); none with too few to set it on
-        detectors = {k: v[v >= 0] for k, v in ((k, np.asarray(v, np.float64)) for k, v in
-                                                (detectors_held_out or {}).items())}
-        detectors = {k: v for k, v in detectors.items() if len(v) >= MIN_TAIL_WINDOWS}
+        detectors = {}
+        for name, held_out in (detectors_held_out or {}).items():
+            held_out = np.asarray(held_out, np.float64)
+            held_out = held_out[held_out >= 0]  # where the log held the detector's span (not NOT_HELD)
+            if len(held_out) >= MIN_TAIL_WINDOWS:  # else no such detector: too few windows to set it on
+                detectors[name] = held_out
         physics = len(residuals) + len(detectors)
         p_features = p * FEATURE_SHARE if physics else p
         p_physics = p * (1 - FEATURE_SHARE) / max(1, physics)
@@ -255,9 +257,7 @@ class HealthModel:
         score = np.maximum.reduce(scores)
         if groups is not None and len(score):
             _, inv = np.unique(groups, return_inverse=True)
-            top = np.zeros(inv.max() + 1)
-            np.maximum.at(top, inv, score)
-            score = np.where(score < top[inv], 0.0, score)
+            score = np.where(score < _group_max(inv, score), 0.0, score)
         return score
 
     def state(self, prefix: str) -> tuple[dict, dict[str, np.ndarray]]:
@@ -309,6 +309,13 @@ class KnownFaults:
         return cls(Gaussian(arrays[f"{prefix}.means"], arrays[f"{prefix}.precision"]), arrays[f"{prefix}.reach"])
 
 
+def _group_max(inv: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """[N]: the largest of ``values`` (>= 0) among each window's group (``inv``: the group index of each)."""
+    top = np.zeros(inv.max() + 1)
+    np.maximum.at(top, inv, values)
+    return top[inv]
+
+
 def _in_group(inv: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """[N]: whether ``mask`` holds for any window of each window's group (``inv``: the group index of each)."""
     hit = np.zeros(inv.max() + 1 if len(inv) else 0, bool)
@@ -343,9 +350,7 @@ def isolate(score: np.ndarray, verdict: np.ndarray, groups: np.ndarray,
     if not len(score):
         return verdict
     _, inv = np.unique(groups, return_inverse=True)
-    top = np.zeros(inv.max() + 1)
-    np.maximum.at(top, inv, np.nan_to_num(score, nan=0.0))
-    coupled = score < ISOLATION * top[inv]
+    coupled = score < ISOLATION * _group_max(inv, np.nan_to_num(score, nan=0.0))
     if network_class is not None:
         named = _in_group(inv, (network_class != NORMAL_CLASS) & (verdict != NORMAL_CLASS))
         coupled |= named & (network_class == NORMAL_CLASS)
@@ -386,8 +391,8 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
 
     Normal where the score is at or below the threshold, where a reading fault located by the
     sensor signature explains the group's other flags (:func:`_reading_coupling`: on the 14
-    multi-joint development arms +0 to +1.8 points, none lower), or where
-    :func:`isolate` (with ``groups``) puts the fault on another joint; else the fault class the network ranks first
+    multi-joint development arms +0 to +1.8 points, none lower), or where :func:`isolate` (with
+    ``groups``) puts the fault on another joint; else the fault class the network ranks first
     (normal left out; only the actuator faults where the actuator detector flags the window), or
     unknown where the window is beyond that class's reach. Between an actuator stuck (F3: it
     delivers a torque, not the one asked) and broken (F4: it delivers none), what the window's

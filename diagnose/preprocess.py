@@ -538,7 +538,8 @@ class RobotModel:
         (:func:`detector_channels`)."""
         parts = [m.residuals(res) for m in (self.torque, self.tracking) if m is not None]
         if self.torque is not None:  # its target's residual is the first torque residual
-            scores, gain = self.torque.signature_scores(res, (window, SIGNATURE_LONG_WINDOWS * window), parts[0][..., 0])
+            spans = (window, SIGNATURE_LONG_WINDOWS * window)
+            scores, gain = self.torque.signature_scores(res, spans, parts[0][..., 0])
             parts += [scores, gain[..., None]]
         return np.concatenate(parts, axis=-1)
 
@@ -663,7 +664,7 @@ class Preprocessor:
         log holds the span), and ``"actuator"``,
         :func:`actuator_scores` of the windows' actuator residual and command (on arms of several joints)."""
         out = {}
-        if SIGNATURE_CHANNEL in self.window_channels and self.robot is not None and self.robot.torque.has_signature:
+        if self._has_signature:
             for key, channel in (("sensor", SIGNATURE_CHANNEL), ("sensor_long", SIGNATURE_LONG_CHANNEL)):
                 out[key] = x[:, self.window_channels.index(channel), -1].astype(np.float64)
         # On one joint the network reads the joint's every actuator fault itself (F1-F5 >= 95 % on the 1-joint
@@ -672,11 +673,15 @@ class Preprocessor:
             out["actuator"] = actuator_scores(*(x[:, self.channels.index(k)] for k in ACTUATOR_SIGNALS))
         return out
 
+    @property
+    def _has_signature(self) -> bool:
+        """Whether the raw windows carry sensor signatures that say something (:attr:`TorqueModel.has_signature`)."""
+        return SIGNATURE_CHANNEL in self.window_channels and self.robot is not None and self.robot.torque.has_signature
+
     def gain_share(self, x: np.ndarray) -> np.ndarray | None:
         """[N]: the sensor signature's gain share over each raw window (its value at the last sample; 0 on the
         joints it does not point at); None where the model has no signature."""
-        if SIGNATURE_GAIN_CHANNEL not in self.window_channels or self.robot is None or \
-                not self.robot.torque.has_signature:
+        if not self._has_signature:
             return None
         return x[:, self.window_channels.index(SIGNATURE_GAIN_CHANNEL), -1].astype(np.float64)
 
