@@ -68,6 +68,12 @@ ACTUATOR_OFFSET, ACTUATOR_STUCK, ACTUATOR_BROKEN, BOTH_OFFSETS, SENSOR_OFFSET, S
 # The network, reading one joint, named the two apart in 70-90 % of such windows on the multi-joint development
 # arms (seeds 80,000 and 90,000), the split in 98-100 % (at 0.3 or 0.7 instead of the even split: 53-100 %).
 READING_GAIN_SHARE = 0.5
+# Where the signature is no detector (one joint: the network reads the joint's whole residual itself) the split
+# names the two only where the network is unsure between them, its odds of one below this to the other's rest.
+# On the seven 1-joint development arms the network was right in 94-100 % of the windows it named either; of the
+# windows where the split disagreed, the split was right in all 41 where the network's odds were below 9:1 and
+# in 6 of the 37 where they were above (applied everywhere the split cost one arm 0.6 points; here +0 to +1.0).
+NETWORK_UNSURE = 0.9
 # The classes the sensor signature models: a reading offset or scaled that still moves (F5, F6, F7).
 SIGNATURE_CLASSES = np.array([(f.f_b != 0.0 or f.lam != 1.0) and f.lam != 0.0 for f in FAULTS] + [False])
 
@@ -401,7 +407,8 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
     development arm: 1 of 262 F4 windows named F4). Between a reading's offset (F6) and gain (F7) on
     the joint the sensor signature points at, its own split decides (``gain_share``,
     :meth:`Preprocessor.gain_share`, above ``READING_GAIN_SHARE``: a gain), before the test of the
-    name's reach. ``beyond``: :meth:`HealthModel.score`'s.
+    name's reach; where the signature is no detector (one joint), only where the network is unsure
+    (``NETWORK_UNSURE``). ``beyond``: :meth:`HealthModel.score`'s.
     """
     score = health.score(f, x_in, detectors, groups, beyond)
     fault = score > health.threshold
@@ -426,8 +433,11 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
         reading = proba.copy()  # a joint the signature made the fault: among the reading faults it models
         reading[:, ~SIGNATURE_CLASSES[:N_CLASSES]] = -1.0
         named = np.where(fault & ~was, reading.argmax(1), named)
-    if gain_share is not None and sensor is not None:  # on the joint the window's signature points at
-        pointed = np.isin(named, (SENSOR_OFFSET, SENSOR_GAIN)) & (detectors.get("sensor", 0.0) > 0)
+    if gain_share is not None:  # on the joint the window's signature points at (a share >= 0 there)
+        pointed = np.isin(named, (SENSOR_OFFSET, SENSOR_GAIN)) & (gain_share >= 0)
+        if sensor is None:  # no signature detector: only where the network is unsure between the two
+            gain_odds = proba[:, SENSOR_GAIN] / (proba[:, SENSOR_OFFSET] + proba[:, SENSOR_GAIN] + 1e-12)
+            pointed &= np.abs(gain_odds - 0.5) < NETWORK_UNSURE - 0.5
         named = np.where(pointed, np.where(gain_share > READING_GAIN_SHARE, SENSOR_GAIN, SENSOR_OFFSET), named)
     out = np.where(fault, named, NORMAL_CLASS)
     if known is not None and fault.any():

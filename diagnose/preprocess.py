@@ -55,6 +55,12 @@ SIGNATURE_LONG_WINDOWS = 5
 # alone (TorqueModel.signature_scores): which of the two reading faults it is (health.READING_GAIN_SHARE).
 SIGNATURE_GAIN_CHANNEL = "sensor_gain_share"
 NOT_HELD = -1.0  # a signature's score where the log does not yet hold its span (a ratio is >= 0): no say there
+NOT_POINTED = -1.0  # the gain share off the joint the signature points at, and before the log holds the window
+# On one joint, where the signature is no detector (TorqueModel.has_signature), it points at the joint only where
+# it explains more of the window's residual than it leaves (its F ratio above this): a window straddling a fault's
+# onset it explains less, and there its split had moved 5 of the 63 onsets of the 1-joint development arms (3 later
+# by 0.3-1.2 s); with this none, and the same windows named as without it (0.5 or 2 instead of 1: the same).
+SPLIT_EXPLAINED = 1.0
 ACTUATOR_SIGNALS = ("actuator_residual", "command")  # the raw channels the actuator detector reads
 # The actuator map (ActuatorModel) replaces a joint's command as logged where it takes at least this share off the
 # energy of effort minus command on the normal logs: a unit or gravity takes nearly all of it, noise < 1 %.
@@ -253,8 +259,9 @@ class TorqueModel:
 
     @property
     def has_signature(self) -> bool:
-        """Whether :meth:`signature_scores` says anything: on one joint the network reads the whole arm's
-        residuals itself (and there the ratio's tail varied too much from log to log to set a threshold on)."""
+        """Whether the scores of :meth:`signature_scores` make a detector: on one joint the network reads the
+        whole arm's residuals itself (and there the ratio's tail varied too much from log to log to set a
+        threshold on). The gain share names a reading's fault on any arm (``health.verdicts``)."""
         return self.joints > 1
 
     @classmethod
@@ -303,7 +310,7 @@ class TorqueModel:
         """([M, J, S], [M, J]): how well a position-sensor fault of joint j explains the whole arm's torque
         residual in the window of each of the ``spans`` (samples) ending at each sample, 0 except on the joint
         that explains it best and ``NOT_HELD`` before the log holds the span; and over the first span, that
-        joint's gain share (below), 0 elsewhere.
+        joint's gain share (below), ``NOT_POINTED`` elsewhere.
 
         A sensor fault hides from the tracking (the controller tracks the faulty reading) and moves the
         arm off its reference: every joint carrying the moved links needs another torque, the faulty
@@ -321,11 +328,11 @@ class TorqueModel:
         a gain). ``residual`` [M, J]: the target's residual (:meth:`residuals`), where it is at hand.
         """
         M, J = len(res.time_ns), self.joints
-        scores, gain = np.zeros((M, J, len(spans))), np.zeros((M, J))
+        scores, gain = np.zeros((M, J, len(spans))), np.full((M, J), NOT_POINTED)
         for n, span in enumerate(spans):
             scores[:span - 1, :, n] = NOT_HELD
         held = [(n, span) for n, span in enumerate(spans) if span <= M]
-        if not held or not self.has_signature:
+        if not held:
             return scores, gain
         r, rd, rdd = _motion(res.signals, self.rate_hz, self.motion)
         if residual is None:
@@ -381,7 +388,7 @@ class TorqueModel:
             ratio = _f_ratio(explained[span][np.arange(len(best)), best], energy)
             scores[span - 1:, :, n] = np.where(on_best, ratio[:, None], 0.0)
             if n == 0:
-                gain[span - 1:] = np.where(on_best, gain_share, 0.0)
+                gain[span - 1:] = np.where(on_best, gain_share, NOT_POINTED)
         return scores, gain
 
     def residuals(self, res: Resampled) -> np.ndarray:
@@ -664,7 +671,7 @@ class Preprocessor:
         log holds the span), and ``"actuator"``,
         :func:`actuator_scores` of the windows' actuator residual and command (on arms of several joints)."""
         out = {}
-        if self._has_signature:
+        if self._carries_signature and self.robot.torque.has_signature:
             for key, channel in (("sensor", SIGNATURE_CHANNEL), ("sensor_long", SIGNATURE_LONG_CHANNEL)):
                 out[key] = x[:, self.window_channels.index(channel), -1].astype(np.float64)
         # On one joint the network reads the joint's every actuator fault itself (F1-F5 >= 95 % on the 1-joint
@@ -674,16 +681,20 @@ class Preprocessor:
         return out
 
     @property
-    def _has_signature(self) -> bool:
-        """Whether the raw windows carry sensor signatures that say something (:attr:`TorqueModel.has_signature`)."""
-        return SIGNATURE_CHANNEL in self.window_channels and self.robot is not None and self.robot.torque.has_signature
+    def _carries_signature(self) -> bool:
+        """Whether the raw windows carry the sensor signature's channels (a torque model of the robot)."""
+        return SIGNATURE_CHANNEL in self.window_channels and self.robot is not None
 
     def gain_share(self, x: np.ndarray) -> np.ndarray | None:
-        """[N]: the sensor signature's gain share over each raw window (its value at the last sample; 0 on the
-        joints it does not point at); None where the model has no signature."""
-        if not self._has_signature:
+        """[N]: the sensor signature's gain share over each raw window (its value at the last sample;
+        ``NOT_POINTED`` on the joints it does not point at, and on one joint where it explains less than
+        ``SPLIT_EXPLAINED``); None where the model has no signature."""
+        if not self._carries_signature:
             return None
-        return x[:, self.window_channels.index(SIGNATURE_GAIN_CHANNEL), -1].astype(np.float64)
+        share = x[:, self.window_channels.index(SIGNATURE_GAIN_CHANNEL), -1].astype(np.float64)
+        if not self.robot.torque.has_signature:
+            share[x[:, self.window_channels.index(SIGNATURE_CHANNEL), -1] <= SPLIT_EXPLAINED] = NOT_POINTED
+        return share
 
     def frozen(self, x: np.ndarray) -> np.ndarray | None:
         """[N]: whether each raw window's position reading stays exactly the same while its reference moves

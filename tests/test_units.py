@@ -6,10 +6,10 @@ import pytest
 from diagnose.diagnosis import detection_delay
 from diagnose.embeddings import _affinities, place
 from diagnose.envelope import windows_beyond
-from diagnose.health import (BOTH_OFFSETS_LEVEL, ISOLATION, READING_GAIN_SHARE, SIGNATURE_CLASSES, Gaussian,
-                             HealthModel, KnownFaults, isolate, tail_threshold, verdicts)
-from diagnose.preprocess import (NOT_HELD, SIGNATURE_LONG_WINDOWS, Normalizer, Preprocessor, RobotModel,
-                                 TorqueModel, actuator_scores)
+from diagnose.health import (BOTH_OFFSETS_LEVEL, ISOLATION, NETWORK_UNSURE, READING_GAIN_SHARE, SIGNATURE_CLASSES,
+                             Gaussian, HealthModel, KnownFaults, isolate, tail_threshold, verdicts)
+from diagnose.preprocess import (NOT_HELD, NOT_POINTED, SIGNATURE_LONG_WINDOWS, Normalizer, Preprocessor,
+                                 RobotModel, TorqueModel, actuator_scores)
 from replay import FAULTS, NORMAL_CLASS, ArmParams, PlanarArm, Resampled
 
 
@@ -259,7 +259,23 @@ def test_the_signatures_split_tells_a_readings_gain_from_its_offset():
             assert on_joint.mean() > 0.75
             gain_named = gain[on_joint, joint] > READING_GAIN_SHARE
             assert gain_named.mean() > 0.85 if kind == "gain" else gain_named.mean() < 0.15
-            assert (gain[np.arange(len(gain)), (joint + 1) % 3][on_joint] == 0).all()  # 0 off the joint pointed at
+            assert (gain[np.arange(len(gain)), (joint + 1) % 3][on_joint] == NOT_POINTED).all()  # off the joint
+            assert (model.signature_scores(log, (window,))[1][:window - 1] == NOT_POINTED).all()  # before a window
+
+
+def test_the_signatures_split_names_a_single_joints_reading_fault_where_it_explains_the_residual():
+    """One joint: no detector, but where the signature explains more of the torque residual than it leaves, its
+    split tells the reading's gain from its offset."""
+    arm = PlanarArm(ArmParams.uniform(1, mass=3.0, length=0.6))
+    model = TorqueModel.fit([_resampled(arm, seed=s, noise=0.2) for s in range(3)])
+    window = 200
+    for kind, log in (("offset", _resampled(arm, seed=12, noise=0.2, reading_offset=0.1)),
+                      ("gain", _resampled(arm, seed=12, noise=0.2, reading_gain=0.8))):
+        scores, gain = model.signature_scores(log, (window,))
+        explained = scores[window - 1:, 0, 0] > 1
+        assert explained.mean() > 0.25
+        gain_named = gain[window - 1:, 0][explained] > READING_GAIN_SHARE
+        assert gain_named.mean() > 0.95 if kind == "gain" else gain_named.mean() < 0.05
 
 
 def test_a_reading_fault_is_named_offset_or_gain_by_the_signature_on_the_joint_it_points_at():
@@ -268,12 +284,26 @@ def test_a_reading_fault_is_named_offset_or_gain_by_the_signature_on_the_joint_i
     proba = np.full((4, 10), 0.01, np.float32)
     proba[:, 5] = 0.91  # F6 sensor offset, as the network ranks it
     features = np.full((4, 2), 3.0, np.float32)  # flagged by the features alone (score 9)
-    sensor, gain = np.array([0.0, 4.0, 4.0, 20.0]), np.array([0.9, 0.9, 0.2, 0.7])
+    sensor, gain = np.array([NOT_HELD, 4.0, 4.0, 20.0]), np.array([NOT_POINTED, 0.9, 0.2, 0.7])
     _, verdict = verdicts(proba, features, health, None, detectors={"sensor": sensor}, gain_share=gain)
     assert verdict.tolist() == [5, 6, 5, 6]  # F6 where the signature points elsewhere; else its split: F7, F6, F7
     proba[:, [5, 6]] = proba[:, [6, 5]]  # the network ranks F7 first: its name where not pointed at, else the same
     assert verdicts(proba, features, health, None, detectors={"sensor": sensor}, gain_share=gain)[1].tolist() == [
         6, 6, 5, 6]
+
+
+def test_without_the_signatures_detector_its_split_names_a_reading_fault_only_where_the_network_is_unsure():
+    """One joint: the network reads the joint's whole residual and names a reading's offset or gain itself, but
+    where its odds between the two are below NETWORK_UNSURE the signature's split decides."""
+    health = HealthModel(Gaussian(np.zeros(2, np.float32), np.eye(2, dtype=np.float32)), 1.0, 1.0, {})
+    proba = np.full((4, 10), 0.01, np.float32)
+    sure, unsure = 1.5 * NETWORK_UNSURE / (1 - NETWORK_UNSURE), 1.2  # F6's odds against F7
+    proba[:, 6] = 0.05
+    proba[:, 5] = 0.05 * np.array([sure, sure, unsure, unsure])  # F6 ranked first by the network everywhere
+    features = np.full((4, 2), 3.0, np.float32)
+    gain = np.array([0.1, 0.9, 0.1, 0.9])
+    _, verdict = verdicts(proba, features, health, None, detectors={}, gain_share=gain)
+    assert verdict.tolist() == [5, 5, 5, 6]  # the network's F6 where it is sure; the split's where it is not
 
 
 def test_the_actuator_detector_reads_an_offset_and_a_gain_that_the_samples_hide():

@@ -1,8 +1,9 @@
 """Issue 10's cost target: what the health check's sensor signature adds to the diagnosis of a log.
 
-    python tests/bench/bench_health_cost.py MODEL-J6.pt [--runs 4] [--duration 60] [--rounds 4]
+    python tests/bench/bench_health_cost.py MODEL-J6.pt [--joints 6] [--runs 4] [--duration 60] [--rounds 4]
 
-MODEL-J6.pt: a model of 6-joint randomised arms (``model-j6-*.pt`` of ``jointdiag bench --transfer``).
+MODEL-J6.pt: a model of randomised arms of ``--joints`` joints (``model-j6-*.pt`` of ``jointdiag bench
+--transfer``; on one joint the signature is no detector, only its gain share names a reading's fault).
 One arm is drawn inside the ranges from a seed no test or bench uses; the model is calibrated on 10
 normal runs of 60 s of it (``jointdiag calibrate``), then ``diagnose_log`` of ``--runs`` normal runs
 is timed in process, alternating, with the signature and with it switched off (every joint's
@@ -24,11 +25,10 @@ from pathlib import Path
 import numpy as np
 
 from diagnose import Diagnoser, diagnose_log
-from diagnose.preprocess import TorqueModel
+from diagnose.preprocess import NOT_POINTED, TorqueModel
 from replay import NORMAL, SimulationConfig, draw_arms, simulate_folder
 
 SEED = 71_000
-JOINTS = 6
 
 
 def _time(logs: list[Path], diag: Diagnoser) -> float:
@@ -41,14 +41,15 @@ def _time(logs: list[Path], diag: Diagnoser) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("model", type=Path)
+    ap.add_argument("--joints", type=int, default=6, help="the model's joints")
     ap.add_argument("--runs", type=int, default=4, help="normal runs diagnosed per round")
     ap.add_argument("--duration", type=float, default=60.0, help="seconds a run")
     ap.add_argument("--rounds", type=int, default=4, help="rounds of each, alternating")
     args = ap.parse_args()
-    arm = draw_arms(1, JOINTS, SEED)[0]
+    arm = draw_arms(1, args.joints, SEED)[0]
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        config = SimulationConfig(duration_s=args.duration, joints=JOINTS)
+        config = SimulationConfig(duration_s=args.duration, joints=args.joints)
         simulate_folder(tmp / "calib", [NORMAL], 10, config, seed=SEED + 1, arms=[arm], progress=False)
         runs = simulate_folder(tmp / "runs", [NORMAL], args.runs, config, seed=SEED + 2, arms=[arm],
                                progress=False).files
@@ -59,7 +60,8 @@ def main() -> None:
         with_signature = TorqueModel.signature_scores
 
         def without_signature(self, res, spans, residual=None):
-            return np.zeros((len(res.time_ns), self.joints, len(spans))), np.zeros((len(res.time_ns), self.joints))
+            return (np.zeros((len(res.time_ns), self.joints, len(spans))),
+                    np.full((len(res.time_ns), self.joints), NOT_POINTED))
 
         _time(runs[:1], diag)  # one-off costs (imports, torch's first call)
         times: dict[str, list[float]] = {"with": [], "without": []}
@@ -70,7 +72,7 @@ def main() -> None:
         TorqueModel.signature_scores = with_signature
     best = {k: min(v) for k, v in times.items()}
     median = {k: statistics.median(v) for k, v in times.items()}
-    print(f"{args.runs} normal runs of {args.duration:g} s, {JOINTS} joints, arm {arm.arm_id}, "
+    print(f"{args.runs} normal runs of {args.duration:g} s, {args.joints} joints, arm {arm.arm_id}, "
           f"{args.rounds} rounds alternating")
     for k in times:
         print(f"  {k:>7} the sensor signature: best {best[k]:.3f} s, median {median[k]:.3f} s")
