@@ -200,12 +200,14 @@ def cmd_evaluate(args) -> int:
     import json
 
     from .diagnoser import Diagnoser
+    from .diagnosis import check_log_set
     from .metrics import evaluate_verdicts, format_metrics
 
     diag = Diagnoser.load(args.model, args.precision)
     diag.check_windows(args.window, args.stride, args.model)
     diag.warn_if_uncalibrated(args.model)
     data = diag.read_logs(args.data, diag.stride, **read_options(args))
+    check_log_set(data, diag)
     ws = diag.windows(data)
     proba, health, verdict, _ = diag.assess_windows(ws)
     m = evaluate_verdicts(ws.y, verdict, proba, health, diag.health and diag.health.threshold, ws.run, ws.joint)

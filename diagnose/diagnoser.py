@@ -147,13 +147,13 @@ class Diagnoser:
                                   self.preprocess.gain_share(x_raw))
         return proba, score, verdict, feats if with_views else {}
 
-    def prepare(self, res: Resampled) -> Resampled:
-        """A resampled log as this model reads it: the command in the terms of the effort sensor (its robot
-        model's actuator map, fitted with the rest of the normal behaviour; unchanged without one)."""
+    def prepare(self, res: Resampled, path=None) -> Resampled:
+        """A resampled log (at ``path``) as this model reads it: the command in the terms of the effort sensor
+        (its robot model's actuator map, fitted with the rest of the normal behaviour; unchanged without one)."""
         try:
             return self.preprocess.prepare(res)
         except ValueError as err:  # a log the model cannot read as it is: one line, as any model error
-            raise ModelError(str(err)) from None
+            raise ModelError(str(err), path) from None
 
     def extra_channels(self, res: Resampled) -> np.ndarray | None:
         """The channels this model computes on a prepared log (:meth:`prepare`) before windowing (its robot

@@ -15,6 +15,7 @@ import numpy as np
 from replay import (FAULT_IDS, N_CLASSES, NO_VERDICT, NO_VERDICT_LABEL, NORMAL_CLASS, UNKNOWN_CLASS, VERDICT_LABELS,
                     JointLog, LogError, read_joint_log, require_signals, resample, stream_windows, verdict_id)
 
+from .dataset import LogSet
 from .envelope import beyond_envelope
 from .diagnoser import Diagnoser, ModelError
 from .embeddings import place
@@ -169,16 +170,28 @@ def check_compatible(log: JointLog, diag: Diagnoser) -> None:
     """Refuse what resampling cannot fix, a log without a signal the model reads, and a robot the model
     was not calibrated for."""
     require_signals(log, diag.channels)
-    joints = diag.calibration.get("joints")
-    if joints and list(log.names) != list(joints):
-        raise ModelError(f"the model is calibrated for the joints {', '.join(joints)}; this log has "
-                         f"{', '.join(log.names)}: calibrate it for this robot (jointdiag calibrate)", log.path)
-    if log.rate_hz < 0.5 * diag.rate_hz:
-        raise LogError(f"the log runs at {log.rate_hz:.1f} Hz, the model at {diag.rate_hz:g} Hz: too coarse to "
-                       "resample (it would invent signal); train a model at the log's rate", log.path)
+    _check_robot(diag, log.names, log.rate_hz, log.path)
     if log.duration_s * diag.rate_hz + 1 < diag.window:
         raise LogError(f"the log lasts {log.duration_s:.2f} s, shorter than one window of {diag.window} samples "
                        f"at {diag.rate_hz:g} Hz", log.path)
+
+
+def check_log_set(data: LogSet, diag: Diagnoser) -> None:
+    """:func:`check_compatible` of logs already read and resampled (``evaluate``'s): each at its own rate."""
+    for path, res, rate in zip(data.files, data.logs, data.source_rate_hz):
+        _check_robot(diag, res.names, rate, path)
+        diag.prepare(res, path)  # a robot model of as many joints, and the signals it reads
+
+
+def _check_robot(diag: Diagnoser, names, rate_hz: float, path) -> None:
+    """The robot the model was calibrated for (its joints, in order), and a rate resampling can serve."""
+    joints = diag.calibration.get("joints")
+    if joints and list(names) != list(joints):
+        raise ModelError(f"the model is calibrated for the joints {', '.join(joints)}; this log has "
+                         f"{', '.join(names)}: calibrate it for this robot (jointdiag calibrate)", path)
+    if rate_hz < 0.5 * diag.rate_hz:
+        raise LogError(f"the log runs at {rate_hz:.1f} Hz, the model at {diag.rate_hz:g} Hz: too coarse to "
+                       "resample (it would invent signal); train a model at the log's rate", path)
 
 
 def diagnose_log(path, diag: Diagnoser, *, sink=None, speed: float | None = None, start_s: float | None = None,
@@ -190,7 +203,7 @@ def diagnose_log(path, diag: Diagnoser, *, sink=None, speed: float | None = None
     res = resample(log, diag.rate_hz)
     resampled_from = None if abs(log.rate_hz - diag.rate_hz) < 1e-3 * diag.rate_hz else log.rate_hz
     rec = sink(log, res) if sink else None  # the signals as logged
-    model_res = diag.prepare(res)
+    model_res = diag.prepare(res, log.path)
     steps = stream_windows(log, diag.channels, diag.window, diag.replay_stride, resampled=model_res, speed=speed,
                            start_s=start_s, end_s=end_s, extra=diag.extra_channels(model_res))
     starts, ends, probas, scores, verdicts, truths, straddles, lat = [], [], [], [], [], [], [], []

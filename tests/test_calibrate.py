@@ -73,3 +73,18 @@ def test_bad_calibration_input_one_line_exit_2_nothing_written(cli, setup, tmp_p
     proc = cli("calibrate", model, *args, "--out", out)
     assert proc.returncode == 2 and msg in proc.stderr and proc.stderr.count("\n") == 1, proc.stderr
     assert not out.exists() and not list(tmp_path.glob("*.part"))
+
+
+def test_evaluate_refuses_what_replay_refuses_of_a_calibrated_model(cli, setup, tmp_path):
+    """Another robot's joints or a log too coarse to resample: one line naming the log, exit 2, from every verb
+    that diagnoses logs (evaluate once scored them anyway)."""
+    root, model, normal, test = setup
+    out = tmp_path / "heavy.pt"
+    cli("calibrate", model, *normal, "--out", out, check_rc=0)
+    for case, config, msg in (("three-joints", SimulationConfig(duration_s=10.0, joints=3), "calibrated for the joints"),
+                              ("slow", SimulationConfig(duration_s=10.0, rate_hz=40.0, arm=HEAVY), "too coarse")):
+        log = simulate_folder(tmp_path / case, [get_fault("F10")], 1, config, progress=False).files[0]
+        for verb in (["evaluate", out, log, "--json"], ["replay", log, "--model", out, "--save", tmp_path / "r.rrd"]):
+            proc = cli(*verb)
+            assert proc.returncode == 2 and msg in proc.stderr and str(log) in proc.stderr, (verb, proc.stderr)
+            assert proc.stderr.count("\n") == 1 and not proc.stdout and not (tmp_path / "r.rrd").exists()
