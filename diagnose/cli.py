@@ -333,7 +333,8 @@ def cmd_batch(args) -> int:
         print(json.dumps({**s, "processed": r.processed, "skipped": r.skipped, "seconds": r.seconds,
                           "interrupted": r.interrupted, "out": str(r.out)}, indent=1))
     else:
-        rate = f" ({s['runs_per_s']:.2f} logs/s, {s['windows_per_s']:,.0f} windows/s)" if s.get("runs_per_s") else ""
+        rate = "" if not s.get("runs_per_s") else f" ({s['runs_per_s']:.2f} logs/s" + (
+            "" if s.get("windows_per_s") is None else f", {s['windows_per_s']:,.0f} windows/s") + ")"
         print(f"batch: {r.total} logs: {r.processed} processed, {r.skipped} skipped (already done), "
               f"{s['errors']} errors, in {r.seconds:.1f} s{rate}")
         for name, n in s["verdicts"].items():

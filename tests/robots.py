@@ -326,6 +326,16 @@ def inject_fault(src, dst, *, topic: str, fault: Fault) -> Path:
     """Copy the MCAP file ``src`` to ``dst`` with the JointState ``topic``'s reading faulty from
     ``fault.onset_s`` (seconds after the topic's first message) on: as a recorded follower would
     read with a frozen, zeroed or offset encoder. Every other record is copied unchanged."""
+    def faulty(t_s, names, pos, vel, eff):
+        return (*apply_reading_fault(t_s, pos, vel, names.index(fault.joint), fault), eff)
+
+    return rewrite_joint_states(src, dst, topic=topic, edit=faulty)
+
+
+def rewrite_joint_states(src, dst, *, topic: str, edit) -> Path:
+    """Copy the MCAP file ``src`` to ``dst`` with the JointState ``topic``'s arrays replaced by
+    ``edit(t_s, names, position, velocity, effort)`` -> (position, velocity, effort) ([messages, joints]
+    each; velocity and effort None where the messages carry none). Every other record is copied unchanged."""
     from mcap.reader import make_reader
     from mcap.writer import Writer
     from mcap_ros2._dynamic import serialize_dynamic
@@ -345,7 +355,8 @@ def inject_fault(src, dst, *, topic: str, fault: Fault) -> Path:
     names = list(target[0][1].name)
     pos = np.array([m.position for _, m in target])
     vel = np.array([m.velocity for _, m in target]) if len(target[0][1].velocity) else None
-    pos, vel = apply_reading_fault(t_s, pos, vel, names.index(fault.joint), fault)
+    eff = np.array([m.effort for _, m in target]) if len(target[0][1].effort) else None
+    pos, vel, eff = edit(t_s, names, pos, vel, eff)
     schema = rows[target[0][0]][0]
     encode = serialize_dynamic(schema.name, schema.data.decode())[schema.name]
     new = {}
@@ -353,6 +364,8 @@ def inject_fault(src, dst, *, topic: str, fault: Fault) -> Path:
         m.position = pos[k].tolist()
         if vel is not None:
             m.velocity = vel[k].tolist()
+        if eff is not None:
+            m.effort = eff[k].tolist()
         new[i] = encode(m)
     with open(dst, "wb") as f:
         w = Writer(f)

@@ -8,6 +8,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import polars as pl
 import pytest
 
@@ -35,7 +36,6 @@ def setup(tmp_path_factory):
     (logs / "truncated.mcap").write_bytes(good[: len(good) // 3])
     (logs / "notes.mcap").write_text("not a log")
     from foreign import write_foreign_log
-    import numpy as np
     t = 10**18 + np.arange(300, dtype=np.int64) * 10_000_000
     write_foreign_log(logs / "foreign.mcap", t, [["a"]] * 300, np.zeros((300, 1)), np.zeros((300, 1)), np.zeros((300, 1)))
     return model, logs
@@ -211,3 +211,20 @@ def test_chunks_keep_the_order_and_share_out_the_log_data(tmp_path, monkeypatch)
     capped = engines.chunks(paths, 1)
     assert [len(c) for c in capped[:31]] == [3] * 31 and [len(c) for c in capped[-4:]] == [1] * 4  # a big log alone
     assert engines.chunks(paths[:3], 4) == [[p] for p in paths[:3]]
+
+
+def test_logs_without_a_judged_window_or_without_a_readable_one_leave_a_summary(cli, setup, tmp_path):
+    """A log whose efforts are all NaN has no window with all its samples (no verdict, counted apart), and
+    a batch of which no log could be read still prints its one-line summary (both once raised tracebacks)."""
+    from robots import rewrite_joint_states
+
+    model, logs = setup
+    good = sorted(logs.glob("F10-*.mcap"))[0]
+    nan = rewrite_joint_states(good, tmp_path / "nan-effort.mcap", topic="/joint_states",
+                               edit=lambda t, names, pos, vel, eff: (pos, vel, np.full_like(eff, np.nan)))
+    proc = cli("batch", nan, good, "--model", model, "--out", tmp_path / "a", check_rc=0)
+    assert "Traceback" not in proc.stderr and "2 processed" in proc.stdout, proc.stderr
+    s = json.loads(cli("batch", nan, good, "--model", model, "--out", tmp_path / "b", "--json", check_rc=0).stdout)
+    assert s["ok"] == 2 and sum(s["verdicts"].values()) == 2 and s["verdicts"].get("no verdict") == 1, s["verdicts"]
+    proc = cli("batch", logs / "notes.mcap", "--model", model, "--out", tmp_path / "c", check_rc=0)
+    assert "Traceback" not in proc.stderr and "1 errors" in proc.stdout and "not an MCAP file" in proc.stdout

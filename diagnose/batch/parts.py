@@ -180,7 +180,8 @@ def summarise(runs_path: Path, window_accuracy: float | None) -> dict:
     messages = runs.filter(pl.col("status") != "ok").select("message").head(20).collect()
     out = {"runs": counts[0], "ok": counts[1], "errors": counts[0] - counts[1],
            "verdicts": {VERDICT_LABELS[VERDICT_IDS.index(v)]: n for v, n in
-                        sorted(verdicts.items(), key=lambda kv: VERDICT_IDS.index(kv[0])) if v is not None}
+                        sorted(((v, n) for v, n in verdicts.items() if v is not None),
+                               key=lambda kv: VERDICT_IDS.index(kv[0]))}
            | ({NO_VERDICT_LABEL: verdicts[None]} if None in verdicts else {}),  # no window with all its samples
            "error_messages": messages["message"].to_list(),
            "beyond_calibration_runs": int(ok.filter(pl.col("beyond_calibration_s") > 0).select(pl.len()).collect().item())}
