@@ -30,7 +30,7 @@ import time
 
 import numpy as np
 
-from replay import CLASS_LABELS, NORMAL_CLASS, ConfigError, Resampled
+from replay import CLASS_LABELS, NORMAL_CLASS, ConfigError, Resampled, needed_signals
 
 from .dataset import LogSet
 from .diagnoser import Diagnoser
@@ -67,6 +67,10 @@ def _check_logs(diag: Diagnoser, data: LogSet) -> None:
         if rate < 0.5 * diag.rate_hz:
             raise ConfigError(f"the log runs at {rate:.1f} Hz, the model at {diag.rate_hz:g} Hz: too coarse to "
                               "resample (it would invent signal); train a model at the log's rate", f)
+        dead = [f"{k} of {name}" for k in needed_signals(diag.channels) if k in res.signals
+                for name, finite in zip(res.names, np.isfinite(res.signals[k]).any(0)) if not finite]
+        if dead:
+            raise ConfigError(f"its {dead[0]} is NaN throughout: the log has nothing to calibrate on; leave it out", f)
         truth = res.labels[res.labels >= 0]
         faulty = truth[truth != NORMAL_CLASS]
         if len(faulty):

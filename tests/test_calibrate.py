@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 import torch
 
@@ -54,7 +55,7 @@ def test_calibrated_model_reads_the_heavier_arm_at_least_as_well(cli, setup, tmp
     assert rep["summary"]["per_joint"][0]["joint"] == "joint_1"
 
 
-@pytest.mark.parametrize("case", ["too-little", "faulty", "too-coarse", "bad-rate"])
+@pytest.mark.parametrize("case", ["too-little", "faulty", "too-coarse", "nan-effort", "bad-rate"])
 def test_bad_calibration_input_one_line_exit_2_nothing_written(cli, setup, tmp_path, case):
     root, model, normal, test = setup
     if case == "too-little":
@@ -67,6 +68,11 @@ def test_bad_calibration_input_one_line_exit_2_nothing_written(cli, setup, tmp_p
         logs = simulate_folder(tmp_path / "slow", [get_fault("F10")], 1,
                                SimulationConfig(duration_s=20.0, rate_hz=40.0, arm=HEAVY), progress=False).files
         args, msg = [*logs], "too coarse to resample"
+    elif case == "nan-effort":  # once a traceback alone, and silently counted among good logs
+        from robots import rewrite_joint_states
+        dead = rewrite_joint_states(normal[0], tmp_path / "dead.mcap", topic="/joint_states",
+                                    edit=lambda t, names, pos, vel, eff: (pos, vel, np.full_like(eff, np.nan)))
+        args, msg = [dead, *normal[1:]], f"{dead}: its effort of joint_1 is NaN throughout"
     else:
         args, msg = [*normal, "--false-alarms-per-hour", "-1"], "must be > 0"
     out = tmp_path / "robot.pt"
