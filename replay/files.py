@@ -11,15 +11,20 @@ from pathlib import Path
 
 from .errors import ConfigError, LogError
 
+_UMASK = os.umask(0)  # read once (setting it is the only way to read it), and put back
+os.umask(_UMASK)
+
 
 @contextmanager
 def atomic_path(path: str | Path):
-    """Yield a temporary path beside ``path``; rename it into place only if the block succeeds."""
+    """Yield a temporary path beside ``path``; rename it into place only if the block succeeds, with the
+    mode any new file gets (``mkstemp`` makes it private: a model or table on a shared disk must be readable)."""
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
     os.close(fd)
     try:
         yield Path(tmp)
+        os.chmod(tmp, 0o666 & ~_UMASK)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

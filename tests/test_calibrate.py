@@ -1,6 +1,7 @@
 """`jointdiag calibrate`: a model fitted to another arm from its normal logs, through the CLI."""
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -35,6 +36,9 @@ def test_calibrated_model_reads_the_heavier_arm_at_least_as_well(cli, setup, tmp
     out = tmp_path / "heavy.pt"
     proc = cli("calibrate", model, *normal, "--out", out, check_rc=0)
     assert "calibrated" in proc.stdout and f"saved {out}" in proc.stdout
+    umask = os.umask(0)
+    os.umask(umask)
+    assert out.stat().st_mode & 0o777 == 0o666 & ~umask  # as any new file (not mkstemp's private mode)
     blob = torch.load(out, weights_only=True)  # loads without unpickling anything
     base = torch.load(model, weights_only=True)
     for k, v in base["tensors"].items():  # the network is kept, weight for weight
