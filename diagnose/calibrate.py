@@ -63,6 +63,9 @@ def _check_logs(diag: Diagnoser, data: LogSet) -> None:
     if len(names) > 1:
         raise ConfigError("the calibration logs are of different joint sets ("
                           + "; ".join(",".join(n) for n in sorted(names)) + "); calibrate one robot at a time")
+    for f, arm in zip(data.files, data.arm):  # the robot a log names (a simulated arm's id), where they say
+        if arm != data.arm[0]:
+            raise ConfigError(f"its robot is {arm}, the first log's {data.arm[0]}: calibrate one robot at a time", f)
     for f, res, rate in zip(data.files, data.logs, data.source_rate_hz):
         if rate < 0.5 * diag.rate_hz:
             raise ConfigError(f"the log runs at {rate:.1f} Hz, the model at {diag.rate_hz:g} Hz: too coarse to "

@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from diagnose import Diagnoser, TrainConfig, fit_on_windows, load_windows
-from replay import ArmParams, SimulationConfig, file_hash, get_fault, simulate_folder
+from replay import ArmParams, SimulationConfig, draw_arms, file_hash, get_fault, simulate_folder
 
 FAULT_IDS = ("F1", "F3", "F6", "F8", "F9", "F10")
 HEAVY = ArmParams.uniform(1, mass=2.6)  # a link 30 % heavier than the training arm's
@@ -59,7 +59,7 @@ def test_calibrated_model_reads_the_heavier_arm_at_least_as_well(cli, setup, tmp
     assert rep["summary"]["per_joint"][0]["joint"] == "joint_1"
 
 
-@pytest.mark.parametrize("case", ["too-little", "faulty", "too-coarse", "nan-effort", "bad-rate"])
+@pytest.mark.parametrize("case", ["too-little", "faulty", "too-coarse", "nan-effort", "other-robot", "bad-rate"])
 def test_bad_calibration_input_one_line_exit_2_nothing_written(cli, setup, tmp_path, case):
     root, model, normal, test = setup
     if case == "too-little":
@@ -77,6 +77,11 @@ def test_bad_calibration_input_one_line_exit_2_nothing_written(cli, setup, tmp_p
         dead = rewrite_joint_states(normal[0], tmp_path / "dead.mcap", topic="/joint_states",
                                     edit=lambda t, names, pos, vel, eff: (pos, vel, np.full_like(eff, np.nan)))
         args, msg = [dead, *normal[1:]], f"{dead}: its effort of joint_1 is NaN throughout"
+    elif case == "other-robot":  # another simulated arm's normal log, which the health check let through
+        arm = draw_arms(1, 1, 7)[0]
+        other = simulate_folder(tmp_path / "other", [get_fault("F10")], 1, SimulationConfig(duration_s=60.0),
+                                seed=73, arms=[arm], progress=False).files
+        args, msg = [*normal, *other], f"{other[0]}: its robot is {arm.arm_id}"
     else:
         args, msg = [*normal, "--false-alarms-per-hour", "-1"], "must be > 0"
     out = tmp_path / "robot.pt"
