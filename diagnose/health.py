@@ -433,9 +433,10 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
         reading = proba.copy()  # a joint the signature made the fault: among the reading faults it models
         reading[:, ~SIGNATURE_CLASSES[:N_CLASSES]] = -1.0
         named = np.where(fault & ~was, reading.argmax(1), named)
-    if gain_share is not None:  # on the joint the window's signature points at (a share >= 0 there)
-        pointed = np.isin(named, (SENSOR_OFFSET, SENSOR_GAIN)) & (gain_share >= 0)
-        if sensor is None:  # no signature detector: only where the network is unsure between the two
+    one_joint = "sensor" not in (detectors or {})  # no signature detector's channel: one joint
+    if gain_share is not None and (sensor is not None or one_joint):  # (not a model whose detector was dropped)
+        pointed = np.isin(named, (SENSOR_OFFSET, SENSOR_GAIN)) & (gain_share >= 0)  # where it points (>= 0 there)
+        if sensor is None:  # one joint: only where the network is unsure between the two
             gain_odds = proba[:, SENSOR_GAIN] / (proba[:, SENSOR_OFFSET] + proba[:, SENSOR_GAIN] + 1e-12)
             pointed &= np.abs(gain_odds - 0.5) < NETWORK_UNSURE - 0.5
         named = np.where(pointed, np.where(gain_share > READING_GAIN_SHARE, SENSOR_GAIN, SENSOR_OFFSET), named)

@@ -8,8 +8,8 @@ from diagnose.embeddings import _affinities, place
 from diagnose.envelope import windows_beyond
 from diagnose.health import (BOTH_OFFSETS_LEVEL, ISOLATION, NETWORK_UNSURE, READING_GAIN_SHARE, SIGNATURE_CLASSES,
                              Gaussian, HealthModel, KnownFaults, isolate, tail_threshold, verdicts)
-from diagnose.preprocess import (NOT_HELD, NOT_POINTED, SIGNATURE_LONG_WINDOWS, Normalizer, Preprocessor,
-                                 RobotModel, TorqueModel, actuator_scores)
+from diagnose.preprocess import (NOT_HELD, NOT_POINTED, SIGNATURE_LONG_WINDOWS, SPLIT_EXPLAINED, Normalizer,
+                                 Preprocessor, RobotModel, TorqueModel, actuator_scores)
 from replay import FAULTS, NORMAL_CLASS, ArmParams, PlanarArm, Resampled
 
 
@@ -304,6 +304,9 @@ def test_without_the_signatures_detector_its_split_names_a_reading_fault_only_wh
     gain = np.array([0.1, 0.9, 0.1, 0.9])
     _, verdict = verdicts(proba, features, health, None, detectors={}, gain_share=gain)
     assert verdict.tolist() == [5, 5, 5, 6]  # the network's F6 where it is sure; the split's where it is not
+    # an arm of several joints whose health check has no signature threshold (too few held-out windows): no split
+    dropped = verdicts(proba, features, health, None, detectors={"sensor": np.full(4, 5.0)}, gain_share=gain)[1]
+    assert dropped.tolist() == [5, 5, 5, 5]
 
 
 def test_the_actuator_detector_reads_an_offset_and_a_gain_that_the_samples_hide():
@@ -483,3 +486,18 @@ def test_a_reading_is_frozen_only_while_its_reference_moves():
     windows[1, 0] = windows[1, 1] = 0.2 * t  # following it
     windows[2, 0], windows[2, 1] = 0.1, 0.1 + 1e-4 * t  # at rest, the reference's noise only
     assert pre.frozen(windows).tolist() == [True, False, False]
+
+
+@pytest.mark.parametrize("joints", [1, 3])
+def test_without_the_detector_the_gain_share_points_only_where_the_signature_explains_the_window(joints):
+    """One joint: the share is given where the signature's F ratio is above SPLIT_EXPLAINED (a window across an
+    onset is explained less), NOT_POINTED elsewhere; on an arm of several joints (a detector) it is given as is."""
+    arm = PlanarArm(ArmParams.uniform(joints, mass=1.3, length=0.3))
+    robot = RobotModel.fit([_resampled(arm, seed=s, noise=0.2) for s in range(2)], COMMANDED)
+    pre = Preprocessor(COMMANDED, robot, Normalizer(np.zeros(len(COMMANDED)), np.ones(len(COMMANDED)), 1.0))
+    x = np.zeros((4, len(pre.window_channels), 8))
+    x[:, pre.window_channels.index("sensor_signature"), -1] = [0.5, SPLIT_EXPLAINED, 1.5, 9.0]
+    x[:, pre.window_channels.index("sensor_gain_share"), -1] = [0.9, 0.9, 0.2, 0.8]
+    expected = [NOT_POINTED, NOT_POINTED, 0.2, 0.8] if joints == 1 else [0.9, 0.9, 0.2, 0.8]
+    assert pre.gain_share(x).tolist() == expected
+    assert ("sensor" in pre.detectors(x)) == (joints > 1)
