@@ -55,6 +55,7 @@ def test_existing_folder_is_added_to(cli, tmp_path):
     (["--rate", "5000"], "above the integration rate"),
     (["--snr-db", "loud"], "SNR must be a number in dB"),
     (["--fault-joint", "3"], "the arm has 1 joint"),
+    (["--faults", "F3", "--onset", "1"], "onset 1 s is at or after the end of a 1-s run"),
 ])
 def test_bad_input_one_line_exit_2_nothing_written(cli, tmp_path, args, message):
     out = tmp_path / "out"

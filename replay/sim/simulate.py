@@ -193,6 +193,9 @@ def _check_specs(config: SimulationConfig, specs: list[RunSpec]) -> None:
             raise ConfigError(f"fault joint {spec.fault_joint + 1} is not one of the {config.joints} joints")
         if not (math.isfinite(spec.onset_s) and spec.onset_s >= 0):
             raise ConfigError(f"onset must be >= 0 s, got {spec.onset_s}")
+        if spec.onset_s >= config.duration_s and not spec.fault.is_normal:
+            raise ConfigError(f"onset {spec.onset_s:g} s is at or after the end of a {config.duration_s:g}-s run: "
+                              "its log would hold no fault")
 
 
 def _pd_gains(arm: PlanarArm, bandwidth_rad_s: float) -> tuple[np.ndarray, np.ndarray]:
