@@ -59,11 +59,11 @@ def _check_logs(diag: Diagnoser, data: LogSet) -> None:
     if len(topics) > 1:
         raise ConfigError(f"the calibration logs hold {len(topics)} arms ({', '.join(topics)}); calibrate one arm "
                           "at a time: choose it with --joint-topic")
-    names = {tuple(r.names) for r in data.logs}
-    if len(names) > 1:
-        raise ConfigError("the calibration logs are of different joint sets ("
-                          + "; ".join(",".join(n) for n in sorted(names)) + "); calibrate one robot at a time")
-    for f, arm in zip(data.files, data.arm):  # the robot a log names (a simulated arm's id), where they say
+    first = data.logs[0]
+    for f, res, arm in zip(data.files, data.logs, data.arm):  # the robot a log names: a simulated arm's id, or its topic
+        if list(res.names) != list(first.names):
+            raise ConfigError(f"its joints are {','.join(res.names)}, the first log's {','.join(first.names)}: "
+                              "calibrate one robot at a time", f)
         if arm != data.arm[0]:
             raise ConfigError(f"its robot is {arm}, the first log's {data.arm[0]}: calibrate one robot at a time", f)
     for f, res, rate in zip(data.files, data.logs, data.source_rate_hz):
@@ -73,7 +73,8 @@ def _check_logs(diag: Diagnoser, data: LogSet) -> None:
         dead = [f"{k} of {name}" for k in needed_signals(diag.channels) if k in res.signals
                 for name, finite in zip(res.names, np.isfinite(res.signals[k]).any(0)) if not finite]
         if dead:
-            raise ConfigError(f"its {dead[0]} is NaN throughout: the log has nothing to calibrate on; leave it out", f)
+            raise ConfigError(f"its {dead[0]} is NaN throughout: nothing to calibrate on; leave the log out, or the "
+                              "joint (--joint-names)", f)
         truth = res.labels[res.labels >= 0]
         faulty = truth[truth != NORMAL_CLASS]
         if len(faulty):

@@ -24,8 +24,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from replay import (DEFAULT_STRIDE, FAULTS, NORMAL_CLASS, ConfigError, JointDiagError, Resampled, WindowSet, atomic_output,
-                    needed_signals, robot_signals, split)
+from replay import (DEFAULT_STRIDE, FAULTS, NORMAL_CLASS, ConfigError, JointDiagError, LogError, Resampled, WindowSet,
+                    atomic_output, needed_signals, robot_signals, split)
 
 from .classifier import Classifier, classifier_from_state, make_classifier
 from .dataset import LogSet, load_windows
@@ -152,6 +152,10 @@ class Diagnoser:
         (its robot model's actuator map, fitted with the rest of the normal behaviour; unchanged without one)."""
         try:
             return self.preprocess.prepare(res)
+        except LogError as err:  # a signal the robot model needs: said with the log's name
+            if err.path is not None or path is None:
+                raise
+            raise LogError(str(err), path) from None
         except ValueError as err:  # a log the model cannot read as it is: one line, as any model error
             raise ModelError(str(err), path) from None
 

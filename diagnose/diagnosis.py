@@ -177,10 +177,15 @@ def check_compatible(log: JointLog, diag: Diagnoser) -> None:
 
 
 def check_log_set(data: LogSet, diag: Diagnoser) -> None:
-    """:func:`check_compatible` of logs already read and resampled (``evaluate``'s): each at its own rate."""
+    """:func:`check_compatible` of logs already read and resampled (``evaluate``'s): each at its own rate.
+    (A model with no robot model of any robot is :meth:`Diagnoser.windows`' to refuse, in its own words.)"""
     for path, res, rate in zip(data.files, data.logs, data.source_rate_hz):
         _check_robot(diag, res.names, rate, path)
-        diag.prepare(res, path)  # a robot model of as many joints, and the signals it reads
+        if len(res.time_ns) < diag.window:
+            raise LogError(f"the log lasts {len(res.time_ns) / diag.rate_hz:.2f} s, shorter than one window of "
+                           f"{diag.window} samples at {diag.rate_hz:g} Hz", path)
+        if diag.preprocess.robot is not None:
+            diag.prepare(res, path)  # a robot model of as many joints, and the signals it reads
 
 
 def _check_robot(diag: Diagnoser, names, rate_hz: float, path) -> None:

@@ -5,30 +5,35 @@ from __future__ import annotations
 import glob
 import hashlib
 import os
-import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
 from .errors import ConfigError, LogError
 
-_UMASK = os.umask(0)  # read once (setting it is the only way to read it), and put back
-os.umask(_UMASK)
-
 
 @contextmanager
 def atomic_path(path: str | Path):
-    """Yield a temporary path beside ``path``; rename it into place only if the block succeeds, with the
-    mode any new file gets (``mkstemp`` makes it private: a model or table on a shared disk must be readable)."""
+    """Yield a temporary path beside ``path``; rename it into place only if the block succeeds."""
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
-    os.close(fd)
+    tmp = _new_file_beside(path)
     try:
-        yield Path(tmp)
-        os.chmod(tmp, 0o666 & ~_UMASK)
+        yield tmp
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def _new_file_beside(path: Path) -> Path:
+    """An empty file of a fresh name beside ``path``, with the mode the umask gives any new file (``mkstemp``'s
+    is private: a model or a table on a shared disk must be readable by the others who use it)."""
+    while True:
+        tmp = path.with_name(f".{path.name}.{os.urandom(4).hex()}.part")
+        try:
+            os.close(os.open(tmp, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666))
+            return tmp
+        except FileExistsError:
+            continue
 
 
 @contextmanager

@@ -34,11 +34,13 @@ def setup(tmp_path_factory):
 def test_calibrated_model_reads_the_heavier_arm_at_least_as_well(cli, setup, tmp_path):
     root, model, normal, test = setup
     out = tmp_path / "heavy.pt"
-    proc = cli("calibrate", model, *normal, "--out", out, check_rc=0)
+    umask = os.umask(0o022)  # the usual one, which the command inherits
+    try:
+        proc = cli("calibrate", model, *normal, "--out", out, check_rc=0)
+    finally:
+        os.umask(umask)
     assert "calibrated" in proc.stdout and f"saved {out}" in proc.stdout
-    umask = os.umask(0)
-    os.umask(umask)
-    assert out.stat().st_mode & 0o777 == 0o666 & ~umask  # as any new file (not mkstemp's private mode)
+    assert out.stat().st_mode & 0o777 == 0o644  # as any new file (not a temporary file's private 0600)
     blob = torch.load(out, weights_only=True)  # loads without unpickling anything
     base = torch.load(model, weights_only=True)
     for k, v in base["tensors"].items():  # the network is kept, weight for weight
@@ -59,7 +61,8 @@ def test_calibrated_model_reads_the_heavier_arm_at_least_as_well(cli, setup, tmp
     assert rep["summary"]["per_joint"][0]["joint"] == "joint_1"
 
 
-@pytest.mark.parametrize("case", ["too-little", "faulty", "too-coarse", "nan-effort", "other-robot", "bad-rate"])
+@pytest.mark.parametrize("case", ["too-little", "faulty", "too-coarse", "nan-effort", "other-robot", "other-joints",
+                                  "bad-rate"])
 def test_bad_calibration_input_one_line_exit_2_nothing_written(cli, setup, tmp_path, case):
     root, model, normal, test = setup
     if case == "too-little":
@@ -82,6 +85,10 @@ def test_bad_calibration_input_one_line_exit_2_nothing_written(cli, setup, tmp_p
         other = simulate_folder(tmp_path / "other", [get_fault("F10")], 1, SimulationConfig(duration_s=60.0),
                                 seed=73, arms=[arm], progress=False).files
         args, msg = [*normal, *other], f"{other[0]}: its robot is {arm.arm_id}"
+    elif case == "other-joints":
+        other = simulate_folder(tmp_path / "three", [get_fault("F10")], 1, SimulationConfig(duration_s=60.0, joints=3),
+                                progress=False).files
+        args, msg = [*normal, *other], f"{other[0]}: its joints are joint_1,joint_2,joint_3, the first log's joint_1"
     else:
         args, msg = [*normal, "--false-alarms-per-hour", "-1"], "must be > 0"
     out = tmp_path / "robot.pt"
@@ -103,3 +110,8 @@ def test_evaluate_refuses_what_replay_refuses_of_a_calibrated_model(cli, setup, 
             proc = cli(*verb)
             assert proc.returncode == 2 and msg in proc.stderr and str(log) in proc.stderr, (verb, proc.stderr)
             assert proc.stderr.count("\n") == 1 and not proc.stdout and not (tmp_path / "r.rrd").exists()
+    three = next((tmp_path / "three-joints").glob("*.mcap"))  # and the model of one arm, uncalibrated, as it is
+    for verb in (["evaluate", model, three, "--json"], ["replay", three, "--model", model, "--save", tmp_path / "r.rrd"]):
+        proc = cli(*verb)
+        assert proc.returncode == 2 and f"{three}: the model has a robot model of a 1-joint arm" in proc.stderr, proc.stderr
+        assert proc.stderr.count("\n") == 1 and not proc.stdout
