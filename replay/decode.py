@@ -221,11 +221,12 @@ def _assemble(parts: list[_Part], total: int, J: int):
     named = np.zeros((total, J), bool)
     for rows, cols, vals, stamp in parts:
         stamp_ns[rows] = stamp
-        named[rows[:, None], np.asarray(cols)[None, :]] = True
+        cols = np.asarray(cols, np.intp)  # a message naming no joint (a driver's first) has none
+        named[rows[:, None], cols[None, :]] = True
         for f, v in vals.items():
             bad = ~np.isfinite(v)
             nonfinite += int(bad.sum())
-            values[f][rows[:, None], np.asarray(cols)[None, :]] = np.where(bad, np.nan, v)
+            values[f][rows[:, None], cols[None, :]] = np.where(bad, np.nan, v)
     return values, stamp_ns, named, present, nonfinite
 
 

@@ -281,3 +281,19 @@ def test_of_two_damaged_chunks_the_first_is_named(tmp_path):
     bad.write_bytes(bytes(data))
     with pytest.raises(CorruptLogError, match=f"chunk at byte {chunks[3]} fails its CRC check"):
         read_joint_log(bad)
+
+
+def test_a_message_naming_no_joint_is_a_hole_not_a_broken_log(cli, tmp_path):
+    """Some drivers publish an empty JointState (no names, empty arrays) at start-up: the log reads, and
+    inspects, with that message's row empty."""
+    t = 10**18 + np.arange(100, dtype=np.int64) * 10_000_000
+    names = [[]] + [["a", "b"]] * 99
+    pos = [[]] + [[0.01 * i, -0.01 * i] for i in range(1, 100)]
+    path = tmp_path / "empty-first.mcap"
+    write_foreign_log(path, t, names, pos, [[]] + [[0.0, 0.0]] * 99, [[]] + [[1.0, 2.0]] * 99)
+    for fast in (True, False):
+        log = read_joint_log(path, fast=fast)
+        assert log.names == ["a", "b"] and np.isnan(log.position[0]).all()
+        np.testing.assert_allclose(log.position[1:, 0], 0.01 * np.arange(1, 100))
+    proc = cli("inspect", path, check_rc=0)
+    assert "Traceback" not in proc.stderr and "a, b" in proc.stdout.replace("'", ""), proc.stdout
