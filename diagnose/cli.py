@@ -176,6 +176,7 @@ def cmd_train(args) -> int:
 
     if not replay.find_logs(args.data):
         raise ConfigError(f"{' '.join(args.data)}: holds no .mcap logs")
+    replay.prepare_out_file(args.out)  # before the training, not after it
     signals = None if args.signals is None else args.signals.split(",")
     ws = load_windows(args.data, args.input, args.window, args.stride, rate_hz=args.rate, signals=signals,
                       **read_options(args))
@@ -234,6 +235,7 @@ def cmd_calibrate(args) -> int:
     from .preprocess import SIGNATURE_LONG_WINDOWS
 
     diag = Diagnoser.load(args.model)
+    replay.prepare_out_file(args.out)
     data = load_calibration(diag, args.logs, **read_options(args))
     calibrated, rep = calibrate(diag, data, args.false_alarms_per_hour)
     calibrated.save(args.out)

@@ -34,7 +34,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from replay import (CLASS_LABELS, NO_VERDICT, NO_VERDICT_LABEL, NORMAL_CLASS, VERDICT_LABELS, ConfigError, JointLog,
-                    Resampled, atomic_path, fused_signal, prepare_out_dir, read_arm_logs)
+                    Resampled, atomic_path, fused_signal, prepare_out_file, read_arm_logs)
 
 from .diagnoser import Diagnoser
 from .diagnosis import check_compatible, diagnose_log, load_model
@@ -324,9 +324,7 @@ def replay_to_rerun(log_path, model_path, *, save=None, spawn=False, serve=False
         return results
 
     if out is not None:
-        if out.exists() and out.is_dir():
-            raise ConfigError("is a folder; give a file name ending in .rrd", out)
-        prepare_out_dir(out.parent)  # a folder we can write, or one clear line
+        prepare_out_file(out, "a file name ending in .rrd")  # a file we can write, or one clear line
         with atomic_path(out) as tmp:  # the recording streams to a temporary name, renamed on success
             results = run(tmp)
         if out.stat().st_size == 0:

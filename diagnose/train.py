@@ -18,6 +18,8 @@ import torch
 from torch import nn
 from tqdm import tqdm
 
+from replay import ConfigError
+
 from .cpu import set_torch_threads
 
 
@@ -31,6 +33,14 @@ class TrainConfig:
     patience: int = 6  # epochs without a better validation accuracy before stopping
     seed: int = 0
     threads: int = 0  # 0: every core of the machine
+
+    def __post_init__(self) -> None:
+        for name in ("epochs", "batch_size", "patience"):
+            value = getattr(self, name)
+            if int(value) != value or value < 1:
+                raise ConfigError(f"--{name.replace('_', '-')} must be a whole number >= 1, got {value}")
+        if not self.lr > 0:
+            raise ConfigError(f"--lr must be > 0, got {self.lr}")
 
     def as_dict(self) -> dict:
         return asdict(self)

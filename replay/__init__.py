@@ -42,7 +42,8 @@ _MODULES = {
     ".stream": ("WindowStep", "stream_windows"),
     ".dataset": ("DEFAULT_SPLIT", "DEFAULT_STRIDE", "DEFAULT_WINDOW", "WindowSet", "build_windows",
                  "default_cache_dir", "run_class_of", "split", "split_by_run", "split_by_window"),
-    ".files": ("atomic_output", "atomic_path", "file_hash", "find_log_paths", "find_logs", "prepare_out_dir"),
+    ".files": ("atomic_output", "atomic_path", "file_hash", "find_log_paths", "find_logs", "prepare_out_dir",
+               "prepare_out_file"),
 }
 _EXPORTS = {name: module for module, names in _MODULES.items() for name in names}
 __all__ = sorted(_EXPORTS)

@@ -58,6 +58,16 @@ def prepare_out_dir(out_dir: str | Path) -> Path:
     return out
 
 
+def prepare_out_file(path: str | Path, what: str = "a file name") -> Path:
+    """Check, before the work, that ``path`` can be written as a file: not a folder, in a writable folder
+    (created if needed); else one clear line."""
+    out = Path(path)
+    if out.is_dir():
+        raise ConfigError(f"is a folder; give {what}", out)
+    prepare_out_dir(out.parent)
+    return out
+
+
 def file_hash(path: str | Path) -> str:
     """sha256 of a file's content (of every file, in order, for a rosbag2 folder)."""
     path = Path(path)

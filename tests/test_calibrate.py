@@ -62,7 +62,7 @@ def test_calibrated_model_reads_the_heavier_arm_at_least_as_well(cli, setup, tmp
 
 
 @pytest.mark.parametrize("case", ["too-little", "faulty", "too-coarse", "nan-effort", "other-robot", "other-joints",
-                                  "bad-rate"])
+                                  "out-is-a-folder", "bad-rate"])
 def test_bad_calibration_input_one_line_exit_2_nothing_written(cli, setup, tmp_path, case):
     root, model, normal, test = setup
     if case == "too-little":
@@ -89,12 +89,16 @@ def test_bad_calibration_input_one_line_exit_2_nothing_written(cli, setup, tmp_p
         other = simulate_folder(tmp_path / "three", [get_fault("F10")], 1, SimulationConfig(duration_s=60.0, joints=3),
                                 progress=False).files
         args, msg = [*normal, *other], f"{other[0]}: its joints are joint_1,joint_2,joint_3, the first log's joint_1"
+    elif case == "out-is-a-folder":
+        (tmp_path / "robot.pt").mkdir()
+        args, msg = [*normal], "robot.pt: is a folder; give a file name"
     else:
         args, msg = [*normal, "--false-alarms-per-hour", "-1"], "must be > 0"
     out = tmp_path / "robot.pt"
     proc = cli("calibrate", model, *args, "--out", out)
     assert proc.returncode == 2 and msg in proc.stderr and proc.stderr.count("\n") == 1, proc.stderr
-    assert not out.exists() and not list(tmp_path.glob("*.part"))
+    assert (out.is_dir() and not any(out.iterdir())) if case == "out-is-a-folder" else not out.exists()
+    assert not list(tmp_path.glob("*.part")) and not list(tmp_path.glob(".*.part"))
 
 
 def test_evaluate_refuses_what_replay_refuses_of_a_calibrated_model(cli, setup, tmp_path):

@@ -38,7 +38,8 @@ def test_train_then_evaluate_on_other_seeds(cli, data, tmp_path):
     assert proc.returncode == 2 and "trained on a window of 100 samples, not 64" in proc.stderr
 
 
-@pytest.mark.parametrize("case", ["empty", "one-class", "bad-model", "long-window", "corrupt", "missing"])
+@pytest.mark.parametrize("case", ["empty", "one-class", "bad-model", "long-window", "corrupt", "missing",
+                                  "no-epochs", "out-is-a-folder"])
 def test_bad_input_one_line_exit_2_no_checkpoint(cli, data, tmp_path, case):
     model = tmp_path / "m.pt"
     if case == "empty":
@@ -51,6 +52,11 @@ def test_bad_input_one_line_exit_2_no_checkpoint(cli, data, tmp_path, case):
         proc, msg = cli("train", data / "train", "--model", "transformer", "--out", model), "invalid choice"
     elif case == "long-window":
         proc, msg = cli("train", data / "train", "--window", 5000, "--out", model), "fewer than one window of 5000"
+    elif case == "no-epochs":
+        proc, msg = cli("train", data / "train", "--epochs", 0, "--out", model), "--epochs must be a whole number >= 1"
+    elif case == "out-is-a-folder":  # refused before the training, not after it
+        (tmp_path / "models").mkdir()
+        proc, msg = cli("train", data / "train", "--out", tmp_path / "models"), "models: is a folder; give a file name"
     elif case == "corrupt":
         model.write_bytes(b"\x00" * 100)
         proc, msg = cli("evaluate", model, data / "test"), "not a readable jointdiag checkpoint"
