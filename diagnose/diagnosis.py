@@ -12,8 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from replay import (FAULT_IDS, N_CLASSES, NO_VERDICT, NO_VERDICT_LABEL, NORMAL_CLASS, UNKNOWN_CLASS, VERDICT_LABELS,
-                    JointLog, LogError, read_joint_log, require_signals, resample, stream_windows, verdict_id)
+from replay import (FAULT_IDS, N_CLASSES, NO_VERDICT, NO_VERDICT_LABEL, NORMAL_CLASS, UNKNOWN_CLASS, VERDICT_IDS,
+                    VERDICT_LABELS, JointLog, LogError, read_joint_log, require_signals, resample, stream_windows,
+                    verdict_id)
 
 from .dataset import LogSet
 from .envelope import beyond_envelope
@@ -133,6 +134,13 @@ def _majority(c: np.ndarray) -> np.ndarray:
     counts[SMOOTH:] -= counts[:-SMOOTH].copy()  # ... within the last SMOOTH windows
     newest_ties = np.take_along_axis(counts, c[:, None], -1)[:, 0] == counts.max(-1)
     return np.where(newest_ties, c, counts.argmax(-1))
+
+
+def verdict_text(joint_row: dict) -> str:
+    """A joint summary's verdict as one says it: ``F6 sensor offset``, ``unknown fault``, ``no verdict``."""
+    if joint_row["verdict"] in (None, VERDICT_IDS[UNKNOWN_CLASS]):
+        return joint_row["verdict_name"]
+    return f"{joint_row['verdict']} {joint_row['verdict_name']}"
 
 
 def _name(verdict: int) -> str:
@@ -284,7 +292,7 @@ def format_run(summary: dict) -> str:
                 truth += f" from {r['onset_s']:.2f} s"
             if r["detection_delay_s"] is not None:
                 truth += f", detected {r['detection_delay_s']:.2f} s after the onset"
-        verdict = f"{r['verdict']} {r['verdict_name']}" if r["verdict"] else NO_VERDICT_LABEL
+        verdict = verdict_text(r)
         mine = 0 if shared else r["no_verdict_windows"]
         gaps = f" ({mine} windows touch a gap: no verdict)" if mine else ""
         beyond = r.get("beyond_calibration_s") or 0.0

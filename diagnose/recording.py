@@ -37,7 +37,7 @@ from replay import (CLASS_LABELS, NO_VERDICT, NO_VERDICT_LABEL, NORMAL_CLASS, VE
                     Resampled, atomic_path, fused_signal, prepare_out_file, read_arm_logs)
 
 from .diagnoser import Diagnoser
-from .diagnosis import check_compatible, diagnose_log, load_model
+from .diagnosis import check_compatible, diagnose_log, load_model, verdict_text
 
 TIMELINE = "time"
 # Ten distinct colours (Tableau 10), normal last in grey; an unknown fault in black.
@@ -312,7 +312,7 @@ def replay_to_rerun(log_path, model_path, *, save=None, spawn=False, serve=False
 
             results.append(diagnose_log(log_path, diag, sink=make_sink, speed=speed, start_s=start_s, end_s=end_s,
                                         log=log))
-        verdicts = {f"verdict_{p}{r['joint']}": f"{r['verdict']} {r['verdict_name']}"
+        verdicts = {f"verdict_{p}{r['joint']}": verdict_text(r)
                     for p, result in zip(prefixes, results) for r in result.summary()["per_joint"]}
         windows = sum(len(r.end_s) for r in results)
         accuracies = [r.summary()["accuracy"] for r in results if r.summary()["accuracy"] is not None]

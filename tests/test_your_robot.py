@@ -12,6 +12,7 @@ import torch
 
 from conftest import run_cli
 from diagnose import Diagnoser, RunDiagnosis
+from diagnose.diagnosis import format_run
 from replay import NO_VERDICT, NORMAL_CLASS, UNKNOWN_CLASS
 from robots import ARM_JOINTS, Fault, write_jtc_bag, write_teleop_log
 from rrd import read_rrd
@@ -132,6 +133,8 @@ def test_a_fault_must_hold_three_judged_windows():
                        np.zeros((w, 2), bool), np.full(w, np.nan))
     joints = run.summary()["per_joint"]
     assert [j["verdict"] for j in joints] == ["F10", "unknown"]
+    text = format_run(run.summary())
+    assert "b: unknown fault" in text and "unknown unknown" not in text, text
     assert [j["no_verdict_windows"] for j in joints] == [3, 2] and joints[0]["first_fault_s"] == 9.0
     assert (run.smoothed()[verdict == gap] == gap).all()
 
