@@ -166,7 +166,7 @@ def test_batch_bad_model(cli, setup, tmp_path):
     _, logs = setup
     proc = cli("batch", logs, "--model", tmp_path / "none.pt", "--out", tmp_path / "r")
     assert proc.returncode == 2 and "no such model file" in proc.stderr and proc.stderr.count("\n") == 1
-    assert not [p.name for p in (tmp_path / "r").iterdir() if p.is_file()]  # no table, no temporary file left
+    assert not list((tmp_path / "r").iterdir())  # no table, no temporary file, no empty parts folder left
 
 
 def test_tables_gather_parts_into_row_groups(setup, tmp_path, monkeypatch):

@@ -126,15 +126,11 @@ def run_batch(inputs, model_path: str | Path, out: str | Path, *, rrd: bool = Fa
     if engine not in ("local", "ray"):
         raise JointDiagError(f"unknown engine {engine!r}; use local or ray")
     out = prepare_out_dir(out)
-    parts = out / PARTS
-    parts.mkdir(exist_ok=True)
-    rrd_dir = None
-    if rrd:
-        rrd_dir = str(out / "rrd")
-        Path(rrd_dir).mkdir(exist_ok=True)
     todo = find_log_paths(inputs)  # strings, not Paths: see find_log_paths
     if not todo:
         raise JointDiagError(f"{' '.join(map(str, inputs))}: no .mcap logs found")
+    parts = out / PARTS  # made, with rrd/, once the model reads: a batch that cannot start leaves no folder
+    rrd_dir = str(out / "rrd") if rrd else None
     job = Job(str(model_path), precision, str(parts), rrd_dir, done_keys(parts), workers, read_options)
     local = LocalWorkers(job) if engine == "local" else None  # the helpers start before torch is imported here
     # The tables appear only when complete: a batch that fails leaves its parts, not half a table.
@@ -146,6 +142,9 @@ def run_batch(inputs, model_path: str | Path, out: str | Path, *, rrd: bool = Fa
 
                 diag = Diagnoser.load(model_path, precision)  # fail early, in one line, on a bad model
                 diag.warn_if_uncalibrated(model_path)
+                for folder in (parts, rrd_dir):
+                    if folder:
+                        Path(folder).mkdir(exist_ok=True)
                 tally = _Tally(len(todo), progress, tables)
                 try:
                     with _stop_on_sigint(tally):
