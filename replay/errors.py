@@ -10,6 +10,7 @@ class JointDiagError(Exception):
 
     def __init__(self, message: str, path: str | Path | None = None):
         self.path = None if path is None else Path(path)
+        message = " ".join(str(message).split())  # one line, even where a library's message (YAML's) has several
         super().__init__(f"{path}: {message}" if path is not None else message)
 
 

@@ -115,6 +115,10 @@ def test_rosbag2_folder(tmp_path, our_log):
         "version": 8, "storage_identifier": "mcap", "relative_file_paths": ["bag_0.mcap"]}}))
     log = read_joint_log(bag)
     np.testing.assert_array_equal(log.position, read_joint_log(our_log[0]).position)
+    (bag / "metadata.yaml").write_text("rosbag2_bagfile_information:\n  version: [8\n  storage: mcap\n")
+    with pytest.raises(LogError, match="metadata.yaml is not a rosbag2 description") as err:
+        read_joint_log(bag)  # YAML's own message spans several lines: the project's is one
+    assert "\n" not in str(err.value)
 
 
 def test_bad_files_raise_the_projects_errors(tmp_path, our_log):
