@@ -42,7 +42,11 @@ from .preprocess import Normalizer, Preprocessor, RobotModel
 
 FIT_SHARE = 0.7  # of each log, in time; the rest is held out
 MIN_HELD_OUT_WINDOWS = 100  # the threshold's tail is fitted on the top 10 % of these: >= 10 points
-FAULTY_SHARE = 0.5  # a log flagged in more than half its windows by the health check of the other logs is refused
+# A log is refused where the health check of the other logs flags more than this share of one joint's windows:
+# per joint, as a fault sits on one (over all the joints, a fault on one of six counts a sixth). The normal
+# calibration logs of the development arms (seed 80,000; 9 sets of 10) reached 0 on every joint of 3 and 6
+# joints, 0.105 on one joint.
+FAULTY_SHARE = 0.5
 def _time_slice(res: Resampled, a: float, b: float) -> Resampled:
     m = len(res.time_ns)
     sl = slice(int(a * m), int(b * m))
@@ -173,8 +177,10 @@ def _refuse_faulty_logs(data: LogSet, health_of, windows, features, inputs, dete
         mine = np.concatenate([others.score(f_fit[fit], x_fit[fit], _rows(d_fit, fit)),
                                others.score(f_held[held], x_held[held], _rows(d_held, held))])
         flagged = mine > others.threshold
-        if flagged.mean() > FAULTY_SHARE:
-            joint_of = np.concatenate([w_fit.joint[w_fit.run == r], w_held.joint[w_held.run == r]])
-            joint = data.logs[r].names[int(np.bincount(joint_of[flagged]).argmax())]
-            raise ConfigError(f"{100 * flagged.mean():.0f} % of its windows are unlike the other logs' normal "
-                              f"operation (most on {joint}); calibrate on logs of normal operation only", f)
+        joint_of = np.concatenate([w_fit.joint[fit], w_held.joint[held]])
+        J = len(data.logs[r].names)
+        share = np.bincount(joint_of[flagged], minlength=J) / np.maximum(np.bincount(joint_of, minlength=J), 1)
+        if share.max() > FAULTY_SHARE:
+            raise ConfigError(f"{100 * share.max():.0f} % of its windows of {data.logs[r].names[int(share.argmax())]} "
+                              "are unlike the other logs' normal operation; calibrate on logs of normal operation only",
+                              f)

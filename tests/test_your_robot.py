@@ -202,3 +202,4 @@ def test_calibrating_two_arms_at_once_is_one_line(cli, teleop_model, tmp_path):
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1, proc.stderr
     assert "calibrate one arm at a time: choose it with --joint-topic" in proc.stderr and "Traceback" not in proc.stderr
     assert not out.exists() and not list(tmp_path.glob("*.part"))
+
