@@ -47,6 +47,8 @@ MIN_HELD_OUT_WINDOWS = 100  # the threshold's tail is fitted on the top 10 % of 
 # calibration logs of the development arms (seed 80,000; 9 sets of 10) reached 0 on every joint of 3 and 6
 # joints, 0.105 on one joint.
 FAULTY_SHARE = 0.5
+
+
 def _time_slice(res: Resampled, a: float, b: float) -> Resampled:
     m = len(res.time_ns)
     sl = slice(int(a * m), int(b * m))
@@ -64,7 +66,7 @@ def _check_logs(diag: Diagnoser, data: LogSet) -> None:
         raise ConfigError(f"the calibration logs hold {len(topics)} arms ({', '.join(topics)}); calibrate one arm "
                           "at a time: choose it with --joint-topic")
     first = data.logs[0]
-    for f, res, arm in zip(data.files, data.logs, data.arm):  # the robot a log names: a simulated arm's id, or its topic
+    for f, res, arm in zip(data.files, data.logs, data.arm):  # arm: a simulated arm's id, else the log's topic
         if list(res.names) != list(first.names):
             raise ConfigError(f"its joints are {','.join(res.names)}, the first log's {','.join(first.names)}: "
                               "calibrate one robot at a time", f)
