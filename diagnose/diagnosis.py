@@ -178,26 +178,21 @@ def check_compatible(log: JointLog, diag: Diagnoser) -> None:
     """Refuse what resampling cannot fix, a log without a signal the model reads, and a robot the model
     was not calibrated for."""
     require_signals(log, diag.channels)
-    _check_robot(diag, log.names, log.rate_hz, log.path)
-    if log.duration_s * diag.rate_hz + 1 < diag.window:
-        raise LogError(f"the log lasts {log.duration_s:.2f} s, shorter than one window of {diag.window} samples "
-                       f"at {diag.rate_hz:g} Hz", log.path)
+    _check_log(diag, log.names, log.rate_hz, log.duration_s, log.path)
 
 
 def check_log_set(data: LogSet, diag: Diagnoser) -> None:
     """:func:`check_compatible` of logs already read and resampled (``evaluate``'s): each at its own rate.
     (A model with no robot model of any robot is :meth:`Diagnoser.windows`' to refuse, in its own words.)"""
     for path, res, rate in zip(data.files, data.logs, data.source_rate_hz):
-        _check_robot(diag, res.names, rate, path)
-        if len(res.time_ns) < diag.window:
-            raise LogError(f"the log lasts {len(res.time_ns) / diag.rate_hz:.2f} s, shorter than one window of "
-                           f"{diag.window} samples at {diag.rate_hz:g} Hz", path)
+        _check_log(diag, res.names, rate, (len(res.time_ns) - 1) / diag.rate_hz, path)
         if diag.preprocess.robot is not None:
             diag.prepare(res, path)  # a robot model of as many joints, and the signals it reads
 
 
-def _check_robot(diag: Diagnoser, names, rate_hz: float, path) -> None:
-    """The robot the model was calibrated for (its joints, in order), and a rate resampling can serve."""
+def _check_log(diag: Diagnoser, names, rate_hz: float, duration_s: float, path) -> None:
+    """The robot the model was calibrated for (its joints, in order), a rate resampling can serve, and a
+    window's length at least."""
     joints = diag.calibration.get("joints")
     if joints and list(names) != list(joints):
         raise ModelError(f"the model is calibrated for the joints {', '.join(joints)}; this log has "
@@ -205,6 +200,9 @@ def _check_robot(diag: Diagnoser, names, rate_hz: float, path) -> None:
     if rate_hz < 0.5 * diag.rate_hz:
         raise LogError(f"the log runs at {rate_hz:.1f} Hz, the model at {diag.rate_hz:g} Hz: too coarse to "
                        "resample (it would invent signal); train a model at the log's rate", path)
+    if duration_s * diag.rate_hz + 1 < diag.window:
+        raise LogError(f"the log lasts {duration_s:.2f} s, shorter than one window of {diag.window} samples "
+                       f"at {diag.rate_hz:g} Hz", path)
 
 
 def diagnose_log(path, diag: Diagnoser, *, sink=None, speed: float | None = None, start_s: float | None = None,
