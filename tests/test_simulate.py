@@ -166,3 +166,18 @@ def test_a_log_opens_in_the_loops_steady_state():
     assert lag[0] > 0.3 * np.median(lag[:100])
     cmd_step = np.abs(np.diff(r.command[b, :30, 0]))
     assert cmd_step[:5].max() < 3 * np.median(np.abs(np.diff(r.command[b, :, 0]))) + 1e-9
+
+
+def test_a_runs_noise_before_its_onset_is_that_of_its_healthy_signals():
+    """A sensor's noise is the sensor's: before a fault's onset it is at the SNR of the healthy signals, whatever
+    the fault does after it (a stuck reading makes the controller's torque swing, which once raised the noise
+    before the onset too)."""
+    spec = RunSpec(get_fault("F8"), seed=4, onset_s=5.0)
+    clean = simulate_runs(SimulationConfig(duration_s=10.0, snr_db=math.inf), [spec])
+    noisy = simulate_runs(SimulationConfig(duration_s=10.0, snr_db=10.0), [spec])
+    before = clean.time_s < 5.0
+    for name in ("position", "effort"):
+        c, n = getattr(clean, name)[0][before], getattr(noisy, name)[0][before]
+        np.testing.assert_allclose((n - c).std(0) / (c.std(0) * 10 ** -0.5), 1.0, rtol=0.1)
+    whole = clean.effort[0].std(0) / clean.effort[0][before].std(0)
+    assert whole > 1.5  # the whole run's level would be another

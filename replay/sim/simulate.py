@@ -27,6 +27,7 @@ from ..faults import BURST_GAP_S, BURST_S, NORMAL, Fault
 
 MULTISINE_COMPONENTS = 4
 WARMUP_S = 0.5  # of the closed loop before a log starts: 6 time constants at 12.5 rad/s, half the slowest range
+MIN_HEALTHY_S = 1.0  # a run's healthy part sets its noise level from this long (shorter: the whole run's)
 MULTISINE_FREQ_HZ = (0.05, 0.5)  # the default reference band
 REFERENCE_SPAN = 0.8  # the reference never comes closer than 20 % of the range to a joint limit
 
@@ -283,15 +284,20 @@ def simulate_runs(config: SimulationConfig, specs: list[RunSpec]) -> SimulatedRu
             step += 1
 
     arrays = {name: np.ascontiguousarray(a.transpose(1, 0, 2)) for name, a in out.items()}
-    _add_noise(arrays, rngs, config.snr_db)
+    healthy = [0 if s.fault.is_normal else int(math.ceil(n / sub - 1e-9)) for s, n in zip(specs, onset_step)]
+    _add_noise(arrays, rngs, config.snr_db, healthy, int(round(MIN_HEALTHY_S * config.rate_hz)))
     return SimulatedRuns(config=config, specs=list(specs), time_s=np.arange(N) / config.rate_hz, **arrays)
 
 
-def _add_noise(arrays: dict, rngs: list[np.random.Generator], snr_db: float) -> None:
+def _add_noise(arrays: dict, rngs: list[np.random.Generator], snr_db: float, healthy: list[int],
+               min_healthy: int) -> None:
     """White Gaussian noise on what the sensors and the actuator report, at ``snr_db``.
 
-    The signal power is the variance of the clean signal over the run (per run, joint and
-    channel): a constant signal (a stuck sensor, a dead actuator) gets no noise, so F8 reads
+    The signal power is the variance of the clean signal (per run, joint and channel) over the
+    run, or over its healthy part where it has ``healthy[b]`` >= ``min_healthy`` samples before a
+    fault's onset: a sensor's noise is the sensor's, not the fault's to come (over the whole run an
+    F8 onset run had three times the effort noise before its onset, which the health check flagged).
+    A constant signal (a stuck sensor, a dead actuator, from the start) gets no noise, so F8 reads
     exactly 0.3, F9 exactly 0 and F3 delivers exactly 30 N m.
     """
     if math.isinf(snr_db) and snr_db > 0:
@@ -300,6 +306,7 @@ def _add_noise(arrays: dict, rngs: list[np.random.Generator], snr_db: float) -> 
     for b, rng in enumerate(rngs):
         for name in ("position", "velocity", "effort"):
             clean = arrays[name][b]
-            std = clean.std(axis=0) * scale
-            std[std < 1e-12 * (1 + np.abs(clean).max(axis=0))] = 0.0  # constants stay exact
+            level = clean[:healthy[b]] if healthy[b] >= min_healthy else clean
+            std = level.std(axis=0) * scale
+            std[std < 1e-12 * (1 + np.abs(level).max(axis=0))] = 0.0  # constants stay exact
             arrays[name][b] = clean + rng.standard_normal(clean.shape) * std
