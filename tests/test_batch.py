@@ -228,3 +228,18 @@ def test_logs_without_a_judged_window_or_without_a_readable_one_leave_a_summary(
     assert s["ok"] == 2 and sum(s["verdicts"].values()) == 2 and s["verdicts"].get("no verdict") == 1, s["verdicts"]
     proc = cli("batch", logs / "notes.mcap", "--model", model, "--out", tmp_path / "c", check_rc=0)
     assert "Traceback" not in proc.stderr and "1 errors" in proc.stdout and "not an MCAP file" in proc.stdout
+
+
+def test_a_log_cut_off_mid_recording_is_diagnosed_and_says_so(cli, setup, tmp_path):
+    """A log cut off after some complete chunks is read to the last of them, as replay and inspect read it:
+    its row is ok and its message says how much was read (batch once reported it ok with no word)."""
+    model, logs = setup
+    whole = sorted(logs.glob("F10-*.mcap"))[0].read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(whole[: len(whole) * 4 // 5])
+    proc = cli("batch", cut, "--model", model, "--out", tmp_path / "r", check_rc=0)
+    assert f"warning: {cut}: the recording is cut off; read" in proc.stdout and "0 errors" in proc.stdout, proc.stdout
+    run = pl.read_parquet(tmp_path / "r" / "runs.parquet").row(0, named=True)
+    assert run["status"] == "ok" and run["windows"] > 0 and "cut off" in run["message"], run
+    s = json.loads(cli("batch", cut, "--model", model, "--out", tmp_path / "j", "--json", check_rc=0).stdout)
+    assert len(s["cut_off_messages"]) == 1 and s["ok"] == 1

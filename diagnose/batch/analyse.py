@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from replay import FAULT_IDS, FAULTS, NO_VERDICT, NORMAL, JointDiagError, read_arm_logs, verdict_id
+from replay import FAULT_IDS, FAULTS, NO_VERDICT, NORMAL, JointDiagError, TruncatedLogWarning, read_arm_logs, verdict_id
 
 from .parts import PROB_COLUMNS, RUN_SCHEMA, WINDOW_SCHEMA, content_key, write_part
 
@@ -22,9 +22,10 @@ if TYPE_CHECKING:  # torch is imported by the worker's set-up, not by importing 
 
 def analyse_log(path: str | Path, diag: Diagnoser, content_hash: str, rrd_dir: str | Path | None = None,
                 read_options: dict | None = None) -> tuple[list[dict], dict]:
-    """One log -> (a run row per arm, the window columns: lists, float64 arrays for most numbers). Each arm is diagnosed on its own; a log that
-    cannot be read gives one ``error`` row, an arm that cannot be diagnosed an ``error`` row of its own;
-    never raises."""
+    """One log -> (a run row per arm, the window columns: lists, float64 arrays for most numbers). Each arm is
+    diagnosed on its own; a log that cannot be read gives one ``error`` row, an arm that cannot be diagnosed an
+    ``error`` row of its own; a cut-off log read to its last complete chunk gives ``ok`` rows whose ``message``
+    says how much was read. Never raises."""
     path = Path(path)
     t0 = time.perf_counter()
     base = {k: None for k in RUN_SCHEMA}
@@ -32,8 +33,8 @@ def analyse_log(path: str | Path, diag: Diagnoser, content_hash: str, rrd_dir: s
     windows = {k: [] for k in WINDOW_SCHEMA}
     runs: list[dict] = []
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # a cut-off log's note would go nowhere useful from a worker
+        with warnings.catch_warnings(record=True) as caught:  # a worker's warning would reach no one: kept in the row
+            warnings.simplefilter("always")
             if rrd_dir is not None:
                 from ..recording import replay_to_rerun  # rerun is imported only where recordings are made
 
@@ -49,10 +50,11 @@ def analyse_log(path: str | Path, diag: Diagnoser, content_hash: str, rrd_dir: s
                     except JointDiagError as err:
                         runs.append({**base, "run_id": log.run_id, "topic": log.topic, "status": "error",
                                      "message": str(err)})
+        cut_off = "; ".join(str(w.message) for w in caught if issubclass(w.category, TruncatedLogWarning)) or None
         for result in results:
             row = dict(base)
             _fill(row, windows, result)
-            row["status"] = "ok"
+            row.update(status="ok", message=cut_off)
             runs.append(row)
     except JointDiagError as err:
         runs = [{**base, "status": "error", "message": str(err)}]
