@@ -356,7 +356,8 @@ def cmd_batch(args) -> int:
             print(f"  against ground truth: run verdict accuracy {100 * s['run_accuracy']:.2f} %{win}{delay}")
             if s["faulty_runs"]:
                 print(f"  faulty joint named in {s['localised_runs']} of {s['faulty_runs']} faulty runs; "
-                      f"{s['false_alarm_runs']} normal runs with a fault verdict")
+                      f"{s['false_alarm_runs']} normal runs with a fault verdict, {s['pre_onset_alarm_runs']} faulty "
+                      "runs with an alarm before their fault's onset")
             print("  confusion of run verdicts (rows: truth):")
             print("        " + "".join(f"{c:>8}" for c in s["verdict_classes"]))
             for c, row in zip(s["classes"], s["confusion"]):

@@ -14,7 +14,7 @@ import pytest
 
 from diagnose import TrainConfig
 from diagnose import fit_on_windows, load_windows
-from replay import get_fault
+from replay import get_fault, read_joint_log
 from replay import simulate_folder
 from replay import SimulationConfig
 
@@ -243,3 +243,26 @@ def test_a_log_cut_off_mid_recording_is_diagnosed_and_says_so(cli, setup, tmp_pa
     assert run["status"] == "ok" and run["windows"] > 0 and "cut off" in run["message"], run
     s = json.loads(cli("batch", cut, "--model", model, "--out", tmp_path / "j", "--json", check_rc=0).stdout)
     assert len(s["cut_off_messages"]) == 1 and s["ok"] == 1
+
+
+def test_an_alarm_before_a_faulty_runs_onset_is_counted_a_false_alarm(cli, setup, tmp_path):
+    """Only normal runs counted false alarms; an alarm before a fault's onset is one too."""
+    from robots import rewrite_joint_states
+
+    model, logs = setup
+    onset_log = next(p for p in sorted(logs.glob("F3-*.mcap"))  # the run whose fault starts at 3 s
+                     if (log := read_joint_log(p)).ground_truth[-1].time_ns > log.time_ns[0])
+
+    def kick(t, names, pos, vel, eff):  # the effort 20 N m off for a second, well before the onset
+        eff = eff.copy()
+        eff[(t - t[0] > 0.5) & (t - t[0] < 1.5)] += 20.0
+        return pos, vel, eff
+
+    early = rewrite_joint_states(onset_log, tmp_path / "early.mcap", topic="/joint_states", edit=kick)
+    for log in (onset_log, early):
+        out = tmp_path / f"s-{log.stem}"
+        s = json.loads(cli("batch", log, "--model", model, "--out", out, "--json", check_rc=0).stdout)
+        run = pl.read_parquet(out / "runs.parquet").row(0, named=True)
+        assert run["onset_s"] == 3.0 and s["faulty_runs"] == 1, run
+        assert s["pre_onset_alarm_runs"] == (run["first_alarm_s"] < run["onset_s"]), (s, run)
+    assert run["first_alarm_s"] < 2.0 and s["pre_onset_alarm_runs"] == 1  # the kick is flagged, and counted
