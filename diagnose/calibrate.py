@@ -19,8 +19,8 @@ beyond it is diagnosed by a health check that never saw such motion (see :mod:`e
 
 Each log is split in time: its first 70 % fits, its last 30 % is held out for the thresholds;
 with several logs the features' threshold is set on each log scored against the others.
-With several logs, each is checked against the health check fitted on the others: a log that
-looks faulty to them is refused. One arm (one JointState topic) is calibrated at a time.
+With several logs, each is checked against the health check fitted on the others (its physics
+under the other logs' robot model): a log that looks faulty to them is refused. One arm (one JointState topic) is calibrated at a time.
 """
 
 from __future__ import annotations
@@ -112,34 +112,35 @@ def calibrate(diag: Diagnoser, data: LogSet, false_alarms_per_hour: float = DEFA
     robot = Normalizer.fit(w_fit.x[:, :len(channels)])
     pre = Preprocessor(diag.channels, robot_model, diag.preprocess.normalizer.with_robot(robot, channels))
     x_fit_in, x_held_in = pre(w_fit.x), pre(w_held.x)
-    det_fit, det_held = pre.detectors(w_fit.x), pre.detectors(w_held.x)
-    det_out, det_run = det_held, w_held.run  # the detectors' thresholds are set on these
-    if "sensor" in det_held and len(data) > 1:
-        # Each whole log under the torque model of the *other* logs: a model fitted on the same log's first 70 %
+    det_held = pre.detectors(w_held.x)
+    det_out = det_held  # the detectors' thresholds are set on these
+    # Each log's robot model fitted on the *other* logs (the actuator map is no model of the motion: the robot's one)
+    others = [RobotModel.fit([g for i, g in enumerate(fit.logs) if i != r], diag.channels, like=robot_model)
+              for r in range(len(data))] if len(data) > 1 else []
+    if "sensor" in det_held and others:
+        # Each whole log under the torque model of the other logs: a model fitted on the same log's first 70 %
         # explains its rest better than a new log (with the in-log threshold, 2 of 50 normal 120-s runs of a
         # held-out 3-joint arm had a fault verdict; with each log's last 30 % under the others' model, 1).
-        others = [RobotModel.fit([g for i, g in enumerate(fit.logs) if i != r], diag.channels, like=robot_model)
-                  for r in range(len(data))]  # the actuator map is no model of the motion: the robot's one
         w_out = data.windows(lambda r: others[r], labelled_only=False)
-        det_out, det_run = pre.detectors(w_out.x), w_out.run  # the actuator's needs no model: more windows
+        det_out = pre.detectors(w_out.x)  # the actuator's needs no model: more windows
     _, feats_fit = network_features(diag.classifier, x_fit_in)
     proba_held, feats_held = network_features(diag.classifier, x_held_in)
     f_fit, f_held = health_view(feats_fit), health_view(feats_held)
 
-    def health_of(fit_rows, held_rows, det_rows, feature_scores=None):
+    def health_of(fit_rows, held_rows, x_held, det_held_out, feature_scores=None):
+        """The health check fitted on the features of some windows, with the physics detectors' thresholds set on
+        held-out normal network inputs ``x_held`` and detectors ``det_held_out``."""
         return HealthModel.fit(f_fit[fit_rows], f_held[held_rows], diag.rate_hz, diag.replay_stride,
-                               false_alarms_per_hour, x_held_in[held_rows], pre.residual_indices, feature_scores,
-                               _rows(det_out, det_rows))
+                               false_alarms_per_hour, x_held, pre.residual_indices, feature_scores, det_held_out)
 
     if len(data) > 1:
-        _refuse_faulty_logs(data, health_of, (w_fit, w_held), (f_fit, f_held), (x_fit_in, x_held_in),
-                            (det_fit, det_held), det_run)
+        _refuse_faulty_logs(data, (fit, held), others, pre, (w_fit, w_held), (f_fit, f_held), health_of)
         # The features' threshold from each log scored by the other logs' Gaussian: another day's
         # trajectories move the features more than the rest of the same log does.
-        health = health_of(slice(None), slice(None), slice(None), out_of_group_scores(
+        health = health_of(slice(None), slice(None), x_held_in, det_out, out_of_group_scores(
             np.concatenate([f_fit, f_held]), np.concatenate([w_fit.run, w_held.run])))
     else:
-        health = health_of(slice(None), slice(None), slice(None))
+        health = health_of(slice(None), slice(None), x_held_in, det_out)
     report = {"files": [str(f) for f in data.files], "hashes": list(data.hashes), "joints": list(data.logs[0].names),
               "seconds": float(sum(len(r.time_ns) for r in data.logs) / diag.rate_hz),
               "envelope": motion_envelope(data.logs, diag.channels),
@@ -168,18 +169,28 @@ def _rows(detectors: dict[str, np.ndarray], rows) -> dict[str, np.ndarray]:
     return {k: v[rows] for k, v in detectors.items()}
 
 
-def _refuse_faulty_logs(data: LogSet, health_of, windows, features, inputs, detectors, detector_run) -> None:
-    """A log that the health check fitted on the *other* logs flags for much of its length shows a fault
-    (or another robot): refuse it. (The network's own classes are no test: on a robot unlike its
-    training arms they are not to be trusted before calibration.)"""
-    (w_fit, w_held), (f_fit, f_held), (x_fit, x_held), (d_fit, d_held) = windows, features, inputs, detectors
+def _refuse_faulty_logs(data: LogSet, parts: tuple[LogSet, LogSet], others: list[RobotModel], pre: Preprocessor,
+                        windows, features, health_of) -> None:
+    """A log that the health check fitted on the *other* logs flags for much of one joint's windows shows a fault
+    (or another robot): refuse it. (The network's own classes are no test: on a robot unlike its training arms
+    they are not to be trusted before calibration.) The physics detectors read each log under the robot model of
+    the other logs, their thresholds set on the other logs' held-out parts under it: the robot model of all the
+    logs absorbs much of a faulty log's fault (a wrist reading 0 for 2/3 of one of three teleop logs passed, its
+    tracking residual's threshold 20 times that of the other two logs alone). The features keep the one pass of
+    the network over the robot model of all the logs (a pass a log would cost as much again each)."""
+    (fit, held), (w_fit, w_held), (f_fit, f_held) = parts, windows, features
     for r, f in enumerate(data.files):
-        others = health_of(w_fit.run != r, w_held.run != r, detector_run != r)
-        fit, held = w_fit.run == r, w_held.run == r
-        mine = np.concatenate([others.score(f_fit[fit], x_fit[fit], _rows(d_fit, fit)),
-                               others.score(f_held[held], x_held[held], _rows(d_held, held))])
-        flagged = mine > others.threshold
-        joint_of = np.concatenate([w_fit.joint[fit], w_held.joint[held]])
+        wf = fit.windows(lambda _: others[r], runs=[r], labelled_only=False)
+        wh = held.windows(lambda _: others[r], labelled_only=False)
+        mine_fit, mine_held, rest = w_fit.run == r, w_held.run == r, wh.run != r
+        # the same windows as the pass over the robot model of all the logs: only their residual channels differ
+        assert np.array_equal(wf.end_s, w_fit.end_s[mine_fit]) and np.array_equal(wh.end_s, w_held.end_s), f
+        x_held, det_held = pre(wh.x), pre.detectors(wh.x)
+        health = health_of(~mine_fit, ~mine_held, x_held[rest], _rows(det_held, rest))
+        mine = np.concatenate([health.score(f_fit[mine_fit], pre(wf.x), pre.detectors(wf.x)),
+                               health.score(f_held[mine_held], x_held[~rest], _rows(det_held, ~rest))])
+        flagged = mine > health.threshold
+        joint_of = np.concatenate([wf.joint, wh.joint[~rest]])
         J = len(data.logs[r].names)
         share = np.bincount(joint_of[flagged], minlength=J) / np.maximum(np.bincount(joint_of, minlength=J), 1)
         if share.max() > FAULTY_SHARE:

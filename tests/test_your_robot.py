@@ -203,3 +203,16 @@ def test_calibrating_two_arms_at_once_is_one_line(cli, teleop_model, tmp_path):
     assert "calibrate one arm at a time: choose it with --joint-topic" in proc.stderr and "Traceback" not in proc.stderr
     assert not out.exists() and not list(tmp_path.glob("*.part"))
 
+
+
+def test_a_calibration_log_with_one_joints_reading_faulty_is_refused(cli, teleop_model, robot, tmp_path):
+    """A wrist reading 0 for two thirds of one of three logs: the robot model fitted on all three absorbed it
+    (calibrated, "100 % of held-out windows read normal", thresholds ten times the normal logs' own); each log is
+    now judged under the other logs' robot model."""
+    faulty = write_teleop_log(tmp_path / "bad" / "wrist.mcap", duration_s=80.0, sides=("left",), seed=22,
+                              fault=("left", Fault("zeroed", "wrist_angle", 27.0))).path
+    out = tmp_path / "robot.pt"
+    proc = cli("calibrate", teleop_model, *sorted((robot / "normal").glob("*.mcap"))[:2], faulty, "--out", out, *MAP)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1, proc.stderr
+    assert f"{faulty}: " in proc.stderr and "of its windows of wrist_angle are unlike the other logs' normal" in proc.stderr
+    assert not out.exists()
