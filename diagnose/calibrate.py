@@ -43,9 +43,11 @@ from .preprocess import Normalizer, Preprocessor, RobotModel
 FIT_SHARE = 0.7  # of each log, in time; the rest is held out
 MIN_HELD_OUT_WINDOWS = 100  # the threshold's tail is fitted on the top 10 % of these: >= 10 points
 # A log is refused where the health check of the other logs flags more than this share of one joint's windows:
-# per joint, as a fault sits on one (over all the joints, a fault on one of six counts a sixth). The normal
-# calibration logs of the development arms (seed 80,000; 9 sets of 10) reached 0 on every joint of 3 and 6
-# joints, 0.105 on one joint.
+# per joint, as a fault sits on one (over all the joints, a fault on one of six counts a sixth). Each log judged
+# under the other logs' robot model, the normal calibration logs of development arms (seeds 80,000-80,002,
+# inside and outside the ranges, 10 of 40 s each; /work/exp/s15/devcal.py) reached at most 0.01 on 1 joint,
+# 0.17 on 3, FAULTY6 on 6; default 2-joint arms at 200 Hz, 2 to 4 logs: 0.10, 0.09, 0.30 (the features); the
+# faulty teleop logs (2/3 of one log a reading fault) 0.73.
 FAULTY_SHARE = 0.5
 
 
@@ -113,7 +115,7 @@ def calibrate(diag: Diagnoser, data: LogSet, false_alarms_per_hour: float = DEFA
     pre = Preprocessor(diag.channels, robot_model, diag.preprocess.normalizer.with_robot(robot, channels))
     x_fit_in, x_held_in = pre(w_fit.x), pre(w_held.x)
     det_held = pre.detectors(w_held.x)
-    det_out = det_held  # the detectors' thresholds are set on these
+    det_out, det_run = det_held, w_held.run  # the detectors' thresholds are set on these (and their logs)
     # Each log's robot model fitted on the *other* logs (the actuator map is no model of the motion: the robot's one)
     others = [RobotModel.fit([g for i, g in enumerate(fit.logs) if i != r], diag.channels, like=robot_model)
               for r in range(len(data))] if len(data) > 1 else []
@@ -122,7 +124,7 @@ def calibrate(diag: Diagnoser, data: LogSet, false_alarms_per_hour: float = DEFA
         # explains its rest better than a new log (with the in-log threshold, 2 of 50 normal 120-s runs of a
         # held-out 3-joint arm had a fault verdict; with each log's last 30 % under the others' model, 1).
         w_out = data.windows(lambda r: others[r], labelled_only=False)
-        det_out = pre.detectors(w_out.x)  # the actuator's needs no model: more windows
+        det_out, det_run = pre.detectors(w_out.x), w_out.run  # the actuator's needs no model: more windows
     _, feats_fit = network_features(diag.classifier, x_fit_in)
     proba_held, feats_held = network_features(diag.classifier, x_held_in)
     f_fit, f_held = health_view(feats_fit), health_view(feats_held)
@@ -134,7 +136,8 @@ def calibrate(diag: Diagnoser, data: LogSet, false_alarms_per_hour: float = DEFA
                                false_alarms_per_hour, x_held, pre.residual_indices, feature_scores, det_held_out)
 
     if len(data) > 1:
-        _refuse_faulty_logs(data, (fit, held), others, pre, (w_fit, w_held), (f_fit, f_held), health_of)
+        _refuse_faulty_logs(data, (fit, held), others, pre, (w_fit, w_held), (f_fit, f_held), (det_out, det_run),
+                            health_of)
         # The features' threshold from each log scored by the other logs' Gaussian: another day's
         # trajectories move the features more than the rest of the same log does.
         health = health_of(slice(None), slice(None), x_held_in, det_out, out_of_group_scores(
@@ -170,30 +173,35 @@ def _rows(detectors: dict[str, np.ndarray], rows) -> dict[str, np.ndarray]:
 
 
 def _refuse_faulty_logs(data: LogSet, parts: tuple[LogSet, LogSet], others: list[RobotModel], pre: Preprocessor,
-                        windows, features, health_of) -> None:
+                        windows, features, detectors, health_of) -> None:
     """A log that the health check fitted on the *other* logs flags for much of one joint's windows shows a fault
     (or another robot): refuse it. (The network's own classes are no test: on a robot unlike its training arms
     they are not to be trusted before calibration.) The physics detectors read each log under the robot model of
     the other logs, their thresholds set on the other logs' held-out parts under it: the robot model of all the
     logs absorbs much of a faulty log's fault (a wrist reading 0 for 2/3 of one of three teleop logs passed, its
-    tracking residual's threshold 20 times that of the other two logs alone). The features keep the one pass of
-    the network over the robot model of all the logs (a pass a log would cost as much again each)."""
-    (fit, held), (w_fit, w_held), (f_fit, f_held) = parts, windows, features
-    for r, f in enumerate(data.files):
+    tracking residual's threshold 20 times that of the other two logs alone). The detectors' thresholds are those
+    of the calibration (``detectors``: the windows and their logs) on the other logs: the sensor signature's, of
+    each log under the others' model, as a new log reads (on the other logs' held-out parts 40-86 % of a normal
+    2-joint log's windows were flagged). The features keep the one pass of the network over the robot model of
+    all the logs (a pass a log would cost as much again each)."""
+    (fit, held), (w_fit, w_held), (f_fit, f_held), (det_out, det_run) = parts, windows, features, detectors
+    shares = []  # per log, the share of each joint's windows flagged
+    for r in range(len(data)):
         wf = fit.windows(lambda _: others[r], runs=[r], labelled_only=False)
         wh = held.windows(lambda _: others[r], labelled_only=False)
         mine_fit, mine_held, rest = w_fit.run == r, w_held.run == r, wh.run != r
         # the same windows as the pass over the robot model of all the logs: only their residual channels differ
-        assert np.array_equal(wf.end_s, w_fit.end_s[mine_fit]) and np.array_equal(wh.end_s, w_held.end_s), f
+        assert np.array_equal(wf.end_s, w_fit.end_s[mine_fit]) and np.array_equal(wh.end_s, w_held.end_s)
         x_held, det_held = pre(wh.x), pre.detectors(wh.x)
-        health = health_of(~mine_fit, ~mine_held, x_held[rest], _rows(det_held, rest))
+        health = health_of(~mine_fit, ~mine_held, x_held[rest], _rows(det_out, det_run != r))
         mine = np.concatenate([health.score(f_fit[mine_fit], pre(wf.x), pre.detectors(wf.x)),
                                health.score(f_held[mine_held], x_held[~rest], _rows(det_held, ~rest))])
         flagged = mine > health.threshold
         joint_of = np.concatenate([wf.joint, wh.joint[~rest]])
         J = len(data.logs[r].names)
-        share = np.bincount(joint_of[flagged], minlength=J) / np.maximum(np.bincount(joint_of, minlength=J), 1)
-        if share.max() > FAULTY_SHARE:
-            raise ConfigError(f"{100 * share.max():.0f} % of its windows of {data.logs[r].names[int(share.argmax())]} "
-                              "are unlike the other logs' normal operation; calibrate on logs of normal operation only",
-                              f)
+        shares.append(np.bincount(joint_of[flagged], minlength=J) / np.maximum(np.bincount(joint_of, minlength=J), 1))
+    worst = int(np.argmax([s.max() for s in shares]))  # the log to leave out first
+    if shares[worst].max() > FAULTY_SHARE:
+        raise ConfigError(f"{100 * shares[worst].max():.0f} % of its windows of "
+                          f"{data.logs[worst].names[int(shares[worst].argmax())]} are unlike the other logs' normal "
+                          "operation; calibrate on logs of normal operation only", data.files[worst])

@@ -305,7 +305,7 @@ def cmd_replay(args) -> int:
 
     results, out, proxy = replay_to_rerun(
         args.log, args.model, save=args.save, spawn=args.spawn, serve=args.serve, port=args.port,
-        web_port=args.web_port, speed=args.speed, start_s=args.start, end_s=args.end,
+        web_port=args.web_port, speed=args.speed, start_s=args.start, end_s=args.end, joint=args.joint,
         read_options=read_options(args))
     _print_replay(results, out, args.json)
     if proxy is not None:
@@ -409,11 +409,10 @@ def read_options(args) -> dict:
         opts["joint_topic"] = args.joint_topic
     if args.reference_topic:
         opts["reference_topic"] = None if [r.lower() for r in args.reference_topic] == ["none"] else args.reference_topic
-    joint = getattr(args, "joint", None)  # replay --joint NAME: the one-joint case
-    if joint and args.joint_names:
+    if getattr(args, "joint", None) and args.joint_names:  # replay --joint NAME: replay_to_rerun's to read
         raise ConfigError("give --joint or --joint-names, not both")
-    if joint or args.joint_names:
-        opts["joints"] = [j.strip() for j in (joint or args.joint_names).split(",") if j.strip()]
+    if args.joint_names:
+        opts["joints"] = [j.strip() for j in args.joint_names.split(",") if j.strip()]
     if args.ground_truth_topic != replay.GROUND_TRUTH_TOPIC:
         opts["ground_truth_topic"] = args.ground_truth_topic or None
     if args.time_source != "log":
@@ -616,7 +615,8 @@ def _replay_verb(verbs) -> None:
                    help="replay at K times real time, or as fast as possible (default: max)")
     p.add_argument("--start", type=float, default=None, metavar="S", help="first window end, seconds from the start")
     p.add_argument("--end", type=float, default=None, metavar="S", help="last window end, seconds from the start")
-    p.add_argument("--joint", metavar="NAME", help="replay this joint only")
+    p.add_argument("--joint", metavar="NAME", help="replay this joint only (a model of a multi-joint arm reads "
+                   "the whole arm, whose joints it judges together, and reports this one)")
     p.add_argument("--json", action="store_true", help="print the per-window verdicts and the summary as JSON")
     add_read_options(p)
     p.set_defaults(func=cmd_replay)

@@ -7,7 +7,7 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -70,6 +70,14 @@ class RunDiagnosis:
             voted = self.verdict[:, j] != NO_VERDICT
             out[voted, j] = _majority(self.verdict[voted, j])
         return out
+
+    def only(self, joint: str) -> RunDiagnosis:
+        """The diagnosis of one of its joints (judged with the others: a robot model of the whole arm)."""
+        j = [self.joints.index(joint)]
+        return replace(self, joints=[joint], proba=self.proba[:, j], health=self.health[:, j],
+                       verdict=self.verdict[:, j], truth=self.truth[:, j], straddle=self.straddle[:, j],
+                       onset_s={k: v for k, v in self.onset_s.items() if k == joint},
+                       beyond_calibration_s=None if self.beyond_calibration_s is None else self.beyond_calibration_s[j])
 
     def joint_summary(self) -> list[dict]:
         sm = self.smoothed()

@@ -275,9 +275,16 @@ def replay_to_rerun(log_path, model_path, *, save=None, spawn=False, serve=False
     """
     diag = model_path if isinstance(model_path, Diagnoser) else load_model(model_path)
     options = dict(read_options or {})
+    # A robot model of the whole arm judges a joint with the others: they are read, the joint reported.
+    whole_arm = bool(joint) and diag.preprocess.robot is not None and diag.preprocess.robot.joints > 1
     if joint:
-        options["joints"] = [joint]
+        calibrated = diag.calibration.get("joints")
+        if whole_arm and calibrated and joint not in calibrated:
+            raise ConfigError(f"--joint {joint}: the model is calibrated for the joints {', '.join(calibrated)}")
+        options["joints"] = calibrated if whole_arm and calibrated else None if whole_arm else [joint]
     logs = read_arm_logs(log_path, **options)
+    if whole_arm and any(joint not in log.names for log in logs):
+        raise ConfigError(f"--joint {joint}: the log's joints are {', '.join(logs[0].names)}", Path(log_path))
     if speed is not None and len(logs) > 1:
         raise ConfigError(f"--speed paces one arm; the log maps {len(logs)} ({', '.join(lg.topic for lg in logs)}): "
                           "choose one with --joint-topic")
@@ -312,6 +319,8 @@ def replay_to_rerun(log_path, model_path, *, save=None, spawn=False, serve=False
 
             results.append(diagnose_log(log_path, diag, sink=make_sink, speed=speed, start_s=start_s, end_s=end_s,
                                         log=log))
+        if whole_arm:
+            results = [r.only(joint) for r in results]
         verdicts = {f"verdict_{p}{r['joint']}": verdict_text(r)
                     for p, result in zip(prefixes, results) for r in result.summary()["per_joint"]}
         windows = sum(len(r.end_s) for r in results)

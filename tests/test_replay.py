@@ -127,6 +127,15 @@ def test_multi_joint_and_resampled_logs(cli, model, tmp_path):
     assert d["summary"]["joints"] == ["joint_1", "joint_2"] and d["summary"]["resampled_from_hz"] == 200.0
     _, ents = read_rrd(out)
     assert "/joints/joint_2/probability" in ents and "/tsne/block8/joint_2" in ents
+    # one joint of the arm: read with the other (the robot model couples them; it was refused), reported alone
+    one = json.loads(cli("replay", s.files[0], "--model", two, "--joint", "joint_2", "--save", tmp_path / "j2.rrd",
+                         "--json", check_rc=0).stdout.split("\nsaved")[0])
+    assert one["summary"]["joints"] == ["joint_2"] and [j["joint"] for j in one["summary"]["per_joint"]] == ["joint_2"]
+    assert one["summary"]["per_joint"][0] == d["summary"]["per_joint"][1]  # the arm's diagnosis of joint_2
+    assert {w["joint"] for w in one["windows"]} == {"joint_2"}
+    proc = cli("replay", s.files[0], "--model", two, "--joint", "joint_9", "--save", tmp_path / "j9.rrd")
+    assert proc.returncode == 2 and "--joint joint_9: the model is calibrated for the joints joint_1, joint_2" \
+        in proc.stderr and not (tmp_path / "j9.rrd").exists(), proc.stderr
 
 
 @pytest.mark.parametrize("case", ["no-command", "too-coarse", "missing-model", "bad-out", "short"])
