@@ -145,6 +145,7 @@ def calibrate(diag: Diagnoser, data: LogSet, false_alarms_per_hour: float = DEFA
     else:
         health = health_of(slice(None), slice(None), x_held_in, det_out)
     report = {"files": [str(f) for f in data.files], "hashes": list(data.hashes), "joints": list(data.logs[0].names),
+              "topic": data.topics[0],  # the arm's JointState topic: another arm's logs are warned of
               "seconds": float(sum(len(r.time_ns) for r in data.logs) / diag.rate_hz),
               "envelope": motion_envelope(data.logs, diag.channels),
               "windows": {"fit": int(len(w_fit.x)), "held_out": int(len(w_held.x))},

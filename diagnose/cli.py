@@ -343,7 +343,7 @@ def cmd_batch(args) -> int:
             print(f"  {n:6d}  {name}")
         for msg in s["error_messages"][:5]:
             print(f"  error: {msg}")
-        for msg in s["cut_off_messages"][:5]:
+        for msg in s["warning_messages"][:5]:
             print(f"  warning: {msg}")
         if s["beyond_calibration_runs"]:
             print(f"  {s['beyond_calibration_runs']} runs (a log's arm) move beyond their calibration's motion "

@@ -7,13 +7,14 @@
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from replay import (FAULT_IDS, N_CLASSES, NO_VERDICT, NO_VERDICT_LABEL, NORMAL_CLASS, UNKNOWN_CLASS, VERDICT_IDS,
-                    VERDICT_LABELS, JointLog, LogError, read_joint_log, require_signals, resample, stream_windows,
+                    VERDICT_LABELS, JointLog, LogError, LogWarning, read_joint_log, require_signals, resample, stream_windows,
                     verdict_id)
 
 from .dataset import LogSet
@@ -25,6 +26,10 @@ SMOOTH = 3  # windows in the causal majority vote behind run verdicts
 # Windows a forward pass when replaying as fast as possible: a 40-s log in one or two passes; on one
 # thread 256 took a batch of 40-s logs 11 % less time than 64.
 BATCH = 256
+
+
+class OtherArmWarning(LogWarning):
+    """A calibrated model reads a log of an arm (a JointState topic) other than the one it was calibrated on."""
 
 
 @dataclass
@@ -196,6 +201,20 @@ def check_log_set(data: LogSet, diag: Diagnoser) -> None:
         _check_log(diag, res.names, rate, (len(res.time_ns) - 1) / diag.rate_hz, path)
         if diag.preprocess.robot is not None:
             diag.prepare(res, path)  # a robot model of as many joints, and the signals it reads
+    _warn_if_other_arm(diag, data.topics, data.files[0] if len(data) == 1 else None)
+
+
+def _warn_if_other_arm(diag: Diagnoser, topics: list[str], path) -> None:
+    """Warn where logs are of another arm than the calibration's: the other arm of a rig names its joints alike,
+    and the joint check lets it through. A warning, not a refusal: a remapped topic may be the same robot."""
+    calibrated = diag.calibration.get("topic")
+    other = [t for t in topics if t and calibrated and t != calibrated]
+    if not other:
+        return
+    which = f"{path}: its arm is {other[0]}" if path else \
+        f"{len(other)} of {len(topics)} logs are of the arm(s) {', '.join(sorted(set(other)))}"
+    warnings.warn(f"{which}; the model was calibrated on {calibrated}, whose normal need not be this arm's: calibrate "
+                  "it on this arm's normal logs (jointdiag calibrate)", OtherArmWarning, stacklevel=3)
 
 
 def _check_log(diag: Diagnoser, names, rate_hz: float, duration_s: float, path) -> None:
@@ -219,6 +238,7 @@ def diagnose_log(path, diag: Diagnoser, *, sink=None, speed: float | None = None
     """Replay one log window by window through ``diag``; ``sink`` (a RerunSink factory) records it."""
     log = log or read_joint_log(path, joints=joints, **read_options)
     check_compatible(log, diag)
+    _warn_if_other_arm(diag, [log.topic], log.path)
     res = resample(log, diag.rate_hz)
     resampled_from = None if abs(log.rate_hz - diag.rate_hz) < 1e-3 * diag.rate_hz else log.rate_hz
     rec = sink(log, res) if sink else None  # the signals as logged

@@ -21,7 +21,7 @@ _MODULES = {
                 "Fault", "class_index", "class_of", "custom_fault", "fault_catalog", "get_fault", "parse_faults",
                 "verdict_id"),
     ".errors": ("AmbiguousTopicError", "ChangingJointsError", "ConfigError", "CorruptLogError", "JointDiagError",
-                "LogError", "MissingJointError", "MissingTopicError", "NotMcapError", "TooShortError",
+                "LogError", "LogWarning", "MissingJointError", "MissingTopicError", "NotMcapError", "TooShortError",
                 "TopicTypeError"),
     ".sim.dynamics": ("ArmParams", "PlanarArm"),
     ".sim.simulate": ("RunSpec", "SimulatedRuns", "SimulationConfig", "run_seed", "simulate_runs"),

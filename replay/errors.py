@@ -14,6 +14,11 @@ class JointDiagError(Exception):
         super().__init__(f"{path}: {message}" if path is not None else message)
 
 
+class LogWarning(UserWarning):
+    """A log is read, with a note its user must see: the CLI prints it as one line, batch keeps it in the run's
+    row (``message``)."""
+
+
 class ConfigError(JointDiagError):
     """An argument or parameter is out of range or unknown."""
 

@@ -26,7 +26,7 @@ import numpy as np
 import yaml
 
 from .decode import Decoded, decode_topic, general_decoder, is_joint_type
-from .errors import AmbiguousTopicError, ChangingJointsError, CorruptLogError, LogError, MissingJointError
+from .errors import AmbiguousTopicError, ChangingJointsError, CorruptLogError, LogError, LogWarning, MissingJointError
 from .faults import NORMAL_CLASS, class_of
 from .mapping import ArmTopics, ReadOptions, arm_name, map_arms, read_options
 from .mcap.scan import ChannelInfo, ScanResult, scan_mcap
@@ -37,7 +37,7 @@ SIGNALS = ("position", "velocity", "effort", "reference", "reference_velocity", 
 JOINT_SET_SLACK_S = 1.0  # a kept joint must be named within this long of its topic's first and last message
 
 
-class TruncatedLogWarning(UserWarning):
+class TruncatedLogWarning(LogWarning):
     """The log was cut off; it was read up to its last complete chunk."""
 
 

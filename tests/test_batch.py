@@ -242,7 +242,7 @@ def test_a_log_cut_off_mid_recording_is_diagnosed_and_says_so(cli, setup, tmp_pa
     run = pl.read_parquet(tmp_path / "r" / "runs.parquet").row(0, named=True)
     assert run["status"] == "ok" and run["windows"] > 0 and "cut off" in run["message"], run
     s = json.loads(cli("batch", cut, "--model", model, "--out", tmp_path / "j", "--json", check_rc=0).stdout)
-    assert len(s["cut_off_messages"]) == 1 and s["ok"] == 1
+    assert len(s["warning_messages"]) == 1 and s["ok"] == 1
 
 
 def test_an_alarm_before_a_faulty_runs_onset_is_counted_a_false_alarm(cli, setup, tmp_path):

@@ -216,3 +216,25 @@ def test_a_calibration_log_with_one_joints_reading_faulty_is_refused(cli, teleop
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1, proc.stderr
     assert f"{faulty}: " in proc.stderr and "of its windows of wrist_angle are unlike the other logs' normal" in proc.stderr
     assert not out.exists()
+
+
+def test_the_other_arm_of_the_rig_is_warned_of(cli, calibrated, robot, tmp_path):
+    """The right arm names its joints as the left, on which the model was calibrated: the joint check lets it
+    through (it was used silently); replay and evaluate warn in one line, batch keeps the warning in the row."""
+    log = write_teleop_log(tmp_path / "right.mcap", duration_s=20.0, sides=("right",), seed=81).path
+    right = ["--joint-topic", "/robot/arm_right_follow/joint_states", "--reference-topic",
+             "/robot/arm_right_lead/joint_states", "--joint-names", ",".join(ARM_JOINTS)]
+    note = (f"its arm is /robot/arm_right_follow/joint_states; the model was calibrated on {LEFT}, whose normal need "
+            "not be this arm's")
+    proc = cli("replay", log, "--model", calibrated, "--save", tmp_path / "r.rrd", *right, check_rc=0)
+    warning = [line for line in proc.stderr.splitlines() if "warning" in line]
+    assert warning == [f"jointdiag replay: warning: {log}: {note}: calibrate it on this arm's normal logs "
+                       "(jointdiag calibrate)"], proc.stderr
+    proc = cli("evaluate", calibrated, log, *right)  # before it finds no ground truth to score against
+    assert f"evaluate: warning: {log}: {note}" in proc.stderr, proc.stderr
+    s = json.loads(cli("batch", log, "--model", calibrated, "--out", tmp_path / "b", "--json", *right,
+                       check_rc=0).stdout)
+    assert s["ok"] == 1 and len(s["warning_messages"]) == 1 and note in s["warning_messages"][0], s
+    left = cli("replay", robot / "today" / "normal0.mcap", "--model", calibrated, "--save", tmp_path / "l.rrd", *MAP,
+               check_rc=0)
+    assert "warning" not in left.stderr  # its own arm

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from replay import FAULT_IDS, FAULTS, NO_VERDICT, NORMAL, JointDiagError, TruncatedLogWarning, read_arm_logs, verdict_id
+from replay import FAULT_IDS, FAULTS, NO_VERDICT, NORMAL, JointDiagError, LogWarning, read_arm_logs, verdict_id
 
 from .parts import PROB_COLUMNS, RUN_SCHEMA, WINDOW_SCHEMA, content_key, write_part
 
@@ -24,8 +24,8 @@ def analyse_log(path: str | Path, diag: Diagnoser, content_hash: str, rrd_dir: s
                 read_options: dict | None = None) -> tuple[list[dict], dict]:
     """One log -> (a run row per arm, the window columns: lists, float64 arrays for most numbers). Each arm is
     diagnosed on its own; a log that cannot be read gives one ``error`` row, an arm that cannot be diagnosed an
-    ``error`` row of its own; a cut-off log read to its last complete chunk gives ``ok`` rows whose ``message``
-    says how much was read. Never raises."""
+    ``error`` row of its own; a log read with a warning (cut off, read to its last complete chunk; another arm
+    than the model's calibration's) gives ``ok`` rows whose ``message`` says so. Never raises."""
     path = Path(path)
     t0 = time.perf_counter()
     base = {k: None for k in RUN_SCHEMA}
@@ -50,11 +50,11 @@ def analyse_log(path: str | Path, diag: Diagnoser, content_hash: str, rrd_dir: s
                     except JointDiagError as err:
                         runs.append({**base, "run_id": log.run_id, "topic": log.topic, "status": "error",
                                      "message": str(err)})
-        cut_off = "; ".join(str(w.message) for w in caught if issubclass(w.category, TruncatedLogWarning)) or None
+        notes = "; ".join(dict.fromkeys(str(w.message) for w in caught if issubclass(w.category, LogWarning))) or None
         for result in results:
             row = dict(base)
             _fill(row, windows, result)
-            row.update(status="ok", message=cut_off)
+            row.update(status="ok", message=notes)
             runs.append(row)
     except JointDiagError as err:
         runs = [{**base, "status": "error", "message": str(err)}]

@@ -184,8 +184,8 @@ def summarise(runs_path: Path, window_accuracy: float | None) -> dict:
                                key=lambda kv: VERDICT_IDS.index(kv[0]))}
            | ({NO_VERDICT_LABEL: verdicts[None]} if None in verdicts else {}),  # no window with all its samples
            "error_messages": messages["message"].to_list(),
-           "cut_off_messages": ok.filter(pl.col("message").is_not_null()).select("message").unique(maintain_order=True)
-                                 .head(20).collect()["message"].to_list(),  # read to their last complete chunk
+           "warning_messages": ok.filter(pl.col("message").is_not_null()).select("message").unique(maintain_order=True)
+                                 .head(20).collect()["message"].to_list(),  # ok, with a note: cut off, another arm
            "beyond_calibration_runs": int(ok.filter(pl.col("beyond_calibration_s") > 0).select(pl.len()).collect().item())}
     labelled = ok.filter(pl.col("truth").is_not_null() & pl.col("verdict").is_not_null())
     pairs = labelled.group_by("truth", "verdict").len().collect()
