@@ -46,7 +46,7 @@ MIN_HELD_OUT_WINDOWS = 100  # the threshold's tail is fitted on the top 10 % of 
 # per joint, as a fault sits on one (over all the joints, a fault on one of six counts a sixth). Each log judged
 # under the other logs' robot model, the normal calibration logs of development arms (seeds 80,000-80,002,
 # inside and outside the ranges, 10 of 40 s each; /work/exp/s15/devcal.py) reached at most 0.01 on 1 joint,
-# 0.17 on 3, FAULTY6 on 6; default 2-joint arms at 200 Hz, 2 to 4 logs: 0.10, 0.09, 0.30 (the features); the
+# 0.17 on 3, 0.05 on 6; default 2-joint arms at 200 Hz, 2 to 4 logs: 0.10, 0.09, 0.30 (the features); the
 # faulty teleop logs (2/3 of one log a reading fault) 0.73.
 FAULTY_SHARE = 0.5
 
