@@ -145,6 +145,9 @@ def _drawn_arms(args) -> list[replay.DrawnArm] | None:
                 raise ConfigError(f"{flag} needs --randomize")
         return None
     arms = DEFAULT_ARMS if args.arms is None else args.arms
+    if args.outside is not None and not args.outside > 1:  # the library's name for it is beyond
+        raise ConfigError(f"--outside must be > 1 (how far past its range a parameter is drawn: 1.5 is up to 1.5 "
+                          f"times), got {args.outside:g}")
     outside = {} if args.outside is None else {"outside": True, "beyond": args.outside}
     return replay.draw_arms(arms, args.joints, args.seed, _arm_ranges(args.arm_range), **outside)
 
@@ -153,7 +156,8 @@ def cmd_simulate(args) -> int:
     faults = replay.parse_faults(args.faults)
     config = _simulation_config(args)
     if isinstance(args.fault_joint, int) and args.fault_joint >= config.joints:
-        raise ConfigError(f"--fault-joint {args.fault_joint + 1}: the arm has {config.joints} joint(s)")
+        raise ConfigError(f"--fault-joint joint_{args.fault_joint + 1}: the arm has {config.joints} joint(s), joint_1"
+                          + (f" to joint_{config.joints}" if config.joints > 1 else ""))
     arms = _drawn_arms(args)
     normal_runs = args.normal_runs if args.normal_runs is not None else DEFAULT_NORMAL_RUNS if arms else 0
     summary = replay.simulate_folder(args.out, faults, args.runs_per_fault, config, onset_s=args.onset,

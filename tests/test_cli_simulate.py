@@ -49,12 +49,12 @@ def test_existing_folder_is_added_to(cli, tmp_path):
 
 @pytest.mark.parametrize("args, message", [
     (["--faults", "F1,F12"], "unknown fault id 'F12'"),
-    (["--duration", "0"], "duration s must be a positive number"),
-    (["--duration", "-3"], "duration s must be a positive number"),
-    (["--rate", "0"], "rate hz must be a positive number"),
+    (["--duration", "0"], "the duration (s) must be a positive number"),
+    (["--duration", "-3"], "the duration (s) must be a positive number"),
+    (["--rate", "0"], "the rate (Hz) must be a positive number"),
     (["--rate", "5000"], "above the integration rate"),
     (["--snr-db", "loud"], "SNR must be a number in dB"),
-    (["--fault-joint", "3"], "the arm has 1 joint"),
+    (["--fault-joint", "3"], "--fault-joint joint_3: the arm has 1 joint(s), joint_1"),
     (["--faults", "F3", "--onset", "1"], "onset 1 s is at or after the end of a 1-s run"),
 ])
 def test_bad_input_one_line_exit_2_nothing_written(cli, tmp_path, args, message):
@@ -148,7 +148,7 @@ def test_outside_arms(cli, tmp_path):
     (["--randomize", "--arm-range", "band_low_hz=0.1:0.5"], "a band could have low >= high"),
     (["--randomize", "--arm-range", "mass=1:2"], "unknown range 'mass'"),
     (["--randomize", "--arm-range", "mass_kg=heavy"], "expected NAME=LO:HI"),
-    (["--randomize", "--outside", "1"], "beyond must be a number > 1"),
+    (["--randomize", "--outside", "1"], "--outside must be > 1"),
     (["--fault-joint", "sometimes"], "or random, got 'sometimes'"),
 ])
 def test_bad_arm_arguments_one_line_exit_2_nothing_written(cli, tmp_path, args, message):

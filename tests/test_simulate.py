@@ -95,8 +95,8 @@ def test_same_seed_same_data_other_seed_other_data():
 
 
 @pytest.mark.parametrize("kwargs, message", [
-    ({"duration_s": 0}, "duration s must be a positive"),
-    ({"rate_hz": -5}, "rate hz must be a positive"),
+    ({"duration_s": 0}, "the duration (s) must be a positive"),
+    ({"rate_hz": -5}, "the rate (Hz) must be a positive"),
     ({"rate_hz": 2000}, "above the integration rate"),
     ({"snr_db": float("nan")}, "SNR must be a number"),
 ])
@@ -110,7 +110,7 @@ def test_bad_config(kwargs, message):
     ({"torque_limit": (60.0, 60.0, 60.0)}, "torque limit must be one positive number or one per joint"),
     ({"reference_band_hz": (0.5, 0.05)}, "reference band must be (low, high) with 0 < low < high Hz"),
     ({"reference_band_hz": (0.0, 0.5)}, "reference band must be (low, high) with 0 < low < high Hz"),
-    ({"bandwidth_rad_s": -30.0}, "bandwidth rad s must be a positive number"),
+    ({"bandwidth_rad_s": -30.0}, "the controller's bandwidth (rad/s) must be a positive number"),
 ])
 def test_bad_arm_settings_are_rejected(change, message):
     with pytest.raises(ConfigError, match=message.replace("(", r"\(").replace(")", r"\)")):

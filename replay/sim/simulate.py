@@ -32,6 +32,11 @@ MULTISINE_FREQ_HZ = (0.05, 0.5)  # the default reference band
 REFERENCE_SPAN = 0.8  # the reference never comes closer than 20 % of the range to a joint limit
 
 
+# The settings that must be positive, as a message names them.
+POSITIVE = {"duration_s": "the duration (s)", "rate_hz": "the rate (Hz)", "integration_hz": "the integration rate (Hz)",
+            "bandwidth_rad_s": "the controller's bandwidth (rad/s)"}
+
+
 @dataclass(frozen=True)
 class SimulationConfig:
     """Settings shared by every run of one batch (one arm: ``draw_arms`` gives many)."""
@@ -50,10 +55,10 @@ class SimulationConfig:
     arm_id: str = ""  # which drawn arm (``draw_arms``); empty for the default arm
 
     def __post_init__(self) -> None:
-        for name in ("duration_s", "rate_hz", "integration_hz", "bandwidth_rad_s"):
+        for name in POSITIVE:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ConfigError(f"{name.replace('_', ' ')} must be a positive number, got {value}")
+                raise ConfigError(f"{POSITIVE[name]} must be a positive number, got {value}")
         if self.rate_hz > self.integration_hz:
             raise ConfigError(f"rate {self.rate_hz:g} Hz is above the integration rate {self.integration_hz:g} Hz")
         if self.integration_hz < 1000:
