@@ -1,6 +1,7 @@
 """The closed loop: the fault signatures the paper's equations imply, timing, determinism."""
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -101,7 +102,7 @@ def test_same_seed_same_data_other_seed_other_data():
     ({"snr_db": float("nan")}, "SNR must be a number"),
 ])
 def test_bad_config(kwargs, message):
-    with pytest.raises(ConfigError, match=message):
+    with pytest.raises(ConfigError, match=re.escape(message)):
         SimulationConfig(**kwargs)
 
 
