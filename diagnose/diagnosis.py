@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from replay import (FAULT_IDS, N_CLASSES, NO_VERDICT, NO_VERDICT_LABEL, NORMAL_CLASS, UNKNOWN_CLASS, VERDICT_IDS,
-                    VERDICT_LABELS, JointLog, LogError, LogWarning, read_joint_log, require_signals, resample, stream_windows,
-                    verdict_id)
+                    VERDICT_LABELS, JointLog, LogError, LogWarning, read_joint_log, require_signals, resample,
+                    stream_windows, verdict_id)
 
 from .dataset import LogSet
 from .envelope import beyond_envelope

@@ -277,11 +277,13 @@ def replay_to_rerun(log_path, model_path, *, save=None, spawn=False, serve=False
     options = dict(read_options or {})
     # A robot model of the whole arm judges a joint with the others: they are read, the joint reported.
     whole_arm = bool(joint) and diag.preprocess.robot is not None and diag.preprocess.robot.joints > 1
-    if joint:
+    if joint and not whole_arm:
+        options["joints"] = [joint]
+    elif joint:
         calibrated = diag.calibration.get("joints")
-        if whole_arm and calibrated and joint not in calibrated:
+        if calibrated and joint not in calibrated:
             raise ConfigError(f"--joint {joint}: the model is calibrated for the joints {', '.join(calibrated)}")
-        options["joints"] = calibrated if whole_arm and calibrated else None if whole_arm else [joint]
+        options["joints"] = calibrated  # uncalibrated (None): the log's every joint, checked against the model
     logs = read_arm_logs(log_path, **options)
     if whole_arm and any(joint not in log.names for log in logs):
         raise ConfigError(f"--joint {joint}: the log's joints are {', '.join(logs[0].names)}", Path(log_path))

@@ -214,7 +214,8 @@ def test_a_calibration_log_with_one_joints_reading_faulty_is_refused(cli, teleop
     out = tmp_path / "robot.pt"
     proc = cli("calibrate", teleop_model, *sorted((robot / "normal").glob("*.mcap"))[:2], faulty, "--out", out, *MAP)
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1, proc.stderr
-    assert f"{faulty}: " in proc.stderr and "of its windows of wrist_angle are unlike the other logs' normal" in proc.stderr
+    assert f"{faulty}: " in proc.stderr, proc.stderr
+    assert "of its windows of wrist_angle are unlike the other logs' normal" in proc.stderr
     assert not out.exists()
 
 
