@@ -20,7 +20,8 @@ beyond it is diagnosed by a health check that never saw such motion (see :mod:`e
 Each log is split in time: its first 70 % fits, its last 30 % is held out for the thresholds;
 with several logs the features' threshold is set on each log scored against the others.
 With several logs, each is checked against the health check fitted on the others (its physics
-under the other logs' robot model): a log that looks faulty to them is refused. One arm (one JointState topic) is calibrated at a time.
+under the other logs' robot model): a log that looks faulty to them is refused. One arm (one
+JointState topic) is calibrated at a time.
 """
 
 from __future__ import annotations
@@ -45,7 +46,7 @@ MIN_HELD_OUT_WINDOWS = 100  # the threshold's tail is fitted on the top 10 % of 
 # A log is refused where the health check of the other logs flags more than this share of one joint's windows:
 # per joint, as a fault sits on one (over all the joints, a fault on one of six counts a sixth). Each log judged
 # under the other logs' robot model, the normal calibration logs of development arms (seeds 80,000-80,002,
-# inside and outside the ranges, 10 of 40 s each; /work/exp/s15/devcal.py) reached at most 0.01 on 1 joint,
+# inside and outside the ranges, 10 of 40 s each, the transfer bench's models) reached at most 0.01 on 1 joint,
 # 0.17 on 3, 0.05 on 6; default 2-joint arms at 200 Hz, 2 to 4 logs: 0.10, 0.09, 0.30 (the features); the
 # faulty teleop logs (2/3 of one log a reading fault) 0.73.
 FAULTY_SHARE = 0.5
@@ -177,14 +178,16 @@ def _refuse_faulty_logs(data: LogSet, parts: tuple[LogSet, LogSet], others: list
                         windows, features, detectors, health_of) -> None:
     """A log that the health check fitted on the *other* logs flags for much of one joint's windows shows a fault
     (or another robot): refuse it. (The network's own classes are no test: on a robot unlike its training arms
-    they are not to be trusted before calibration.) The physics detectors read each log under the robot model of
-    the other logs, their thresholds set on the other logs' held-out parts under it: the robot model of all the
-    logs absorbs much of a faulty log's fault (a wrist reading 0 for 2/3 of one of three teleop logs passed, its
-    tracking residual's threshold 20 times that of the other two logs alone). The detectors' thresholds are those
-    of the calibration (``detectors``: the windows and their logs) on the other logs: the sensor signature's, of
-    each log under the others' model, as a new log reads (on the other logs' held-out parts 40-86 % of a normal
-    2-joint log's windows were flagged). The features keep the one pass of the network over the robot model of
-    all the logs (a pass a log would cost as much again each)."""
+    they are not to be trusted before calibration.)
+
+    The log's physics are read under the robot model of the other logs: the robot model of all the logs absorbs
+    much of a faulty log's fault (a wrist reading 0 for 2/3 of one of three teleop logs passed, its tracking
+    residual's threshold 20 times that of the other two logs alone). The residual channels' thresholds are set on
+    the other logs' held-out parts under that model; the detectors' (signature, actuator) on the calibration's
+    ``detectors`` of the other logs (the windows and their logs: each under its own other-logs model, as a new log
+    reads; on held-out parts of logs the model was fitted on, 40-86 % of a normal 2-joint log's windows were
+    flagged). The features keep the one pass of the network over the robot model of all the logs (a pass a log
+    would cost as much again each)."""
     (fit, held), (w_fit, w_held), (f_fit, f_held), (det_out, det_run) = parts, windows, features, detectors
     shares = []  # per log, the share of each joint's windows flagged
     for r in range(len(data)):
