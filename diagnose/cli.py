@@ -181,11 +181,11 @@ def cmd_train(args) -> int:
     if not replay.find_logs(args.data):
         raise ConfigError(f"{' '.join(args.data)}: holds no .mcap logs")
     replay.prepare_out_file(args.out)  # before the training, not after it
+    cfg = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, patience=args.patience,
+                      seed=args.seed)  # checked before the logs are read
     signals = None if args.signals is None else args.signals.split(",")
     ws = load_windows(args.data, args.input, args.window, args.stride, rate_hz=args.rate, signals=signals,
                       **read_options(args))
-    cfg = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, patience=args.patience,
-                      seed=args.seed)
     result = fit_on_windows(ws, args.model, args.input, args.split, cfg)
     diag = result.diagnoser
     result.attach_maps(seed=args.seed)

@@ -52,8 +52,10 @@ def test_bad_input_one_line_exit_2_no_checkpoint(cli, data, tmp_path, case):
         proc, msg = cli("train", data / "train", "--model", "transformer", "--out", model), "invalid choice"
     elif case == "long-window":
         proc, msg = cli("train", data / "train", "--window", 5000, "--out", model), "fewer than one window of 5000"
-    elif case == "no-epochs":
-        proc, msg = cli("train", data / "train", "--epochs", 0, "--out", model), "--epochs must be a whole number >= 1"
+    elif case == "no-epochs":  # said before the logs are read (a folder too small to train on said that first)
+        (tmp_path / "odd").mkdir()
+        (tmp_path / "odd" / "notes.mcap").write_text("not a log")
+        proc, msg = cli("train", tmp_path / "odd", "--epochs", 0, "--out", model), "--epochs must be a whole number >= 1"
     elif case == "out-is-a-folder":  # refused before the training, not after it
         (tmp_path / "models").mkdir()
         proc, msg = cli("train", data / "train", "--out", tmp_path / "models"), "models: is a folder; give a file name"
