@@ -66,13 +66,17 @@ def test_batch_tables_and_summary(cli, setup, tmp_path):
     assert (total - 1).abs().max() < 1e-4
     assert s["run_accuracy"] is not None and len(s["confusion"]) == 10
     # Chunks, parts and the consolidation add nothing and lose nothing: the tables are the plain
-    # per-log function's rows.
+    # per-log function's rows, computed on one BLAS thread as the CLI does (cli.main: a second
+    # thread sums in another order, and the health scores differ in their last bits).
+    from threadpoolctl import threadpool_limits
+
     from diagnose import Diagnoser, analyse_log
     from diagnose.batch.parts import RUN_SCHEMA, WINDOW_SCHEMA
     from replay import file_hash
 
     diag = Diagnoser.load(model)
-    rows = [analyse_log(p, diag, file_hash(p)) for p in sorted(logs.glob("*.mcap"))]
+    with threadpool_limits(limits=1, user_api="blas"):
+        rows = [analyse_log(p, diag, file_hash(p)) for p in sorted(logs.glob("*.mcap"))]
     expected_runs = pl.DataFrame([r for log_runs, _ in rows for r in log_runs], schema=RUN_SCHEMA)
     assert runs.drop("processing_s").sort("file").equals(expected_runs.drop("processing_s").sort("file"))
     expected_windows = pl.concat([pl.DataFrame(w, schema=WINDOW_SCHEMA) for _, w in rows])
