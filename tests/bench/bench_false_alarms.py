@@ -1,10 +1,13 @@
 """Issue 10's false-alarm target: 50 normal runs of 120 s of held-out arms, calibrated on 10 normal runs of 40 s.
 
     python tests/bench/bench_false_alarms.py MODEL-J1.pt [MODEL-J3.pt ...] [--runs 50] [--work DIR]
+        [--false-alarms-per-hour F]
 
 MODEL-Jn.pt: a model of n-joint randomised arms (e.g. ``model-jN.pt`` of ``jointdiag bench --transfer``).
 For each model one arm is drawn inside the ranges from a seed no test or bench uses; the runs go
 through ``jointdiag batch``. Prints the runs with a fault verdict and the window false-alarm rate.
+``--false-alarms-per-hour`` is calibrate's (its default unless given): the runs hold 100 minutes of each
+joint, so at 0.1 a joint an hour a 6-joint arm expects one false window among them.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ def main() -> None:
     ap.add_argument("models", nargs="+", type=Path)
     ap.add_argument("--runs", type=int, default=50)
     ap.add_argument("--work", type=Path, default=None)
+    ap.add_argument("--false-alarms-per-hour", type=str, default=None, metavar="F")
     args = ap.parse_args()
     root = args.work or Path(tempfile.mkdtemp(prefix="bench-false-alarms-"))
     for model in args.models:
@@ -44,9 +48,11 @@ def main() -> None:
         if not normal.exists():
             simulate_folder(normal, [NORMAL], args.runs, SimulationConfig(duration_s=120.0, joints=joints),
                             seed=SEED + 2, arms=[arm], progress=False)
-        cal, out = root / f"cal-{tag}.pt", root / f"report-{tag}"
+        rate = [] if args.false_alarms_per_hour is None else ["--false-alarms-per-hour", args.false_alarms_per_hour]
+        suffix = "" if not rate else f"-fa{args.false_alarms_per_hour}"
+        cal, out = root / f"cal-{tag}{suffix}.pt", root / f"report-{tag}{suffix}"
         jd = [sys.executable, "-m", "diagnose.cli"]
-        subprocess.run([*jd, "calibrate", str(model), str(calib), "--out", str(cal)], check=True,
+        subprocess.run([*jd, "calibrate", str(model), str(calib), "--out", str(cal), *rate], check=True,
                        stdout=subprocess.DEVNULL)
         subprocess.run([*jd, "batch", str(normal), "--model", str(cal), "--out", str(out)], check=True,
                        stdout=subprocess.DEVNULL)
