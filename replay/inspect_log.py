@@ -178,13 +178,23 @@ def _pairs(decoded: dict[str, Decoded], time_source: str) -> list[dict]:
                 continue
             leader, follower = _direction(a, b, k, da, db)
             lead_pos, follow_pos = (pa, pb) if leader == a else (pb, pa)
-            offset = np.nanmean(follow_pos - lead_pos, axis=0)
+            offset = _finite_mean(follow_pos - lead_pos)
             out.append({"kind": "leader/follower", "leader": leader, "follower": follower, "joints": common,
-                        "correlation": round(float(np.nanmean(r)), 4),
-                        "joint_correlation": {n: None if np.isnan(c) else round(float(c), 4) for n, c in zip(common, r)},
-                        "lag_ms": round(abs(k) * 1e3 / rate, 1),
-                        "mean_offset": {n: round(float(o), 4) for n, o in zip(common, offset)}})
+                        "correlation": round(float(np.nanmean(r)), 4), "joint_correlation": _per_joint(common, r),
+                        "lag_ms": round(abs(k) * 1e3 / rate, 1), "mean_offset": _per_joint(common, offset)})
     return out
+
+
+def _per_joint(names: list[str], values: np.ndarray) -> dict:
+    """{joint: value to 4 decimals}, None where there is no number (JSON has no NaN)."""
+    return {n: None if np.isnan(v) else round(float(v), 4) for n, v in zip(names, values)}
+
+
+def _finite_mean(x: np.ndarray) -> np.ndarray:
+    """Per column mean over the finite rows; NaN for a column with none (a joint that never read a number)."""
+    ok = np.isfinite(x)
+    n = ok.sum(axis=0)
+    return np.where(n > 0, np.where(ok, x, 0.0).sum(axis=0) / np.maximum(n, 1), np.nan)
 
 
 def _direction(a: str, b: str, k: int, da: Decoded, db: Decoded) -> tuple[str, str]:

@@ -11,8 +11,8 @@ import pytest
 import yaml
 from foreign import write_foreign_log
 from mcap.reader import make_reader
-from robots import (ARM_JOINTS, FRANKA_JOINTS, GRIPPER, JTC_TOPIC, UR_JOINTS, Fault, inject_fault, write_franka_log,
-                    write_jtc_bag, write_teleop_log)
+from robots import (ARM_JOINTS, FRANKA_JOINTS, GRIPPER, JTC_TOPIC, UR_JOINTS, Fault, inject_fault,
+                    rewrite_joint_states, write_franka_log, write_jtc_bag, write_teleop_log)
 from rrd import read_rrd
 
 from diagnose import Diagnoser, TrainConfig, fit_on_windows, load_windows, replay_to_rerun
@@ -118,6 +118,31 @@ def test_inspect_teleop_finds_leaders_and_suggests_flags(cli, logs):
     assert [a["joint_topic"] for a in mapped["arms"]] == [LEFT, RIGHT]
     assert all(a["signals"] == ["position", "velocity", "effort", "reference", "reference_velocity"]
                for a in mapped["arms"])
+
+
+def test_inspect_a_follower_joint_that_never_reads_a_number(cli, logs, tmp_path):
+    """A dead encoder (NaN throughout on one follower joint): the pair is still found, that joint's figures
+    are null in strict JSON, and no numpy warning reaches the user."""
+    elbow = ARM_JOINTS.index("elbow")
+
+    def dead(t_s, names, pos, vel, eff):
+        pos, vel = pos.copy(), vel.copy()
+        pos[:, elbow] = vel[:, elbow] = np.nan
+        return pos, vel, eff
+
+    path = rewrite_joint_states(logs["teleop"].path, tmp_path / "dead-elbow.mcap", topic=LEFT, edit=dead)
+    proc = cli("inspect", path, "--json", check_rc=0)
+    assert proc.stderr == ""
+
+    def no_nan(name):
+        raise AssertionError(f"{name} in the JSON")
+
+    d = json.loads(proc.stdout, parse_constant=no_nan)
+    pair = next(p for p in d["pairs"] if p["follower"] == LEFT)
+    assert pair["leader"] == LEFT_LEAD and pair["mean_offset"]["elbow"] is None
+    assert pair["joint_correlation"]["elbow"] is None and abs(pair["mean_offset"]["waist"]) < 0.1
+    assert next(j for j in d["joint_topics"] if j["topic"] == LEFT)["nonfinite_samples"] > 0
+    assert cli("inspect", path, check_rc=0).stderr == ""
 
 
 def test_leader_follower_arms_read_as_asked(logs):
