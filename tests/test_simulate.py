@@ -6,7 +6,7 @@ import re
 import numpy as np
 import pytest
 
-from replay import ConfigError, RunSpec, SimulationConfig, get_fault, run_seed, simulate_runs
+from replay import NORMAL, ConfigError, RunSpec, SimulationConfig, get_fault, run_seed, simulate_runs
 
 CLEAN = SimulationConfig(duration_s=6.0, snr_db=math.inf)
 
@@ -169,16 +169,20 @@ def test_a_log_opens_in_the_loops_steady_state():
     assert cmd_step[:5].max() < 3 * np.median(np.abs(np.diff(r.command[b, :, 0]))) + 1e-9
 
 
-def test_a_runs_noise_before_its_onset_is_that_of_its_healthy_signals():
-    """A sensor's noise is the sensor's: before a fault's onset it is at the SNR of the healthy signals, whatever
-    the fault does after it (a stuck reading makes the controller's torque swing, which once raised the noise
-    before the onset too)."""
-    spec = RunSpec(get_fault("F8"), seed=4, onset_s=5.0)
-    clean = simulate_runs(SimulationConfig(duration_s=10.0, snr_db=math.inf), [spec])
-    noisy = simulate_runs(SimulationConfig(duration_s=10.0, snr_db=10.0), [spec])
+@pytest.mark.parametrize("fault", ["F8", "F6"])
+def test_a_run_with_a_mid_run_onset_has_the_noise_of_its_normal_twin(fault):
+    """A sensor's noise is the sensor's, whatever the fault does: a run whose fault starts mid-run carries the
+    noise of the normal run of its seed, sample for sample, so it is that run until the onset. (Sized on the
+    whole run, a stuck reading's torque swings raised the noise before the onset; sized on the part before it,
+    a few seconds of the slow reference lowered it.)"""
+    specs = [RunSpec(get_fault(fault), seed=4, onset_s=5.0), RunSpec(NORMAL, seed=4)]
+    clean = simulate_runs(SimulationConfig(duration_s=20.0, snr_db=math.inf), specs)
+    noisy = simulate_runs(SimulationConfig(duration_s=20.0, snr_db=10.0), specs)
     before = clean.time_s < 5.0
-    for name in ("position", "effort"):
-        c, n = getattr(clean, name)[0][before], getattr(noisy, name)[0][before]
-        np.testing.assert_allclose((n - c).std(0) / (c.std(0) * 10 ** -0.5), 1.0, rtol=0.1)
-    whole = clean.effort[0].std(0) / clean.effort[0][before].std(0)
-    assert whole > 1.5  # the whole run's level would be another
+    for name in ("position", "velocity", "effort"):
+        c, n = getattr(clean, name), getattr(noisy, name)
+        np.testing.assert_allclose(n[0][before], n[1][before], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(n[0] - c[0], n[1] - c[1], rtol=0, atol=1e-9)
+        assert np.abs(n[0][~before] - n[1][~before]).max() > 0.01  # the fault shows after the onset
+    np.testing.assert_allclose((noisy.effort[1] - clean.effort[1]).std(0) / (clean.effort[1].std(0) * 10 ** -0.5),
+                               1.0, rtol=0.1)  # at the SNR

@@ -17,7 +17,7 @@ Gains are tuned per joint on the inertia at the home pose: a critically damped 3
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -27,7 +27,6 @@ from ..faults import BURST_GAP_S, BURST_S, NORMAL, Fault
 
 MULTISINE_COMPONENTS = 4
 WARMUP_S = 0.5  # of the closed loop before a log starts: 6 time constants at 12.5 rad/s, half the slowest range
-MIN_HEALTHY_S = 1.0  # a run's healthy part sets its noise level from this long (shorter: the whole run's)
 MULTISINE_FREQ_HZ = (0.05, 0.5)  # the default reference band
 REFERENCE_SPAN = 0.8  # the reference never comes closer than 20 % of the range to a joint limit
 
@@ -222,12 +221,28 @@ def _hard_stops(q: np.ndarray, qd: np.ndarray, limit: float) -> tuple[np.ndarray
 def simulate_runs(config: SimulationConfig, specs: list[RunSpec]) -> SimulatedRuns:
     """Simulate every run in ``specs`` at once and return the recorded signals."""
     _check_specs(config, specs)
+    # A run whose fault starts mid-run is simulated beside its healthy twin (its seed, no fault), whose
+    # signals set its noise level: the sensors' noise is theirs, not the fault's, before and after the onset.
+    twins = [b for b, s in enumerate(specs) if not s.fault.is_normal and s.onset_s > 0]
+    every = list(specs) + [replace(specs[b], fault=NORMAL, onset_s=0.0) for b in twins]
+    rngs = [np.random.default_rng(spec.seed) for spec in every]
+    arrays = _integrate(config, every, rngs)
+    level = list(range(len(specs)))
+    for k, b in enumerate(twins):
+        level[b] = len(specs) + k
+    _add_noise(arrays, rngs[:len(specs)], config.snr_db, level)
+    arrays = {name: a[:len(specs)] for name, a in arrays.items()}
+    return SimulatedRuns(config=config, specs=list(specs), time_s=np.arange(config.samples) / config.rate_hz,
+                         **arrays)
+
+
+def _integrate(config: SimulationConfig, specs: list[RunSpec], rngs: list[np.random.Generator]) -> dict:
+    """The runs' clean signals, {name: [B, N, J]}: the closed loop integrated, every run at once."""
     arm = PlanarArm(config.arm_params)
     B, J, N, sub, dt = len(specs), config.joints, config.samples, config.substeps, config.dt
     limit, tau_max = config.joint_limit_rad, config.torque_limits
     kp, kd = _pd_gains(arm, config.bandwidth_rad_s)
 
-    rngs = [np.random.default_rng(spec.seed) for spec in specs]
     ref = [_reference_params(rng, J, limit, config.reference_band_hz) for rng in rngs]
     centre, amplitude, freq, phase = (np.stack([p[i] for p in ref]) for i in range(4))
 
@@ -288,20 +303,16 @@ def simulate_runs(config: SimulationConfig, specs: list[RunSpec]) -> SimulatedRu
             q, qd = integrate(q, qd, delivered)
             step += 1
 
-    arrays = {name: np.ascontiguousarray(a.transpose(1, 0, 2)) for name, a in out.items()}
-    healthy = [0 if s.fault.is_normal else int(math.ceil(n / sub - 1e-9)) for s, n in zip(specs, onset_step)]
-    _add_noise(arrays, rngs, config.snr_db, healthy, int(round(MIN_HEALTHY_S * config.rate_hz)))
-    return SimulatedRuns(config=config, specs=list(specs), time_s=np.arange(N) / config.rate_hz, **arrays)
+    return {name: np.ascontiguousarray(a.transpose(1, 0, 2)) for name, a in out.items()}
 
 
-def _add_noise(arrays: dict, rngs: list[np.random.Generator], snr_db: float, healthy: list[int],
-               min_healthy: int) -> None:
-    """White Gaussian noise on what the sensors and the actuator report, at ``snr_db``.
+def _add_noise(arrays: dict, rngs: list[np.random.Generator], snr_db: float, level: list[int]) -> None:
+    """White Gaussian noise at ``snr_db`` on what the sensors and the actuator report of each run ``b`` of
+    ``rngs``, its signal power the variance (per joint and channel) of run ``level[b]``'s clean signal.
 
-    The signal power is the variance of the clean signal (per run, joint and channel) over the
-    run, or over its healthy part where it has ``healthy[b]`` >= ``min_healthy`` samples before a
-    fault's onset: a sensor's noise is the sensor's, not the fault's to come (over the whole run an
-    F8 onset run had three times the effort noise before its onset, which the health check flagged).
+    A run's own level, or its healthy twin's where its fault starts mid-run: over the whole run an F8
+    onset run had three times the effort noise before its onset (the health check flagged it), and over
+    the part before the onset a few seconds of the slow reference gave 0.6-0.85 times a normal run's.
     A constant signal (a stuck sensor, a dead actuator, from the start) gets no noise, so F8 reads
     exactly 0.3, F9 exactly 0 and F3 delivers exactly 30 N m.
     """
@@ -310,8 +321,7 @@ def _add_noise(arrays: dict, rngs: list[np.random.Generator], snr_db: float, hea
     scale = 10.0 ** (-snr_db / 20.0)
     for b, rng in enumerate(rngs):
         for name in ("position", "velocity", "effort"):
-            clean = arrays[name][b]
-            level = clean[:healthy[b]] if healthy[b] >= min_healthy else clean
-            std = level.std(axis=0) * scale
-            std[std < 1e-12 * (1 + np.abs(level).max(axis=0))] = 0.0  # constants stay exact
+            clean, of = arrays[name][b], arrays[name][level[b]]
+            std = of.std(axis=0) * scale
+            std[std < 1e-12 * (1 + np.abs(of).max(axis=0))] = 0.0  # constants stay exact
             arrays[name][b] = clean + rng.standard_normal(clean.shape) * std
