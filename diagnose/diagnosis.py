@@ -31,6 +31,10 @@ BATCH = 256
 class OtherArmWarning(LogWarning):
     """A calibrated model reads a log of an arm (a JointState topic) other than the one it was calibrated on."""
 
+    def __init__(self, message: str, topic: str | None = None):
+        super().__init__(message)
+        self.topic = topic  # the arm warned of, where it is one (batch puts the warning on that arm's row)
+
 
 @dataclass
 class RunDiagnosis:
@@ -212,9 +216,10 @@ def _warn_if_other_arm(diag: Diagnoser, topics: list[str], path) -> None:
     if not other:
         return
     which = f"{path}: its arm is {other[0]}" if path else \
-        f"{len(other)} of {len(topics)} logs are of the arm(s) {', '.join(sorted(set(other)))}"
-    warnings.warn(f"{which}; the model was calibrated on {calibrated}, whose normal need not be this arm's: calibrate "
-                  "it on this arm's normal logs (jointdiag calibrate)", OtherArmWarning, stacklevel=3)
+        f"{len(other)} of {len(topics)} arms read are of the arm(s) {', '.join(sorted(set(other)))}"
+    warnings.warn(OtherArmWarning(f"{which}; the model was calibrated on {calibrated}, whose normal need not be this "
+                                  "arm's: calibrate it on this arm's normal logs (jointdiag calibrate)",
+                                  other[0] if path else None), stacklevel=3)
 
 
 def _check_log(diag: Diagnoser, names, rate_hz: float, duration_s: float, path) -> None:

@@ -18,6 +18,7 @@ from robots import ARM_JOINTS, Fault, write_jtc_bag, write_teleop_log
 from rrd import read_rrd
 
 LEFT, LEFT_LEAD = "/robot/arm_left_follow/joint_states", "/robot/arm_left_lead/joint_states"
+RIGHT = "/robot/arm_right_follow/joint_states"
 MAP = ["--joint-topic", LEFT, "--reference-topic", LEFT_LEAD, "--joint-names", ",".join(ARM_JOINTS)]
 SIGNALS = "position,velocity,effort,reference"
 FAULTS = (Fault("frozen", "elbow", 14.0), Fault("zeroed", "wrist_angle", 17.5), Fault("offset", "shoulder", 21.0, 0.05))
@@ -225,8 +226,7 @@ def test_the_other_arm_of_the_rig_is_warned_of(cli, calibrated, robot, tmp_path)
     log = write_teleop_log(tmp_path / "right.mcap", duration_s=20.0, sides=("right",), seed=81).path
     right = ["--joint-topic", "/robot/arm_right_follow/joint_states", "--reference-topic",
              "/robot/arm_right_lead/joint_states", "--joint-names", ",".join(ARM_JOINTS)]
-    note = (f"its arm is /robot/arm_right_follow/joint_states; the model was calibrated on {LEFT}, whose normal need "
-            "not be this arm's")
+    note = f"its arm is {RIGHT}; the model was calibrated on {LEFT}, whose normal need not be this arm's"
     proc = cli("replay", log, "--model", calibrated, "--save", tmp_path / "r.rrd", *right, check_rc=0)
     warning = [line for line in proc.stderr.splitlines() if "warning" in line]
     assert warning == [f"jointdiag replay: warning: {log}: {note}: calibrate it on this arm's normal logs "
@@ -236,6 +236,16 @@ def test_the_other_arm_of_the_rig_is_warned_of(cli, calibrated, robot, tmp_path)
     s = json.loads(cli("batch", log, "--model", calibrated, "--out", tmp_path / "b", "--json", *right,
                        check_rc=0).stdout)
     assert s["ok"] == 1 and len(s["warning_messages"]) == 1 and note in s["warning_messages"][0], s
+    # Both arms of one log in a batch: the warning is the right arm's row's, not the left's.
+    both = write_teleop_log(tmp_path / "both.mcap", duration_s=20.0, seed=82).path
+    two = ["--joint-topic", f"{LEFT},{RIGHT}", "--reference-topic", f"{LEFT_LEAD},/robot/arm_right_lead/joint_states",
+           "--joint-names", ",".join(ARM_JOINTS)]
+    for extra in ([], ["--rrd"]):
+        out = tmp_path / f"b2{len(extra)}"
+        cli("batch", both, "--model", calibrated, "--out", out, *two, *extra, check_rc=0)
+        rows = pl.read_parquet(out / "runs.parquet")
+        messages = dict(zip(rows["topic"], rows["message"]))
+        assert messages[LEFT] is None and note in messages[RIGHT], messages
     left = cli("replay", robot / "today" / "normal0.mcap", "--model", calibrated, "--save", tmp_path / "l.rrd", *MAP,
                check_rc=0)
     assert "warning" not in left.stderr  # its own arm

@@ -50,11 +50,13 @@ def analyse_log(path: str | Path, diag: Diagnoser, content_hash: str, rrd_dir: s
                     except JointDiagError as err:
                         runs.append({**base, "run_id": log.run_id, "topic": log.topic, "status": "error",
                                      "message": str(err)})
-        notes = "; ".join(dict.fromkeys(str(w.message) for w in caught if issubclass(w.category, LogWarning))) or None
+        said = [w.message for w in caught if issubclass(w.category, LogWarning)]
         for result in results:
             row = dict(base)
             _fill(row, windows, result)
-            row.update(status="ok", message=notes)
+            # The log's warnings (cut off) on each of its arms' rows, an arm's own (another arm's) on its row.
+            mine = [str(m) for m in said if getattr(m, "topic", None) in (None, result.topic)]
+            row.update(status="ok", message="; ".join(dict.fromkeys(mine)) or None)
             runs.append(row)
     except JointDiagError as err:
         runs = [{**base, "status": "error", "message": str(err)}]
