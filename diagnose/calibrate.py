@@ -137,14 +137,15 @@ def calibrate(diag: Diagnoser, data: LogSet, false_alarms_per_hour: float = DEFA
                                false_alarms_per_hour, x_held, pre.residual_indices, feature_scores, det_held_out)
 
     if len(data) > 1:
-        _refuse_faulty_logs(data, (fit, held), others, pre, (w_fit, w_held), (f_fit, f_held), (det_out, det_run),
-                            health_of)
         # The features' threshold from each log scored by the other logs' Gaussian: another day's
         # trajectories move the features more than the rest of the same log does.
-        health = health_of(slice(None), slice(None), x_held_in, det_out, out_of_group_scores(
-            np.concatenate([f_fit, f_held]), np.concatenate([w_fit.run, w_held.run])))
+        log_of = np.concatenate([w_fit.run, w_held.run])
+        across = out_of_group_scores(np.concatenate([f_fit, f_held]), log_of)
+        log_check = _refuse_faulty_logs(data, (fit, held), others, pre, (w_fit, w_held), (f_fit, f_held),
+                                        (det_out, det_run), (across, log_of), health_of)
+        health = health_of(slice(None), slice(None), x_held_in, det_out, across)
     else:
-        health = health_of(slice(None), slice(None), x_held_in, det_out)
+        health, log_check = health_of(slice(None), slice(None), x_held_in, det_out), None
     report = {"files": [str(f) for f in data.files], "hashes": list(data.hashes), "joints": list(data.logs[0].names),
               "topic": data.topics[0],  # the arm's JointState topic: another arm's logs are warned of
               "seconds": float(sum(len(r.time_ns) for r in data.logs) / diag.rate_hz),
@@ -159,6 +160,7 @@ def calibrate(diag: Diagnoser, data: LogSet, false_alarms_per_hour: float = DEFA
               "false_alarms_per_hour": false_alarms_per_hour,
               "held_out_normal_verdicts": float((health.score(f_held, x_held_in, det_held) <= health.threshold).mean()),
               "held_out_network_normal": float((proba_held.argmax(1) == NORMAL_CLASS).mean()),
+              "least_normal_log": log_check,  # None: one log, which no other could judge
               "base_model": diag.identity, "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
     calibrated = dataclasses.replace(diag, preprocess=pre, health=health, calibration=report,
                                      created=report["created"])
@@ -175,9 +177,9 @@ def _rows(detectors: dict[str, np.ndarray], rows) -> dict[str, np.ndarray]:
 
 
 def _refuse_faulty_logs(data: LogSet, parts: tuple[LogSet, LogSet], others: list[RobotModel], pre: Preprocessor,
-                        windows, features, detectors, health_of) -> None:
+                        windows, features, detectors, feature_scores, health_of) -> dict:
     """A log that the health check fitted on the *other* logs flags for much of one joint's windows shows a fault
-    (or another robot): refuse it. (The network's own classes are no test: on a robot unlike its training arms
+    (or another robot): refuse it; else return the least normal log, its joint and share of flagged windows. (The network's own classes are no test: on a robot unlike its training arms
     they are not to be trusted before calibration.)
 
     The log's physics are read under the robot model of the other logs: the robot model of all the logs absorbs
@@ -186,18 +188,24 @@ def _refuse_faulty_logs(data: LogSet, parts: tuple[LogSet, LogSet], others: list
     the other logs' held-out parts under that model; the detectors' (signature, actuator) on the calibration's
     ``detectors`` of the other logs (the windows and their logs: each under its own other-logs model, as a new log
     reads; on held-out parts of logs the model was fitted on, 40-86 % of a normal 2-joint log's windows were
-    flagged). The features keep the one pass of the network over the robot model of all the logs (a pass a log
-    would cost as much again each)."""
+    flagged). With two logs, the other log's detectors were read under a model fitted on this log alone: a fault
+    in it can raise their thresholds; three logs or more dilute it. The features keep the one pass of the
+    network over the robot model of all the logs (a pass a log would cost as much again each), their threshold
+    set as the calibration's, on the other logs' windows each scored by the Gaussian of the logs but its own
+    (``feature_scores``: the scores and each window's log; this log's windows among those Gaussians', which
+    only widens them)."""
     (fit, held), (w_fit, w_held), (f_fit, f_held), (det_out, det_run) = parts, windows, features, detectors
+    across, log_of = feature_scores
     shares = []  # per log, the share of each joint's windows flagged
     for r in range(len(data)):
         wf = fit.windows(lambda _: others[r], runs=[r], labelled_only=False)
         wh = held.windows(lambda _: others[r], labelled_only=False)
         mine_fit, mine_held, rest = w_fit.run == r, w_held.run == r, wh.run != r
         # the same windows as the pass over the robot model of all the logs: only their residual channels differ
-        assert np.array_equal(wf.end_s, w_fit.end_s[mine_fit]) and np.array_equal(wh.end_s, w_held.end_s)
+        assert all(np.array_equal(getattr(wf, k), getattr(w_fit, k)[mine_fit]) and
+                   np.array_equal(getattr(wh, k), getattr(w_held, k)) for k in ("run", "joint", "end_s"))
         x_held, det_held = pre(wh.x), pre.detectors(wh.x)
-        health = health_of(~mine_fit, ~mine_held, x_held[rest], _rows(det_out, det_run != r))
+        health = health_of(~mine_fit, ~mine_held, x_held[rest], _rows(det_out, det_run != r), across[log_of != r])
         mine = np.concatenate([health.score(f_fit[mine_fit], pre(wf.x), pre.detectors(wf.x)),
                                health.score(f_held[mine_held], x_held[~rest], _rows(det_held, ~rest))])
         flagged = mine > health.threshold
@@ -205,7 +213,8 @@ def _refuse_faulty_logs(data: LogSet, parts: tuple[LogSet, LogSet], others: list
         J = len(data.logs[r].names)
         shares.append(np.bincount(joint_of[flagged], minlength=J) / np.maximum(np.bincount(joint_of, minlength=J), 1))
     worst = int(np.argmax([s.max() for s in shares]))  # the log to leave out first
-    if shares[worst].max() > FAULTY_SHARE:
-        raise ConfigError(f"{100 * shares[worst].max():.0f} % of its windows of "
-                          f"{data.logs[worst].names[int(shares[worst].argmax())]} are unlike the other logs' normal "
+    share, joint = float(shares[worst].max()), data.logs[worst].names[int(shares[worst].argmax())]
+    if share > FAULTY_SHARE:
+        raise ConfigError(f"{100 * share:.0f} % of its windows of {joint} are unlike the other logs' normal "
                           "operation; calibrate on logs of normal operation only", data.files[worst])
+    return {"file": str(data.files[worst]), "joint": joint, "share": share, "limit": FAULTY_SHARE}

@@ -254,8 +254,17 @@ def cmd_calibrate(args) -> int:
           + ("" if rep["actuator_threshold"] is None else f", actuator {rep['actuator_threshold']:.3g}")
           + ") for "
           f"{rep['false_alarms_per_hour']:g} false alarms an hour a joint ({100 * rep['held_out_normal_verdicts']:.2f} % "
-          f"of held-out windows read normal); saved {args.out} ({calibrated.identity})")
+          f"of held-out windows read normal)" + _least_normal(rep["least_normal_log"])
+          + f"; saved {args.out} ({calibrated.identity})")
     return 0
+
+
+def _least_normal(check: dict | None) -> str:
+    if check is None:
+        return "; one log: no other log judged it"
+    return (f"; the least normal log, judged on the others, {os.path.basename(check['file'])}: "
+            f"{100 * check['share']:.1f} % of {check['joint']}'s windows flagged (refused above "
+            f"{100 * check['limit']:.0f} %)")
 
 
 def cmd_bench(args) -> int:
