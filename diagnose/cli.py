@@ -422,8 +422,6 @@ def read_options(args) -> dict:
         opts["joint_topic"] = args.joint_topic
     if args.reference_topic:
         opts["reference_topic"] = None if [r.lower() for r in args.reference_topic] == ["none"] else args.reference_topic
-    if getattr(args, "joint", None) and args.joint_names:  # replay --joint NAME: replay_to_rerun's to read
-        raise ConfigError("give --joint or --joint-names, not both")
     if args.joint_names:
         opts["joints"] = [j.strip() for j in args.joint_names.split(",") if j.strip()]
     if args.ground_truth_topic != replay.GROUND_TRUTH_TOPIC:

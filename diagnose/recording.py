@@ -275,6 +275,8 @@ def replay_to_rerun(log_path, model_path, *, save=None, spawn=False, serve=False
     """
     diag = model_path if isinstance(model_path, Diagnoser) else load_model(model_path)
     options = dict(read_options or {})
+    if joint and options.get("joints"):
+        raise ConfigError("give --joint or --joint-names, not both")
     # A robot model of the whole arm judges a joint with the others: they are read, the joint reported.
     whole_arm = bool(joint) and diag.preprocess.robot is not None and diag.preprocess.robot.joints > 1
     if joint and not whole_arm:
@@ -285,8 +287,10 @@ def replay_to_rerun(log_path, model_path, *, save=None, spawn=False, serve=False
             raise ConfigError(f"--joint {joint}: the model is calibrated for the joints {', '.join(calibrated)}")
         options["joints"] = calibrated  # uncalibrated (None): the log's every joint, checked against the model
     logs = read_arm_logs(log_path, **options)
-    if whole_arm and any(joint not in log.names for log in logs):
-        raise ConfigError(f"--joint {joint}: the log's joints are {', '.join(logs[0].names)}", Path(log_path))
+    lacking = [log for log in logs if joint not in log.names] if whole_arm else []
+    if lacking:
+        raise ConfigError(f"--joint {joint}: the joints of {lacking[0].topic} are {', '.join(lacking[0].names)}",
+                          Path(log_path))
     if speed is not None and len(logs) > 1:
         raise ConfigError(f"--speed paces one arm; the log maps {len(logs)} ({', '.join(lg.topic for lg in logs)}): "
                           "choose one with --joint-topic")

@@ -267,6 +267,9 @@ def test_an_alarm_before_a_faulty_runs_onset_is_counted_a_false_alarm(cli, setup
         out = tmp_path / f"s-{log.stem}"
         s = json.loads(cli("batch", log, "--model", model, "--out", out, "--json", check_rc=0).stdout)
         run = pl.read_parquet(out / "runs.parquet").row(0, named=True)
-        assert run["onset_s"] == 3.0 and s["faulty_runs"] == 1, run
-        assert s["pre_onset_alarm_runs"] == (run["first_alarm_s"] < run["onset_s"]), (s, run)
-    assert run["first_alarm_s"] < 2.0 and s["pre_onset_alarm_runs"] == 1  # the kick is flagged, and counted
+        assert run["onset_s"] == 3.0 and s["faulty_runs"] == 1 and s["false_alarm_runs"] == 0, run
+        # the windows' own verdicts: was one flagged that ended before the onset?
+        flagged = pl.read_parquet(out / "windows.parquet").filter(pl.col("verdict").is_not_null()
+                                                                 & (pl.col("verdict") != "F10"))
+        assert s["pre_onset_alarm_runs"] == int(flagged.filter(pl.col("end_s") < 3.0).height > 0), (s, run)
+    assert flagged["end_s"].min() < 2.0 and s["pre_onset_alarm_runs"] == 1  # the kick is flagged, and counted

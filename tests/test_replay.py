@@ -136,6 +136,9 @@ def test_multi_joint_and_resampled_logs(cli, model, tmp_path):
     proc = cli("replay", s.files[0], "--model", two, "--joint", "joint_9", "--save", tmp_path / "j9.rrd")
     assert proc.returncode == 2 and "--joint joint_9: the model is calibrated for the joints joint_1, joint_2" \
         in proc.stderr and not (tmp_path / "j9.rrd").exists(), proc.stderr
+    proc = cli("replay", s.files[0], "--model", two, "--joint", "joint_2", "--joint-names", "joint_1,joint_2",
+               "--save", tmp_path / "both.rrd")
+    assert proc.returncode == 2 and "give --joint or --joint-names, not both" in proc.stderr, proc.stderr
 
 
 @pytest.mark.parametrize("case", ["no-command", "too-coarse", "missing-model", "bad-out", "short"])

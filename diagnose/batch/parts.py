@@ -201,7 +201,7 @@ def summarise(runs_path: Path, window_accuracy: float | None) -> dict:
             (faulty & (pl.col("fault_joint") == pl.col("truth_joint"))).sum().alias("localised"),
             faulty.sum().alias("faulty"), (~faulty & (pl.col("verdict") != NORMAL.id)).sum().alias("false_alarms"),
             # a window flagged that ended before the fault's onset: a false alarm in a faulty run
-            (faulty & (pl.col("first_alarm_s") < pl.col("onset_s"))).sum().alias("early_alarms"),
+            (faulty & (pl.col("first_alarm_s") < pl.col("onset_s"))).sum().alias("pre_onset_alarms"),
         ).collect().row(0, named=True)
         out.update(run_accuracy=float(np.trace(cm[:, :N_CLASSES]) / cm.sum()), confusion=cm.tolist(),
                    classes=list(FAULT_IDS), verdict_classes=list(VERDICT_IDS),
@@ -209,5 +209,5 @@ def summarise(runs_path: Path, window_accuracy: float | None) -> dict:
                    mean_detection_delay_s=float(c["delay"]) if c["detected"] else None,
                    detected_runs=int(c["detected"]), missed_faults=int(c["missed"]),
                    localised_runs=int(c["localised"]), faulty_runs=int(c["faulty"]),
-                   false_alarm_runs=int(c["false_alarms"]), pre_onset_alarm_runs=int(c["early_alarms"]))
+                   false_alarm_runs=int(c["false_alarms"]), pre_onset_alarm_runs=int(c["pre_onset_alarms"]))
     return out
