@@ -97,7 +97,7 @@ class Diagnoser:
     @property
     def uncalibrated(self) -> bool:
         """Trained on several arms and not calibrated: its normal part is every training arm's pooled, which
-        is no robot's (README, the transfer benchmark: an unseen arm's windows 54 % right so, 99 % calibrated)."""
+        is no robot's (README, the transfer benchmark: an unseen arm's windows 56 % right so, 99 % calibrated)."""
         return self.data.get("arms", 1) > 1 and not self.calibration
 
     def warn_if_uncalibrated(self, path) -> None:
