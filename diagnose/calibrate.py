@@ -48,7 +48,10 @@ MIN_HELD_OUT_WINDOWS = 100  # the threshold's tail is fitted on the top 10 % of 
 # under the other logs' robot model, the normal calibration logs of development arms (seeds 80,000-80,002,
 # inside and outside the ranges, 10 of 40 s each, the transfer bench's models) reached at most 0.01 on 1 joint,
 # 0.17 on 3, 0.05 on 6; default 2-joint arms at 200 Hz, 2 to 4 logs: 0.10, 0.09, 0.30 (the features); the
-# faulty teleop logs (2/3 of one log a reading fault) 0.73.
+# faulty teleop logs (2/3 of one log a reading fault) 0.73. With the features' threshold set as the
+# calibration's (and the simulator's healthy-twin noise; arms of seeds 81,001-81,006, 2 inside and 2 outside
+# each): 0.0 on 1 joint, at most 0.008 on 3 and on 6; one outside 1-joint arm refused (1.0: its fastest log
+# moved twice as fast as the others, and the simulator's noise, a share of each run's own signal, with it).
 FAULTY_SHARE = 0.5
 
 
