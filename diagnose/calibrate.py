@@ -140,13 +140,12 @@ def calibrate(diag: Diagnoser, data: LogSet, false_alarms_per_hour: float = DEFA
                                false_alarms_per_hour, x_held, pre.residual_indices, feature_scores, det_held_out)
 
     if len(data) > 1:
+        log_check = _refuse_faulty_logs(data, (fit, held), others, pre, (w_fit, w_held), (f_fit, f_held),
+                                        (det_out, det_run), health_of)
         # The features' threshold from each log scored by the other logs' Gaussian: another day's
         # trajectories move the features more than the rest of the same log does.
-        log_of = np.concatenate([w_fit.run, w_held.run])
-        across = out_of_group_scores(np.concatenate([f_fit, f_held]), log_of)
-        log_check = _refuse_faulty_logs(data, (fit, held), others, pre, (w_fit, w_held), (f_fit, f_held),
-                                        (det_out, det_run), (across, log_of), health_of)
-        health = health_of(slice(None), slice(None), x_held_in, det_out, across)
+        health = health_of(slice(None), slice(None), x_held_in, det_out, out_of_group_scores(
+            np.concatenate([f_fit, f_held]), np.concatenate([w_fit.run, w_held.run])))
     else:
         health, log_check = health_of(slice(None), slice(None), x_held_in, det_out), None
     report = {"files": [str(f) for f in data.files], "hashes": list(data.hashes), "joints": list(data.logs[0].names),
@@ -180,10 +179,11 @@ def _rows(detectors: dict[str, np.ndarray], rows) -> dict[str, np.ndarray]:
 
 
 def _refuse_faulty_logs(data: LogSet, parts: tuple[LogSet, LogSet], others: list[RobotModel], pre: Preprocessor,
-                        windows, features, detectors, feature_scores, health_of) -> dict:
+                        windows, features, detectors, health_of) -> dict:
     """A log that the health check fitted on the *other* logs flags for much of one joint's windows shows a fault
-    (or another robot): refuse it; else return the least normal log, its joint and share of flagged windows. (The network's own classes are no test: on a robot unlike its training arms
-    they are not to be trusted before calibration.)
+    (or another robot): refuse it; else return the least normal log, its joint and share of flagged windows.
+    (The network's own classes are no test: on a robot unlike its training arms they are not to be trusted
+    before calibration.)
 
     The log's physics are read under the robot model of the other logs: the robot model of all the logs absorbs
     much of a faulty log's fault (a wrist reading 0 for 2/3 of one of three teleop logs passed, its tracking
@@ -193,12 +193,12 @@ def _refuse_faulty_logs(data: LogSet, parts: tuple[LogSet, LogSet], others: list
     reads; on held-out parts of logs the model was fitted on, 40-86 % of a normal 2-joint log's windows were
     flagged). With two logs, the other log's detectors were read under a model fitted on this log alone: a fault
     in it can raise their thresholds; three logs or more dilute it. The features keep the one pass of the
-    network over the robot model of all the logs (a pass a log would cost as much again each), their threshold
-    set as the calibration's, on the other logs' windows each scored by the Gaussian of the logs but its own
-    (``feature_scores``: the scores and each window's log; this log's windows among those Gaussians', which
-    only widens them)."""
+    network over the robot model of all the logs (a pass a log would cost as much again each); their threshold
+    is set as a calibration on the other logs would set it: each of them scored by the Gaussian of the others
+    but this log (with two logs, none is left: the other log's held-out part under its fitted part, as one
+    log calibrates)."""
     (fit, held), (w_fit, w_held), (f_fit, f_held), (det_out, det_run) = parts, windows, features, detectors
-    across, log_of = feature_scores
+    f_all, log_of = np.concatenate([f_fit, f_held]), np.concatenate([w_fit.run, w_held.run])
     shares = []  # per log, the share of each joint's windows flagged
     for r in range(len(data)):
         wf = fit.windows(lambda _: others[r], runs=[r], labelled_only=False)
@@ -208,7 +208,9 @@ def _refuse_faulty_logs(data: LogSet, parts: tuple[LogSet, LogSet], others: list
         assert all(np.array_equal(getattr(wf, k), getattr(w_fit, k)[mine_fit]) and
                    np.array_equal(getattr(wh, k), getattr(w_held, k)) for k in ("run", "joint", "end_s"))
         x_held, det_held = pre(wh.x), pre.detectors(wh.x)
-        health = health_of(~mine_fit, ~mine_held, x_held[rest], _rows(det_out, det_run != r), across[log_of != r])
+        rest_of = log_of != r
+        scores = out_of_group_scores(f_all[rest_of], log_of[rest_of]) if len(data) > 2 else None
+        health = health_of(~mine_fit, ~mine_held, x_held[rest], _rows(det_out, det_run != r), scores)
         mine = np.concatenate([health.score(f_fit[mine_fit], pre(wf.x), pre.detectors(wf.x)),
                                health.score(f_held[mine_held], x_held[~rest], _rows(det_held, ~rest))])
         flagged = mine > health.threshold

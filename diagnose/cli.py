@@ -262,6 +262,8 @@ def cmd_calibrate(args) -> int:
 def _least_normal(check: dict | None) -> str:
     if check is None:
         return "; one log: no other log judged it"
+    if check["share"] == 0:
+        return "; each log judged on the others: no window flagged"
     return (f"; the least normal log, judged on the others, {os.path.basename(check['file'])}: "
             f"{100 * check['share']:.1f} % of {check['joint']}'s windows flagged (refused above "
             f"{100 * check['limit']:.0f} %)")

@@ -275,7 +275,7 @@ def replay_to_rerun(log_path, model_path, *, save=None, spawn=False, serve=False
     """
     diag = model_path if isinstance(model_path, Diagnoser) else load_model(model_path)
     options = dict(read_options or {})
-    if joint and options.get("joints"):
+    if joint and options.get("joints") is not None:
         raise ConfigError("give --joint or --joint-names, not both")
     # A robot model of the whole arm judges a joint with the others: they are read, the joint reported.
     whole_arm = bool(joint) and diag.preprocess.robot is not None and diag.preprocess.robot.joints > 1

@@ -51,7 +51,9 @@ def test_calibrated_model_reads_the_heavier_arm_at_least_as_well(cli, setup, tmp
     assert cal.calibration["hashes"] == [file_hash(f) for f in sorted(normal)]
     least = cal.calibration["least_normal_log"]  # each normal log judged on the others: far from refused
     assert least["file"] in map(str, normal) and least["share"] < least["limit"] / 2
-    assert f"{Path(least['file']).name}: {100 * least['share']:.1f} % of joint_1's windows flagged" in proc.stdout
+    said = "no window flagged" if least["share"] == 0 else \
+        f"{Path(least['file']).name}: {100 * least['share']:.1f} % of joint_1's windows flagged"
+    assert said in proc.stdout, proc.stdout
     assert cal.calibration["joints"] == ["joint_1"] and cal.identity != Diagnoser.load(model).identity
     before = json.loads(cli("evaluate", model, *test, "--json", check_rc=0).stdout)
     after = json.loads(cli("evaluate", out, *test, "--json", check_rc=0).stdout)

@@ -17,7 +17,8 @@ from .arms import DrawnArm, draw_arms
 from .runlog import write_run_log
 from .simulate import RunSpec, SimulationConfig, run_seed, simulate_runs
 
-BATCH_RUNS = 128  # runs simulated together: bounds memory (~40 MB a batch at the defaults)
+BATCH_RUNS = 128  # runs simulated together: bounds memory (~40 MB a batch at the defaults; up to twice that
+# where runs start their fault mid-run, each simulated beside its healthy twin)
 RANDOM_JOINT = "random"  # fault_joint: each run's faulty joint drawn from its seed
 RANDOM_ONSET = "random"  # onset_s: each fault run's onset drawn from its seed, within ONSET_SPAN of the run
 ONSET_SPAN = (0.25, 0.75)  # of a run's duration: windows of normal operation before the onset, of the fault after

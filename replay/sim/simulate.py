@@ -231,7 +231,8 @@ def simulate_runs(config: SimulationConfig, specs: list[RunSpec]) -> SimulatedRu
     for k, b in enumerate(twins):
         level[b] = len(specs) + k
     _add_noise(arrays, rngs[:len(specs)], config.snr_db, level)
-    arrays = {name: a[:len(specs)] for name, a in arrays.items()}
+    if twins:  # a copy: a view would keep the twins' rows alive with the runs
+        arrays = {name: a[:len(specs)].copy() for name, a in arrays.items()}
     return SimulatedRuns(config=config, specs=list(specs), time_s=np.arange(config.samples) / config.rate_hz,
                          **arrays)
 
