@@ -42,6 +42,9 @@ def test_transfer_quick_writes_a_table_per_condition(quick_bench):
                    for v in r["novel"].values())
         assert r["novel"]["sensor gain 0.5"]["kin"] in (0, 1) and r["novel"]["sensor noise bursts 0.5 rad"]["kin"] is None
         assert len(r["onset"]["delays_s"]) + r["onset"]["missed"] == 9  # one run of each fault
+        # the healthy joints of the 9 faulty runs of each set (one run of each fault): none on 1 joint, 2 a run on 3
+        for h in r["healthy_joints"].values():
+            assert h["joints"] == 9 * (r["joints"] - 1) and 0 <= h["with_fault_verdict"] <= h["joints"]
         assert r["calibration_s"] >= 120  # 5 normal runs of 30 s
 
 

@@ -102,6 +102,14 @@ def _run_verdicts(diag: Diagnoser, files) -> list[dict]:
     return [diagnose_log(f, diag).summary() for f in files]
 
 
+def _healthy_joints(runs: list[dict]) -> dict:
+    """The healthy joints of the faulty runs and how many of them got a fault verdict of their own: on an arm
+    of several joints the faulty one is to be named and the others to stay normal."""
+    healthy = [j for r in runs if any(j["truth"] not in (None, NORMAL.id) for j in r["per_joint"])
+               for j in r["per_joint"] if j["truth"] == NORMAL.id]
+    return {"joints": len(healthy), "with_fault_verdict": sum(_is_fault(j["verdict"]) for j in healthy)}
+
+
 class Transfer:
     def __init__(self, out: Path, plan: TransferPlan, progress: bool = True):
         self.out, self.plan, self.progress = Path(out), plan, progress
@@ -193,13 +201,16 @@ class Transfer:
         onset = self._sim(f"onset-{tag}", FAULTS[:-1], p.onset_runs, self._config(joints), [arm], seed + 9,
                           onset_s=p.onset_s)
         delays, missed = [], 0
-        for r in _run_verdicts(cal, sorted(onset.glob("*.mcap"))):
+        onset_runs = _run_verdicts(cal, sorted(onset.glob("*.mcap")))
+        for r in onset_runs:
             d = [j["detection_delay_s"] for j in r["per_joint"] if j["truth"] not in (None, NORMAL.id)]
             if d and d[0] is not None:
                 delays.append(d[0])
             else:
                 missed += 1
         row["onset"] = {"delays_s": delays, "missed": missed}
+        row["healthy_joints"] = {"test": _healthy_joints(_run_verdicts(cal, sorted(test.glob("*.mcap")))),
+                                 "onset": _healthy_joints(onset_runs)}
         self.log(f"{tag}: calibrated {100 * row['calibrated']['accuracy']:.2f} %, uncalibrated "
                  f"{100 * row['uncalibrated'].get('accuracy', float('nan')):.2f} %, localised "
                  f"{_pct(row['calibrated']['localised'])} %, normal runs with a fault verdict "
@@ -217,7 +228,7 @@ class Transfer:
             for line in journal.read_text().splitlines():
                 row = json.loads(line)
                 if row.get("plan") == asdict(p) and set(row["novel"]) == set(NOVEL_FAULTS) and \
-                        all("top_wrong" in v for v in row["novel"].values()):
+                        all("top_wrong" in v for v in row["novel"].values()) and "healthy_joints" in row:
                     done[(row["joints"], row["arm"])] = row
         rows = []
         for joints in p.joints:
@@ -261,10 +272,11 @@ def write_transfer_report(out: Path, results: dict) -> Path:
                 continue
             md += [f"## {joints} joint(s), target arms {where} the training ranges", "",
                    "| arm | uncalibrated acc. (%) | calibrated acc. (%) | faulty joint named (%) | "
-                   "lowest class recall (%) | normal runs with a fault verdict | normal window FPR (%) | "
+                   "lowest class recall (%) | healthy joints of faulty runs with a fault verdict (whole-run / "
+                   "onset runs) | normal runs with a fault verdict | normal window FPR (%) | "
                    "novel faults: fault / unknown / same kind / top wrong known (runs) | "
                    "onset delay median / max (s) |",
-                   "|---|---|---|---|---|---|---|---|---|"]
+                   "|---|---|---|---|---|---|---|---|---|---|"]
             for r in sel:
                 c, u = r["calibrated"], r["uncalibrated"]
                 low = min(c["recall"].items(), key=lambda kv: kv[1])
@@ -273,8 +285,10 @@ def write_transfer_report(out: Path, results: dict) -> Path:
                 d = r["onset"]["delays_s"]
                 delay = f"{np.median(d):.2f} / {max(d):.2f}" if d else "-"
                 delay += f" ({r['onset']['missed']} missed)" if r["onset"]["missed"] else ""
+                healthy = " / ".join(f"{h['with_fault_verdict']}/{h['joints']}" if h["joints"] else "-"
+                                     for h in (r["healthy_joints"]["test"], r["healthy_joints"]["onset"]))
                 md.append(f"| {r['arm']} | {_pct(u.get('accuracy'))} | {_pct(c['accuracy'])} | "
-                          f"{_pct(c['localised'])} | {low[0]} {_pct(low[1])} | "
+                          f"{_pct(c['localised'])} | {low[0]} {_pct(low[1])} | {healthy} | "
                           f"{r['normal_runs']['with_fault_verdict']}/{r['normal_runs']['runs']} | "
                           f"{_pct(r['normal_runs']['window_fpr'])} | {novel} | {delay} |")
             md.append("")
