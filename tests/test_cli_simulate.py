@@ -148,6 +148,7 @@ def test_outside_arms(cli, tmp_path):
     (["--randomize", "--arm-range", "band_low_hz=0.1:0.5"], "a band could have low >= high"),
     (["--randomize", "--arm-range", "mass=1:2"], "unknown range 'mass'"),
     (["--randomize", "--arm-range", "mass_kg=heavy"], "expected NAME=LO:HI"),
+    (["--randomize", "--arm-range", "bandwidth_rad_s=150:200"], "rad/s is too fast for the integration step of 1 ms"),
     (["--randomize", "--outside", "1"], "--outside must be > 1"),
     (["--fault-joint", "sometimes"], "or random, got 'sometimes'"),
 ])

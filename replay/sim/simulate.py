@@ -29,6 +29,11 @@ MULTISINE_COMPONENTS = 4
 WARMUP_S = 0.5  # of the closed loop before a log starts: 6 time constants at 12.5 rad/s, half the slowest range
 MULTISINE_FREQ_HZ = (0.05, 0.5)  # the default reference band
 REFERENCE_SPAN = 0.8  # the reference never comes closer than 20 % of the range to a joint limit
+# The PD loop's bandwidth times the integration step, at most: the semi-implicit Euler of a critically damped
+# loop rings near 1 (a 1-joint arm at 1000 rad/s chattered at its torque limit), and a long chain's inertia runs
+# its loop up to (1 + r) / r times stiffer than tuned (README, geared joints): drawn 6-joint arms at 1 kHz
+# chattered from 170-250 rad/s, none at 150 or below. 100 rad/s at the default 1 kHz.
+MAX_LOOP_STEP = 0.1
 
 
 # The settings that must be positive, as a message names them.
@@ -62,6 +67,9 @@ class SimulationConfig:
             raise ConfigError(f"rate {self.rate_hz:g} Hz is above the integration rate {self.integration_hz:g} Hz")
         if self.integration_hz < 1000:
             raise ConfigError(f"integration rate must be >= 1000 Hz, got {self.integration_hz:g}")
+        if self.bandwidth_rad_s * self.dt > MAX_LOOP_STEP:
+            raise ConfigError(f"the controller's bandwidth {self.bandwidth_rad_s:g} rad/s is too fast for the "
+                              f"integration step of {self.dt * 1e3:g} ms: at most {MAX_LOOP_STEP / self.dt:g} rad/s")
         if not isinstance(self.snr_db, (int, float)) or math.isnan(self.snr_db):
             raise ConfigError(f"SNR must be a number in dB (or inf for no noise), got {self.snr_db!r}")
         if int(self.joints) != self.joints or self.joints < 1:
