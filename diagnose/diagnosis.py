@@ -23,6 +23,10 @@ from .diagnoser import Diagnoser, ModelError
 from .embeddings import place
 
 SMOOTH = 3  # windows in the causal majority vote behind run verdicts
+# Window lengths after a fault's onset within which another joint's faults may be its echo (onset_echoes): the
+# windows holding the onset's kick, and the loop's settling and the vote's lag after them (on the development
+# arms the healthy joints' echoes ended 0.3-1.2 window lengths after the faulty joint's first fault window).
+ECHO_WINDOWS = 1.5
 # Windows a forward pass when replaying as fast as possible: a 40-s log in one or two passes; on one
 # thread 256 took a batch of 40-s logs 11 % less time than 64.
 BATCH = 256
@@ -90,19 +94,21 @@ class RunDiagnosis:
 
     def joint_summary(self) -> list[dict]:
         sm = self.smoothed()
-        return [self._joint_row(j, name, sm[:, j]) for j, name in enumerate(self.joints)]
+        echo = onset_echoes(sm, self.end_s, float(np.median(self.end_s - self.start_s)) if len(self.end_s) else 0.0)
+        return [self._joint_row(j, name, sm[:, j], echo[:, j]) for j, name in enumerate(self.joints)]
 
-    def _joint_row(self, j: int, name: str, s: np.ndarray) -> dict:
-        """One joint's verdict (a fault must hold ``SMOOTH`` windows), first alarm (the first window the health
-        check flags, before smoothing: an alarm is a window's), truth and delay."""
+    def _joint_row(self, j: int, name: str, s: np.ndarray, echo: np.ndarray) -> dict:
+        """One joint's verdict (a fault must hold ``SMOOTH`` windows that are no other joint's
+        :func:`onset_echoes`), first alarm (the first window the health check flags, before smoothing: an alarm
+        is a window's), truth and delay."""
         alarms = ~np.isin(self.verdict[:, j], (NORMAL_CLASS, NO_VERDICT))
         voted = s != NO_VERDICT  # the runs of a fault are counted over the windows with a verdict
         s, end_s = s[voted], self.end_s[voted]
         faulty = s != NORMAL_CLASS
-        runs = np.diff(np.flatnonzero(np.diff(np.concatenate([[0], faulty.astype(int), [0]]))))[::2] if faulty.any() else []
+        held = faulty & ~echo[voted]
         verdict = NORMAL_CLASS if voted.any() else NO_VERDICT  # none: no window with all its samples
-        if len(runs) and max(runs) >= SMOOTH:
-            verdict = int(np.bincount(s[faulty], minlength=N_CLASSES + 1).argmax())
+        if _longest_run(held) >= SMOOTH:
+            verdict = int(np.bincount(s[held], minlength=N_CLASSES + 1).argmax())
         first = float(self.end_s[np.argmax(alarms)]) if alarms.any() else None
         true_class = _true_class(self.truth[:, j])
         onset = self.onset_s.get(name)
@@ -141,6 +147,40 @@ class RunDiagnosis:
                              "health": _float(self.health[w, j]),
                              "truth": FAULT_IDS[self.truth[w, j]] if self.truth[w, j] >= 0 else None})
         return rows
+
+
+def _episodes(faulty: np.ndarray) -> np.ndarray:
+    """[E, 2]: the first and last index of each run of True in ``faulty`` [W]."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], faulty.astype(np.int8), [0]])))
+    return edges.reshape(-1, 2) - [0, 1]
+
+
+def _longest_run(faulty: np.ndarray) -> int:
+    ep = _episodes(faulty)
+    return int((ep[:, 1] - ep[:, 0] + 1).max()) if len(ep) else 0
+
+
+def onset_echoes(smoothed: np.ndarray, end_s: np.ndarray, window_s: float) -> np.ndarray:
+    """[W, J]: the fault windows of a joint that are the echo of another joint's fault onset. A fault that
+    starts kicks the arm (the loop reacts to a jumped reading or a lost torque), and every window holding that
+    instant, a window length of them, reads the shaken links of the healthy joints as faults too: the network,
+    the features and the residuals alike (on two 3-joint development arms the healthy joints of 12 of 36
+    onset runs of a reading fault got a fault verdict so, a transient of 5 to 9 windows). A joint's run of
+    fault windows is such an echo where another joint's run of faults started no later, and this one ends
+    within ``ECHO_WINDOWS`` window lengths of that start while the other is still faulty in the window after
+    it: a single fault is the one that stays. A second joint's fault that outlasts the echo is its own."""
+    faulty = ~np.isin(smoothed, (NORMAL_CLASS, NO_VERDICT))
+    echo = np.zeros_like(faulty)
+    runs = [_episodes(faulty[:, j]) for j in range(faulty.shape[1])]
+    for j, mine in enumerate(runs):
+        for a0, a1 in mine:
+            for k, theirs in enumerate(runs):
+                started = theirs[theirs[:, 0] <= a0, 0] if k != j else ()
+                if len(started) and end_s[a1] <= end_s[started[-1]] + ECHO_WINDOWS * window_s \
+                        and a1 + 1 < len(faulty) and faulty[a1 + 1, k]:
+                    echo[a0:a1 + 1, j] = True
+                    break
+    return echo
 
 
 def _majority(c: np.ndarray) -> np.ndarray:

@@ -374,16 +374,18 @@ def isolate(score: np.ndarray, verdict: np.ndarray, groups: np.ndarray,
     return out
 
 
-def _reading_coupling(score, fault, sensor, network_normal, own_fault, groups, threshold):
+def _reading_coupling(score, fault, sensor, network_reads, own_fault, groups, threshold):
     """(fault, score) where a reading fault's coupling had silenced its signature (:meth:`HealthModel.score`):
     in a group whose sensor signature locates a joint (over the threshold) and whose other flagged joints are
-    flagged by their features or residuals alone (the network calls them normal, and ``own_fault`` shows
-    nothing: the actuator detector, a frozen reading), the located joint is the fault, its score at least its
-    signature's, and the others' flags are its coupling: a reading fault moves the links, and the joints
-    carrying them read it in their own residuals. :func:`verdicts` names it among the reading faults."""
+    flagged by their features or residuals alone (the network calls them normal or a fault of the reading
+    the signature models, ``network_reads``, and ``own_fault`` shows nothing: the actuator detector, a frozen
+    reading), the located joint is the fault, its score at least its signature's, and the others' flags are
+    its coupling: a reading fault moves the links, and the joints carrying them read it in their own
+    residuals, which the network, reading one joint, takes for a reading fault of their own. :func:`verdicts`
+    names it among the reading faults."""
     _, inv = np.unique(groups, return_inverse=True)
     located = sensor > threshold
-    weak = fault & network_normal & ~own_fault
+    weak = fault & network_reads & ~own_fault
     mine = _in_group(inv, located) & ~_in_group(inv, fault & ~weak & ~located)
     return np.where(mine, located, fault), np.where(mine & located, np.maximum(score, sensor), score)
 
@@ -428,8 +430,8 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
         if frozen is not None:
             own_fault |= frozen
         was = fault
-        fault, score = _reading_coupling(score, fault, sensor, proba.argmax(1) == NORMAL_CLASS, own_fault, groups,
-                                         health.threshold)
+        network_reads = SIGNATURE_CLASSES[proba.argmax(1)] | (proba.argmax(1) == NORMAL_CLASS)
+        fault, score = _reading_coupling(score, fault, sensor, network_reads, own_fault, groups, health.threshold)
         reading = proba.copy()  # a joint the signature made the fault: among the reading faults it models
         reading[:, ~SIGNATURE_CLASSES[:N_CLASSES]] = -1.0
         named = np.where(fault & ~was, reading.argmax(1), named)

@@ -65,13 +65,15 @@ ACTUATOR_SIGNALS = ("actuator_residual", "command")  # the raw channels the actu
 # The actuator map (ActuatorModel) replaces a joint's command as logged where it takes at least this share off the
 # energy of effort minus command on the normal logs: a unit or gravity takes nearly all of it, noise < 1 %.
 ACTUATOR_MAP_MIN_SHARE = 0.05
-# A reading that stays exactly the same over a window while its reference moves more than this is frozen: an
-# encoder's steps are far finer (1e-4 rad and less), so a joint that follows such a motion reads it change.
+# A reading that stays exactly the same over a window's tail while its reference moves more than this is frozen:
+# an encoder's steps are far finer (1e-4 rad and less), so a joint that follows such a motion reads it change.
 FROZEN_MOTION_RAD = 0.01
 # A window's effort is no torque where its mean is within this many standard errors (its own spread over the
 # root of its length) of zero: a dead drive's reading is its noise; a stuck one's a constant away from it.
 ZERO_TORQUE_SE = 3.0
-ZERO_TORQUE_TAIL = 0.25  # of the window, its last samples: a quarter of the 216 is 0.54 s at 100 Hz
+# Of the window, its last samples, where the effort's and the reading's tests look (a quarter of the 216 is 0.54 s
+# at 100 Hz): a window across the onset of a dead drive or a frozen reading holds what it read before.
+ONSET_TAIL = 0.25
 # ... or within this share of the robot's normal effort spread: the development arms' stuck actuators (30 N m)
 # were 0.029 of it and more, a dead drive's sensor offset or filtered noise a few thousandths
 ZERO_TORQUE_SHARE = 0.01
@@ -697,15 +699,18 @@ class Preprocessor:
         return share
 
     def frozen(self, x: np.ndarray) -> np.ndarray | None:
-        """[N]: whether each raw window's position reading stays exactly the same while its reference moves
-        (more than ``FROZEN_MOTION_RAD``): a stuck or dead encoder, not a joint at rest; None without both."""
+        """[N]: whether each raw window's position reading stays exactly the same over the window's last
+        ``ONSET_TAIL`` while its reference moves there (more than ``FROZEN_MOTION_RAD``): a stuck or dead
+        encoder, not a joint at rest; None without both. The tail, not the window: across the onset of a stuck
+        reading the window holds the motion it read before, while the arm already shakes from it."""
         if not {"position", "reference"} <= set(self.channels):
             return None
-        position, reference = (x[:, self.channels.index(k)] for k in ("position", "reference"))
+        tail = -max(2, round(ONSET_TAIL * x.shape[-1]))
+        position, reference = (x[:, self.channels.index(k), tail:] for k in ("position", "reference"))
         return (np.ptp(position, axis=1) == 0) & (np.ptp(reference, axis=1) > FROZEN_MOTION_RAD)
 
     def no_torque(self, x: np.ndarray) -> np.ndarray | None:
-        """[N]: whether each raw window's effort is zero over the window's last ``ZERO_TORQUE_TAIL``: its mean
+        """[N]: whether each raw window's effort is zero over the window's last ``ONSET_TAIL``: its mean
         within ``ZERO_TORQUE_SE`` standard errors of 0 (its own noise) or within ``ZERO_TORQUE_SHARE`` of the
         robot's normal effort spread (a sensor's offset, filtered noise whose samples are not independent):
         an actuator that delivers nothing now; None without effort. The tail, not the window: a window
@@ -713,7 +718,7 @@ class Preprocessor:
         if "effort" not in self.channels:
             return None
         k = self.channels.index("effort")
-        effort = x[:, k, -max(2, round(ZERO_TORQUE_TAIL * x.shape[-1])):].astype(np.float64)
+        effort = x[:, k, -max(2, round(ONSET_TAIL * x.shape[-1])):].astype(np.float64)
         floor = np.maximum(ZERO_TORQUE_SE * effort.std(1) / np.sqrt(effort.shape[1]),
                            ZERO_TORQUE_SHARE * float(self.normalizer.std[k]))
         return np.abs(effort.mean(1)) <= floor

@@ -3,6 +3,7 @@ reference, no controller command, 50 Hz with jitter and holes, a gripper): a mod
 robot logs, calibration on a few normal logs, then replay and batch, with reading faults injected."""
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +14,7 @@ import torch
 from conftest import run_cli
 from diagnose import Diagnoser, RunDiagnosis
 from diagnose.diagnosis import format_run
-from replay import NO_VERDICT, NORMAL_CLASS, UNKNOWN_CLASS
+from replay import NO_VERDICT, NORMAL_CLASS, UNKNOWN_CLASS, class_index
 from robots import ARM_JOINTS, Fault, write_jtc_bag, write_teleop_log
 from rrd import read_rrd
 
@@ -138,6 +139,31 @@ def test_a_fault_must_hold_three_judged_windows():
     assert "b: unknown fault" in text and "unknown unknown" not in text, text
     assert [j["no_verdict_windows"] for j in joints] == [3, 2] and joints[0]["first_fault_s"] == 9.0
     assert (run.smoothed()[verdict == gap] == gap).all()
+
+
+def test_the_echo_of_a_faults_onset_on_the_other_joints_is_no_fault_of_theirs():
+    """A fault's onset shakes the arm: the other joints' fault windows that end within one and a half window
+    lengths of its start, while it stays, are its echo and give them no verdict; a later fault of theirs does.
+    Of two joints flagged together by one kick, the one that stays is the fault."""
+    n, f6, f7 = NORMAL_CLASS, class_index("F6"), class_index("F7")
+    w = 30
+    verdict = np.full((w, 4), n)
+    verdict[5:, 2] = f6  # c: the fault, from window 5 on
+    verdict[5:10, 0] = f7  # a: shaken by its onset, for 5 windows (ending 13 s, its onset window's end 9 s + 4)
+    verdict[5:8, 1] = f7  # b: shaken too ...
+    verdict[20:26, 1] = f7  # ... and faulty of its own later
+    verdict[5:10, 3] = f6  # d: flagged with c, and for longer than c's own first windows below
+    run = RunDiagnosis(Path("r.mcap"), "r", ["a", "b", "c", "d"], 50.0, 34.0, np.arange(w), np.arange(w) + 4.0,
+                       np.full((w, 4, 10), 0.1), np.ones((w, 4)), verdict, 1.0, np.full((w, 4), -1),
+                       np.zeros((w, 4), bool), np.full(w, np.nan))
+    joints = run.summary()["per_joint"]
+    assert [j["verdict"] for j in joints] == ["F10", "F7", "F6", "F10"]
+    assert joints[0]["fault_windows"] > 0 and joints[0]["first_fault_s"] == 9.0  # the alarms are still shown
+    verdict[:, 2] = n  # with c gone, a and d were flagged together by one kick: d stays longer, d is the fault
+    verdict[5:9, 0] = f7
+    verdict[9, 0] = n
+    run = replace(run, verdict=verdict)
+    assert [j["verdict"] for j in run.summary()["per_joint"]] == ["F10", "F7", "F10", "F6"]
 
 
 def test_an_uncalibrated_model_of_many_arms_is_a_warning(cli, teleop_model, tmp_path):
