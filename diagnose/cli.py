@@ -660,8 +660,8 @@ def _batch_verb(verbs) -> None:
                    help="local process pool, or Ray (pip install 'jointdiag[ray]') (default: local)")
     p.add_argument("--ray-address", metavar="ADDR", help="a running Ray cluster; default: a local Ray on 127.0.0.1")
     p.add_argument("--precision", choices=PRECISIONS, help="of the forward passes: bf16 ones are 2-3x faster on CPUs "
-                   "with native bfloat16 and name the same class on all but ~0.02 %% of windows (default: the model's, "
-                   "fp32)")
+                   "with native bfloat16 (AVX512-BF16, AMX; several times slower on others) and name the same class "
+                   "on all but ~0.02 %% of windows (default: the model's, fp32)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     add_read_options(p)
     p.set_defaults(func=cmd_batch)

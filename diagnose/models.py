@@ -142,7 +142,12 @@ class LSTM(nn.Module):
         self.fc = nn.Linear(cfg.hidden, cfg.classes)
 
     def features(self, x):
-        out, _ = self.lstm(x.transpose(1, 2))
+        x_t = x.transpose(1, 2)
+        if torch.is_autocast_enabled("cpu") and not native_bf16():
+            with torch.autocast("cpu", enabled=False):  # oneDNN has no bf16 LSTM without native bfloat16
+                out, _ = self.lstm(x_t.float())
+        else:
+            out, _ = self.lstm(x_t)
         logits = self.fc(out[:, -1])
         return logits, {"input": x, "lstm": out[:, -1], "output": logits}
 
@@ -233,9 +238,14 @@ def inference_network(net: nn.Module) -> nn.Module:
     return FoldedConvNet(net.eval()) if isinstance(net, ConvNet1d) else net.eval()
 
 
+def native_bf16() -> bool:
+    """Whether this CPU computes bfloat16 natively (AVX512-BF16 or AMX), as oneDNN sees it."""
+    return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+
+
 def precision_context(precision: str):
-    """Where a forward pass runs in ``precision``: bf16 is CPU autocast (convolutions, matmuls and the
-    LSTM in bfloat16, accumulating in fp32), fp32 changes nothing."""
+    """Where a forward pass runs in ``precision``: bf16 is CPU autocast (convolutions, matmuls and, on a CPU
+    with native bfloat16, the LSTM in bfloat16, accumulating in fp32), fp32 changes nothing."""
     return torch.autocast("cpu", dtype=torch.bfloat16) if precision == "bf16" else nullcontext()
 
 
