@@ -164,8 +164,8 @@ def onset_echoes(smoothed: np.ndarray, end_s: np.ndarray, window_s: float) -> np
     """[W, J]: the fault windows of a joint that are the echo of another joint's fault onset. A fault that
     starts kicks the arm (the loop reacts to a jumped reading or a lost torque), and every window holding that
     instant, a window length of them, reads the shaken links of the healthy joints as faults too: the network,
-    the features and the residuals alike (on two 3-joint development arms the healthy joints of 12 of 36
-    onset runs of a reading fault got a fault verdict so, a transient of 5 to 9 windows). A joint's run of
+    the features and the residuals alike (on four 3-joint development arms 37 of the 144 healthy joints of
+    onset runs got a fault verdict so, 12 with this rule, in a transient of 5 to 12 windows). A joint's run of
     fault windows is such an echo where another joint's run of faults started no later, and this one ends
     within ``ECHO_WINDOWS`` window lengths of that start while the other is still faulty in the window after
     it: a single fault is the one that stays. A second joint's fault that outlasts the echo is its own."""

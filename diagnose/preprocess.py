@@ -71,12 +71,12 @@ FROZEN_MOTION_RAD = 0.01
 # A window's effort is no torque where its mean is within this many standard errors (its own spread over the
 # root of its length) of zero: a dead drive's reading is its noise; a stuck one's a constant away from it.
 ZERO_TORQUE_SE = 3.0
-# Of the window, its last samples, where the effort's and the reading's tests look (a quarter of the 216 is 0.54 s
-# at 100 Hz): a window across the onset of a dead drive or a frozen reading holds what it read before.
-ONSET_TAIL = 0.25
 # ... or within this share of the robot's normal effort spread: the development arms' stuck actuators (30 N m)
 # were 0.029 of it and more, a dead drive's sensor offset or filtered noise a few thousandths
 ZERO_TORQUE_SHARE = 0.01
+# Of the window, its last samples, where the effort's and the reading's tests look (a quarter of the 216 is 0.54 s
+# at 100 Hz): a window across the onset of a dead drive or a frozen reading holds what it read before.
+ONSET_TAIL = 0.25
 ROBOT_SCALED = ("tracking_error", "velocity_error", "effort", "command", "actuator_residual", *RESIDUAL_CHANNELS,
                 TRACKING_CHANNEL)
 MOTION_SIGNALS = {"reference": ("reference", "reference_velocity"), "position": ("position", "velocity")}
