@@ -174,10 +174,12 @@ def onset_echoes(smoothed: np.ndarray, end_s: np.ndarray, window_s: float) -> np
     runs = [_episodes(faulty[:, j]) for j in range(faulty.shape[1])]
     for j, mine in enumerate(runs):
         for a0, a1 in mine:
+            if a1 + 1 == len(faulty):  # it lasts to the end of the log: nothing outlasts it
+                continue
             for k, theirs in enumerate(runs):
-                started = theirs[theirs[:, 0] <= a0, 0] if k != j else ()
-                if len(started) and end_s[a1] <= end_s[started[-1]] + ECHO_WINDOWS * window_s \
-                        and a1 + 1 < len(faulty) and faulty[a1 + 1, k]:
+                started = theirs[theirs[:, 0] <= a0, 0]  # the other joint's runs that started no later
+                if k != j and len(started) and faulty[a1 + 1, k] \
+                        and end_s[a1] <= end_s[started[-1]] + ECHO_WINDOWS * window_s:
                     echo[a0:a1 + 1, j] = True
                     break
     return echo
