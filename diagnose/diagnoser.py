@@ -144,7 +144,7 @@ class Diagnoser:
                                   self.preprocess.detectors(x_raw), self.preprocess.frozen(x_raw),
                                   self.preprocess.no_torque(x_raw),
                                   windows_beyond(self.calibration.get("envelope"), self.channels, x_raw, joints),
-                                  self.preprocess.gain_share(x_raw))
+                                  self.preprocess.gain_share(x_raw), self.preprocess.offset_evidence(x_raw))
         return proba, score, verdict, feats if with_views else {}
 
     def prepare(self, res: Resampled, path=None) -> Resampled:

@@ -61,6 +61,20 @@ ACTUATOR_CLASSES = np.array([f.rho != 1.0 or f.f_a != 0.0 or f.dead_zone != 0.0 
 # own windows scored ~0 there (90 % below 0.03) and half of both offsets' windows below 1; at 0.5 the
 # 3-joint arms' F5 went from 85 / 68 % to 93 / 90 % (F1 97 / 94 % -> 97 / 87 %).
 BOTH_OFFSETS_LEVEL = 0.5
+# Over that, a window named both offsets (F5, by the network or the sensor score) is the actuator's offset alone (F1)
+# where the reading-offset evidence is sure there is no reading offset: below minus this
+# (preprocess.SIGNATURE_OFFSET_CHANNEL, the log-likelihood ratio of F5's reading offset against none). The network
+# reads one joint, and the sensor score may be the arm's echo of the actuator's offset. On the multi-joint
+# development arms (the transfer bench's models, seeds 81,000 and 90,000, 2 arms each of 3 and 6 joints) the F1
+# windows' evidence was below -378 in 95 % of them on three of the four sets, F5's above +23 in 95 %: F1 went
+# 72 -> 98 % and 35 -> 77 % (3 joints), 64 -> 88 % and 37 -> 41 % (6 joints), F5 the same (99, 100, 79, 49 %),
+# accuracy +1.0, +1.6, +0.4 and +0.1 points; 10 to 300 instead: the same to 0.03 points. Not the other way (an F1
+# named F5 where the evidence is for the offset): after an actuator offset's onset the arm's jolt reads as a
+# reading offset for a few windows (up to +115), and that delayed 3 of the 8 F1 onsets of the 3-joint arms by
+# 0.6-1.7 s; one-sided, 5 of the 16 F1 onsets of the 3- and 6-joint arms came 0.9-2.3 s sooner, no onset later.
+# The ratio assumes white noise, which the residuals are not, and so overstates the odds: hence a level far above a
+# statistician's.
+OFFSET_SURE = 100.0
 ACTUATOR_OFFSET, ACTUATOR_STUCK, ACTUATOR_BROKEN, BOTH_OFFSETS, SENSOR_OFFSET, SENSOR_GAIN = map(
     class_index, ("F1", "F3", "F4", "F5", "F6", "F7"))
 # A reading's offset or gain, where the sensor signature points at the joint: a gain where the gain's signature
@@ -394,7 +408,7 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
              x_in: np.ndarray | None = None, groups: np.ndarray | None = None,
              detectors: dict[str, np.ndarray] | None = None, frozen: np.ndarray | None = None,
              no_torque: np.ndarray | None = None, beyond: np.ndarray | None = None,
-             gain_share: np.ndarray | None = None):
+             gain_share: np.ndarray | None = None, offset_evidence: np.ndarray | None = None):
     """Per window: (health score, verdict). Verdicts are class indices, ``N_CLASSES`` for unknown fault.
 
     Normal where the score is at or below the threshold, where a reading fault located by the
@@ -410,7 +424,10 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
     the joint the sensor signature points at, its own split decides (``gain_share``,
     :meth:`Preprocessor.gain_share`, above ``READING_GAIN_SHARE``: a gain), before the test of the
     name's reach; where the signature is no detector (one joint), only where the network is unsure
-    (``NETWORK_UNSURE``). ``beyond``: :meth:`HealthModel.score`'s.
+    (``NETWORK_UNSURE``). Between an actuator offset (F1) and both offsets (F5), the network reading one joint
+    and the sensor score (``BOTH_OFFSETS_LEVEL``) name it, but an actuator offset where ``offset_evidence``
+    (:meth:`Preprocessor.offset_evidence`) is sure the reading is not offset (``OFFSET_SURE``).
+    ``beyond``: :meth:`HealthModel.score`'s.
     """
     score = health.score(f, x_in, detectors, groups, beyond)
     fault = score > health.threshold
@@ -448,6 +465,8 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
         out[fault & ~known.is_known(f, named) & (True if beyond is None else ~beyond)] = N_CLASSES
     if sensor is not None:  # an actuator offset with a sensor fault on the same joint: the network reads one joint
         out[(out == ACTUATOR_OFFSET) & (sensor > BOTH_OFFSETS_LEVEL)] = BOTH_OFFSETS  # and cannot see the arm's part
+        if offset_evidence is not None:  # where the arm's torques are sure the reading is not offset: the actuator's
+            out[(out == BOTH_OFFSETS) & (offset_evidence < -OFFSET_SURE)] = ACTUATOR_OFFSET
     if groups is not None:
         located = None if sensor is None else sensor > health.threshold
         out = isolate(score, out, groups, proba.argmax(1), frozen, located)

@@ -37,7 +37,7 @@ from functools import cached_property
 
 import numpy as np
 
-from replay import NORMAL_CLASS, LogError, Resampled
+from replay import FAULTS, NORMAL_CLASS, LogError, Resampled
 
 RESIDUAL_CHANNELS = ("command_residual", "effort_residual")
 TRACKING_CHANNEL = "tracking_residual"
@@ -54,6 +54,11 @@ SIGNATURE_LONG_WINDOWS = 5
 # And over the window, how much of what the two signatures explain the gain's alone explains against the offset's
 # alone (TorqueModel.signature_scores): which of the two reading faults it is (health.READING_GAIN_SHARE).
 SIGNATURE_GAIN_CHANNEL = "sensor_gain_share"
+# And over the window, on each joint, the evidence for a reading offset of the size the network learnt both offsets
+# (F5) with against none: the log-likelihood ratio of the offset's least-squares estimate from the offset's signature
+# alone (TorqueModel.signature_scores), which tells F5 from F1 where the network, reading one joint, cannot.
+SIGNATURE_OFFSET_CHANNEL = "sensor_offset_evidence"
+TRAINED_READING_OFFSET = next(f.f_b for f in FAULTS if f.f_b != 0.0 and f.f_a != 0.0)  # rad, F5's
 NOT_HELD = -1.0  # a signature's score where the log does not yet hold its span (a ratio is >= 0): no say there
 NOT_POINTED = -1.0  # the gain share off the joint the signature points at, and before the log holds the window
 # On one joint, where the signature is no detector (TorqueModel.has_signature), it points at the joint only where
@@ -193,8 +198,9 @@ def residual_channels(channels) -> tuple[str, ...]:
 def detector_channels(channels) -> tuple[str, ...]:
     """The channels a robot model appends to the raw windows for the health check alone, after
     :func:`residual_channels`: the sensor signature over the window and over ``SIGNATURE_LONG_WINDOWS``,
-    and its gain share over the window, where there is a torque model."""
-    return (SIGNATURE_CHANNEL, SIGNATURE_LONG_CHANNEL, SIGNATURE_GAIN_CHANNEL) if torque_spec(channels) else ()
+    and its gain share and reading-offset evidence over the window, where there is a torque model."""
+    return ((SIGNATURE_CHANNEL, SIGNATURE_LONG_CHANNEL, SIGNATURE_GAIN_CHANNEL, SIGNATURE_OFFSET_CHANNEL)
+            if torque_spec(channels) else ())
 
 
 def input_channels(channels) -> tuple[str, ...]:
@@ -308,11 +314,11 @@ class TorqueModel:
         return self._torque(*_motion(signals, self.rate_hz, self.motion))
 
     def signature_scores(self, res: Resampled, spans: tuple[int, ...], residual: np.ndarray | None = None
-                         ) -> tuple[np.ndarray, np.ndarray]:
-        """([M, J, S], [M, J]): how well a position-sensor fault of joint j explains the whole arm's torque
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """([M, J, S], [M, J], [M, J]): how well a position-sensor fault of joint j explains the whole arm's torque
         residual in the window of each of the ``spans`` (samples) ending at each sample, 0 except on the joint
         that explains it best and ``NOT_HELD`` before the log holds the span; and over the first span, that
-        joint's gain share (below), ``NOT_POINTED`` elsewhere.
+        joint's gain share (below), ``NOT_POINTED`` elsewhere, and every joint's reading-offset evidence (below).
 
         A sensor fault hides from the tracking (the controller tracks the faulty reading) and moves the
         arm off its reference: every joint carrying the moved links needs another torque, the faulty
@@ -327,15 +333,21 @@ class TorqueModel:
         of T_k set on the calibration, while their ratio stayed below that of the calibration.
         A single fault sits on the joint of the largest T_k. Which of the two faults it is, the gain's
         share says: what the gain's signature alone explains over that and the offset's alone (above 0.5,
-        a gain). ``residual`` [M, J]: the target's residual (:meth:`residuals`), where it is at hand.
+        a gain). Whether there is a reading offset at all, the offset's signature alone says, on every
+        joint k: its least-squares offset b_k with its standard error s_k (white noise of the window's
+        unexplained spread) gives the log-likelihood ratio of an offset of ``TRAINED_READING_OFFSET`` b against
+        none, b (|b_k| - b / 2) / s_k^2 (0 before the log holds the window): positive, an offset of that size
+        explains the window better than none, and its size how sure that is (a light last link's offset moves
+        the arm's torques too little to tell). ``residual`` [M, J]: the target's residual (:meth:`residuals`),
+        where it is at hand.
         """
         M, J = len(res.time_ns), self.joints
-        scores, gain = np.zeros((M, J, len(spans))), np.full((M, J), NOT_POINTED)
+        scores, gain, evidence = np.zeros((M, J, len(spans))), np.full((M, J), NOT_POINTED), np.zeros((M, J))
         for n, span in enumerate(spans):
             scores[:span - 1, :, n] = NOT_HELD
         held = [(n, span) for n, span in enumerate(spans) if span <= M]
         if not held:
-            return scores, gain
+            return scores, gain, evidence
         r, rd, rdd = _motion(res.signals, self.rate_hz, self.motion)
         if residual is None:
             residual = res.signals[self.target] - self._torque(r, rd, rdd)
@@ -359,6 +371,7 @@ class TorqueModel:
         sz = {span: spanned(cz, span) for _, span in held}
         explained = {span: np.zeros((M - span + 1, J)) for _, span in held}  # T_k of each span ending at a sample
         gain_share = np.zeros((M - spans[0] + 1, J))  # over the first span
+        offset, offset_fit, offset_energy = (np.zeros((M - spans[0] + 1, J)) for _ in range(3))  # and the offset alone
         for k in range(J):
             e = np.eye(J)[k]  # joint k's reading: offset (q_k + h), then gain (q_k, q'_k, q''_k times 1 + h)
             coarse = np.stack([self._torque(r + h * e, rd, rdd) - base,
@@ -383,6 +396,7 @@ class TorqueModel:
                 if n == 0:
                     alone_o, alone_s = bo ** 2 / (oo + ridge), bs ** 2 / (ss_ + ridge)  # each signature alone
                     gain_share[:, k] = alone_s / (alone_o + alone_s + 1e-300)
+                    offset[:, k], offset_fit[:, k], offset_energy[:, k] = bo / (oo + ridge), alone_o, oo + ridge
         for n, span in held:
             energy = (spanned(czz, span) - sz[span] ** 2 / span).sum(1)  # the span's centred residual energy
             best = explained[span].argmax(1)
@@ -391,7 +405,11 @@ class TorqueModel:
             scores[span - 1:, :, n] = np.where(on_best, ratio[:, None], 0.0)
             if n == 0:
                 gain[span - 1:] = np.where(on_best, gain_share, NOT_POINTED)
-        return scores, gain
+                dof = max(1, span * J - J - 1)  # the samples less each joint's mean and the offset
+                noise = np.maximum(energy[:, None] - offset_fit, 1e-12) / dof
+                b = TRAINED_READING_OFFSET
+                evidence[span - 1:] = b * (np.abs(offset) - b / 2) * offset_energy / noise
+        return scores, gain, evidence
 
     def residuals(self, res: Resampled) -> np.ndarray:
         """[M, J, K]: the command (when it is the target) and the delivered effort, each minus the model's torque."""
@@ -543,13 +561,13 @@ class RobotModel:
     def residuals(self, res: Resampled, window: int) -> np.ndarray:
         """[M, J, K] of a log read through :meth:`prepare`: the torque residuals, then the tracking residual
         (:func:`residual_channels`), then the sensor signature of the window of ``window`` samples ending at
-        each sample and of ``SIGNATURE_LONG_WINDOWS`` of them, and the window's gain share
-        (:func:`detector_channels`)."""
+        each sample and of ``SIGNATURE_LONG_WINDOWS`` of them, and the window's gain share and reading-offset
+        evidence (:func:`detector_channels`)."""
         parts = [m.residuals(res) for m in (self.torque, self.tracking) if m is not None]
         if self.torque is not None:  # its target's residual is the first torque residual
             spans = (window, SIGNATURE_LONG_WINDOWS * window)
-            scores, gain = self.torque.signature_scores(res, spans, parts[0][..., 0])
-            parts += [scores, gain[..., None]]
+            scores, gain, evidence = self.torque.signature_scores(res, spans, parts[0][..., 0])
+            parts += [scores, gain[..., None], evidence[..., None]]
         return np.concatenate(parts, axis=-1)
 
     def to_dict(self) -> dict:
@@ -697,6 +715,13 @@ class Preprocessor:
         if not self.robot.torque.has_signature:
             share[x[:, self.window_channels.index(SIGNATURE_CHANNEL), -1] <= SPLIT_EXPLAINED] = NOT_POINTED
         return share
+
+    def offset_evidence(self, x: np.ndarray) -> np.ndarray | None:
+        """[N]: the evidence for a reading offset on each raw window's joint over the window (its value at the
+        last sample, :meth:`TorqueModel.signature_scores`); None where the model has no signature."""
+        if not self._carries_signature:
+            return None
+        return x[:, self.window_channels.index(SIGNATURE_OFFSET_CHANNEL), -1].astype(np.float64)
 
     def frozen(self, x: np.ndarray) -> np.ndarray | None:
         """[N]: whether each raw window's position reading stays exactly the same over the window's last

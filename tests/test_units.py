@@ -6,10 +6,11 @@ import pytest
 from diagnose.diagnosis import detection_delay
 from diagnose.embeddings import _affinities, place
 from diagnose.envelope import windows_beyond
-from diagnose.health import (BOTH_OFFSETS_LEVEL, ISOLATION, NETWORK_UNSURE, READING_GAIN_SHARE, SIGNATURE_CLASSES,
-                             Gaussian, HealthModel, KnownFaults, isolate, tail_threshold, verdicts)
-from diagnose.preprocess import (NOT_HELD, NOT_POINTED, SIGNATURE_LONG_WINDOWS, SPLIT_EXPLAINED, Normalizer,
-                                 Preprocessor, RobotModel, TorqueModel, actuator_scores)
+from diagnose.health import (BOTH_OFFSETS_LEVEL, ISOLATION, NETWORK_UNSURE, OFFSET_SURE, READING_GAIN_SHARE,
+                             SIGNATURE_CLASSES, Gaussian, HealthModel, KnownFaults, isolate, tail_threshold, verdicts)
+from diagnose.preprocess import (NOT_HELD, NOT_POINTED, SIGNATURE_LONG_WINDOWS, SPLIT_EXPLAINED,
+                                 TRAINED_READING_OFFSET, Normalizer, Preprocessor, RobotModel, TorqueModel,
+                                 actuator_scores)
 from replay import FAULTS, NORMAL_CLASS, ArmParams, PlanarArm, Resampled
 
 
@@ -243,6 +244,45 @@ def test_an_actuator_offset_with_the_joints_sensor_signature_is_both_offsets():
     assert verdict.tolist() == [0, 0, 4, 4]  # F1, F1, F5, F5
 
 
+def test_the_offset_evidence_weighs_a_reading_offset_of_both_offsets_size_against_none_on_each_joint():
+    """Where a joint reads F5's offset too high, the evidence on that joint is for it; where the reading is right
+    (an actuator offset leaves the arm's torques alone) or offset by a fifth of that, against it."""
+    arm = PlanarArm(ArmParams.uniform(3, mass=3.0, length=0.5))
+    model = TorqueModel.fit([_resampled(arm, seed=s, noise=0.2) for s in range(3)])
+    window = 200
+
+    def evidence(**fault):
+        ev = model.signature_scores(_resampled(arm, seed=12, noise=0.2, **fault), (window,))[2]
+        assert (ev[:window - 1] == 0).all()  # before the log holds a window: no say
+        return ev[window - 1:]
+
+    for fault in ({}, {"effort_offset": 5.0}):
+        ev = evidence(**fault)
+        assert (ev < 0).all() and (np.median(ev, 0) < -OFFSET_SURE).all()
+    for joint in (1, 2):
+        assert np.median(evidence(reading_offset=TRAINED_READING_OFFSET * np.eye(3)[joint])[:, joint]) > OFFSET_SURE
+    assert np.quantile(evidence(reading_offset=TRAINED_READING_OFFSET * np.eye(3)[1])[:, 1], 0.05) > OFFSET_SURE
+    assert np.median(evidence(reading_offset=0.2 * TRAINED_READING_OFFSET * np.eye(3)[1])[:, 1]) < -OFFSET_SURE
+
+
+def test_both_offsets_are_the_actuators_alone_where_the_offset_evidence_is_sure_the_reading_is_not_offset():
+    """The network reads one joint and the sensor score may be the arm's echo of an actuator's offset: where the
+    arm's torques are sure the reading is not offset, a window named F5 is F1; elsewhere the network and the score
+    name it (not F5 for evidence of an offset: an actuator offset's onset jolts the arm like one)."""
+    health = HealthModel(Gaussian(np.zeros(2, np.float32), np.eye(2, dtype=np.float32)), 1.0, 1.0, {},
+                         signature_threshold=10.0)
+    proba = np.full((6, 10), 0.01, np.float32)
+    proba[:3, 0] = proba[3:, 4] = 0.91  # F1 on the first three, F5 on the others
+    features = np.full((6, 2), 3.0, np.float32)  # flagged by the features alone (score 9)
+    detectors = {"sensor": np.array([0.0, 7.0, 0.0, 0.0, 0.0, 0.0])}  # the second F1's score: F5 by the level
+    evidence = OFFSET_SURE * np.array([2.0, -2.0, 0.5, 2.0, -2.0, -0.5])
+    assert verdicts(proba, features, health, None, detectors=detectors)[1].tolist() == [0, 4, 0, 4, 4, 4]
+    _, verdict = verdicts(proba, features, health, None, detectors=detectors, offset_evidence=evidence)
+    assert verdict.tolist() == [0, 0, 0, 4, 0, 4]
+    _, verdict = verdicts(proba, features, health, None, offset_evidence=evidence)  # one joint: the network's
+    assert verdict.tolist() == [0, 0, 0, 4, 4, 4]
+
+
 def test_the_signatures_split_tells_a_readings_gain_from_its_offset():
     """On the joint the signature points at, the gain's signature alone explains more than the offset's alone
     where the reading is scaled, less where it is offset, on either joint."""
@@ -253,7 +293,7 @@ def test_the_signatures_split_tells_a_readings_gain_from_its_offset():
         fault = np.eye(3)[joint]
         for kind, log in (("offset", _resampled(arm, seed=12, noise=0.2, reading_offset=0.05 * fault)),
                           ("gain", _resampled(arm, seed=12, noise=0.2, reading_gain=1 - 0.2 * fault))):
-            scores, gain = model.signature_scores(log, (window,))
+            scores, gain, _ = model.signature_scores(log, (window,))
             scores, gain = scores[window - 1:, :, 0], gain[window - 1:]
             on_joint = scores.argmax(1) == joint
             assert on_joint.mean() > 0.75
@@ -271,7 +311,7 @@ def test_the_signatures_split_names_a_single_joints_reading_fault_where_it_expla
     window = 200
     for kind, log in (("offset", _resampled(arm, seed=12, noise=0.2, reading_offset=0.1)),
                       ("gain", _resampled(arm, seed=12, noise=0.2, reading_gain=0.8))):
-        scores, gain = model.signature_scores(log, (window,))
+        scores, gain, _ = model.signature_scores(log, (window,))
         explained = scores[window - 1:, 0, 0] > 1
         assert explained.mean() > 0.25
         gain_named = gain[window - 1:, 0][explained] > READING_GAIN_SHARE

@@ -66,7 +66,8 @@ def test_the_checkpoint_records_the_signals_it_reads(teleop_model, calibrated):
     assert cal.signals == SIGNALS.split(",") and cal.preprocess.robot.joints == len(ARM_JOINTS)
     assert "tracking_residual" in cal.preprocess.input_channels
     assert cal.health.signature_threshold > 0 and cal.health.signature_long_threshold > 0
-    assert cal.preprocess.window_channels[-3:] == ("sensor_signature", "sensor_signature_long", "sensor_gain_share")
+    assert cal.preprocess.window_channels[-4:] == ("sensor_signature", "sensor_signature_long", "sensor_gain_share",
+                                                   "sensor_offset_evidence")
 
 
 def test_batch_no_false_alarm_and_each_fault_on_its_joint_within_a_second(cli, calibrated, robot, tmp_path):

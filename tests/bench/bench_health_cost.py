@@ -61,7 +61,7 @@ def main() -> None:
 
         def without_signature(self, res, spans, residual=None):
             return (np.zeros((len(res.time_ns), self.joints, len(spans))),
-                    np.full((len(res.time_ns), self.joints), NOT_POINTED))
+                    np.full((len(res.time_ns), self.joints), NOT_POINTED), np.zeros((len(res.time_ns), self.joints)))
 
         _time(runs[:1], diag)  # one-off costs (imports, torch's first call)
         times: dict[str, list[float]] = {"with": [], "without": []}
