@@ -159,6 +159,7 @@ def calibrate(diag: Diagnoser, data: LogSet, false_alarms_per_hour: float = DEFA
               "signature_threshold": health.signature_threshold,
               "signature_long_threshold": health.signature_long_threshold,
               "actuator_threshold": health.actuator_threshold,
+              "actuator_long_threshold": health.actuator_long_threshold,
               "false_alarms_per_hour": false_alarms_per_hour,
               "held_out_normal_verdicts": float((health.score(f_held, x_held_in, det_held) <= health.threshold).mean()),
               "held_out_network_normal": float((proba_held.argmax(1) == NORMAL_CLASS).mean()),

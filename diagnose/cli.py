@@ -236,7 +236,7 @@ def _actuator_map(gain: list[float] | None) -> str:
 def cmd_calibrate(args) -> int:
     from .calibrate import calibrate, load_calibration
     from .diagnoser import Diagnoser
-    from .preprocess import SIGNATURE_LONG_WINDOWS
+    from .preprocess import ACTUATOR_LONG_WINDOWS, SIGNATURE_LONG_WINDOWS
 
     diag = Diagnoser.load(args.model)
     replay.prepare_out_file(args.out)
@@ -252,6 +252,8 @@ def cmd_calibrate(args) -> int:
           + ("" if rep["signature_long_threshold"] is None
              else f" (over {SIGNATURE_LONG_WINDOWS} windows {rep['signature_long_threshold']:.3g})")
           + ("" if rep["actuator_threshold"] is None else f", actuator {rep['actuator_threshold']:.3g}")
+          + ("" if rep["actuator_long_threshold"] is None
+             else f" (over {ACTUATOR_LONG_WINDOWS} windows {rep['actuator_long_threshold']:.3g})")
           + ") for "
           f"{rep['false_alarms_per_hour']:g} false alarms an hour a joint ({100 * rep['held_out_normal_verdicts']:.2f} % "
           f"of held-out windows read normal)" + _least_normal(rep["least_normal_log"])

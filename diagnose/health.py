@@ -20,9 +20,10 @@ classes apart:
   residuals' part of the rate, its tail fitted by a generalised Pareto law (a ratio's tail is
   heavier than exponential). A fourth, on an
   arm of several joints with a command, is the actuator detector (``preprocess.actuator_scores``):
-  the part of a joint's effort minus command that an offset and a gain explain over a window, a
-  joint's own detector like the residuals; where it flags a window the fault is named among the
-  actuator faults (``ACTUATOR_CLASSES``). The health
+  the part of a joint's effort minus command that an offset and a gain explain over a window and,
+  with a threshold of its own, over ``ACTUATOR_LONG_WINDOWS`` of them, a joint's own detector like
+  the residuals; where it flags a window the fault is named among the actuator faults
+  (``ACTUATOR_CLASSES``). The health
   score is the largest of the scores over their thresholds, so a window is a fault above 1. It is
   fitted at training (on the training arms' normal windows) and again by calibration on the
   robot's own.
@@ -184,6 +185,7 @@ class HealthModel:
     signature_threshold: float | None = None  # of the sensor signature; None: no such detector
     actuator_threshold: float | None = None  # of the actuator detector (preprocess.actuator_scores); None: none
     signature_long_threshold: float | None = None  # of the signature over SIGNATURE_LONG_WINDOWS; None: none
+    actuator_long_threshold: float | None = None  # of the actuator detector over ACTUATOR_LONG_WINDOWS; None: none
 
     threshold = 1.0  # of the health score: each detector's score over its own threshold
 
@@ -224,7 +226,7 @@ class HealthModel:
         for name, held_out in detectors.items():
             ratios[name], report[name] = tail_threshold(held_out, p_physics, heavy=True)
         return cls(normal, threshold, false_alarms_per_hour, report, residual_channels, tuple(thresholds),
-                   ratios.get("sensor"), ratios.get("actuator"), ratios.get("sensor_long"))
+                   ratios.get("sensor"), ratios.get("actuator"), ratios.get("sensor_long"), ratios.get("actuator_long"))
 
     def score(self, f: np.ndarray, x_in: np.ndarray | None = None, detectors: dict[str, np.ndarray] | None = None,
               groups: np.ndarray | None = None, beyond: np.ndarray | None = None) -> np.ndarray:
@@ -258,9 +260,11 @@ class HealthModel:
         return np.maximum(s, sig)
 
     def actuator_score(self, detectors: dict[str, np.ndarray] | None) -> np.ndarray | None:
-        """The actuator detector over its threshold (the effort unlike the command above 1), or None."""
-        actuator = (detectors or {}).get("actuator")
-        return None if self.actuator_threshold is None or actuator is None else actuator / self.actuator_threshold
+        """The actuator detector over its threshold (the effort unlike the command above 1), or None: the larger of
+        the window's and the longer span's, each over its own (a model fitted before the longer span has only the
+        window's)."""
+        return _larger_over_thresholds(detectors, (("actuator", self.actuator_threshold),
+                                                   ("actuator_long", self.actuator_long_threshold)))
 
     def sensor_score(self, detectors: dict[str, np.ndarray] | None, groups: np.ndarray | None = None
                      ) -> np.ndarray | None:
@@ -268,13 +272,10 @@ class HealthModel:
         larger of the window's and the longer span's, each over its own (a model fitted before the longer span
         has only the window's). With ``groups`` (the joints of one arm at one time) only each group's largest
         stands: the two spans may point at two joints, and the signature models one faulty reading."""
-        detectors = detectors or {}
-        scores = [np.maximum(detectors[k], 0.0) / t for k, t in (("sensor", self.signature_threshold),
-                                                                  ("sensor_long", self.signature_long_threshold))
-                  if t is not None and k in detectors]
-        if not scores:
+        score = _larger_over_thresholds(detectors, (("sensor", self.signature_threshold),
+                                                    ("sensor_long", self.signature_long_threshold)))
+        if score is None:
             return None
-        score = np.maximum.reduce(scores)
         if groups is not None and len(score):
             _, inv = np.unique(groups, return_inverse=True)
             score = np.where(score < _group_max(inv, score), 0.0, score)
@@ -285,6 +286,7 @@ class HealthModel:
                  "residual_channels": list(self.residual_channels), "signature_threshold": self.signature_threshold,
                  "actuator_threshold": self.actuator_threshold,
                  "signature_long_threshold": self.signature_long_threshold,
+                 "actuator_long_threshold": self.actuator_long_threshold,
                  "false_alarms_per_hour": self.false_alarms_per_hour, "report": self.report},
                 {f"{prefix}.mean": self.normal.mean, f"{prefix}.precision": self.normal.precision})
 
@@ -293,7 +295,7 @@ class HealthModel:
         return cls(Gaussian(arrays[f"{prefix}.mean"], arrays[f"{prefix}.precision"]), float(meta["feature_threshold"]),
                    float(meta["false_alarms_per_hour"]), meta.get("report", {}), tuple(meta["residual_channels"]),
                    tuple(meta["residual_thresholds"]), meta.get("signature_threshold"), meta.get("actuator_threshold"),
-                   meta.get("signature_long_threshold"))
+                   meta.get("signature_long_threshold"), meta.get("actuator_long_threshold"))
 
 
 @dataclass
@@ -327,6 +329,14 @@ class KnownFaults:
     @classmethod
     def from_state(cls, arrays: dict[str, np.ndarray], prefix: str) -> "KnownFaults":
         return cls(Gaussian(arrays[f"{prefix}.means"], arrays[f"{prefix}.precision"]), arrays[f"{prefix}.reach"])
+
+
+def _larger_over_thresholds(detectors: dict[str, np.ndarray] | None, spans) -> np.ndarray | None:
+    """The larger of the detectors' scores over their thresholds, of ``spans`` ((name, threshold or None), ...)
+    where both are at hand (a span the log does not hold yet, ``NOT_HELD`` < 0, no say), or None."""
+    detectors = detectors or {}
+    scores = [np.maximum(detectors[k], 0.0) / t for k, t in spans if t is not None and k in detectors]
+    return np.maximum.reduce(scores) if scores else None
 
 
 def _group_max(inv: np.ndarray, values: np.ndarray) -> np.ndarray:

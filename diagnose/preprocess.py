@@ -67,6 +67,12 @@ NOT_POINTED = -1.0  # the gain share off the joint the signature points at, and 
 # by 0.3-1.2 s); with this none, and the same windows named as without it (0.5 or 2 instead of 1: the same).
 SPLIT_EXPLAINED = 1.0
 ACTUATOR_SIGNALS = ("actuator_residual", "command")  # the raw channels the actuator detector reads
+# The actuator detector over a span of this many windows ending at the window's last sample, a detector of its own
+# as the signature's longer span is (where the torque model's target is the command): a small actuator offset that
+# lasts (5 N m against a 6-joint arm's torques at 10 dB) stays below the threshold over one window, while over
+# several the noise averages out and its evidence does not.
+ACTUATOR_LONG_CHANNEL = "actuator_long"
+ACTUATOR_LONG_WINDOWS = SIGNATURE_LONG_WINDOWS
 # The actuator map (ActuatorModel) replaces a joint's command as logged where it takes at least this share off the
 # energy of effort minus command on the normal logs: a unit or gravity takes nearly all of it, noise < 1 %.
 ACTUATOR_MAP_MIN_SHARE = 0.05
@@ -124,11 +130,30 @@ def actuator_scores(residual: np.ndarray, command: np.ndarray) -> np.ndarray:
     gain of 0.8 that this ratio, over a whole window, reads at several times its normal tail.
     """
     a, c = np.nan_to_num(residual.astype(np.float64)), np.nan_to_num(command.astype(np.float64))
-    L = a.shape[1]
-    sc, scc, sa, sac = c.sum(1), (c * c).sum(1), a.sum(1), (a * c).sum(1)
+    return _actuator_ratio(a.shape[1], c.sum(1), (c * c).sum(1), a.sum(1), (a * c).sum(1), (a * a).sum(1))
+
+
+def actuator_span_scores(effort: np.ndarray, command: np.ndarray, span: int) -> np.ndarray:
+    """[M, J]: :func:`actuator_scores` of a log's effort minus command [M, J] over the ``span`` samples ending at
+    each sample (``NOT_HELD`` before the log holds it), from running sums."""
+    a, c = np.nan_to_num(effort - command), np.nan_to_num(command)  # a gap's samples add nothing
+    out = np.full(a.shape, NOT_HELD)
+    if span > len(a):
+        return out
+
+    def spanned(x):
+        total = np.concatenate([np.zeros((1, *x.shape[1:])), np.cumsum(x, axis=0)])
+        return total[span:] - total[:-span]
+
+    out[span - 1:] = _actuator_ratio(span, *(spanned(x) for x in (c, c * c, a, a * c, a * a)))
+    return out
+
+
+def _actuator_ratio(n, sc, scc, sa, sac, saa):
+    """The F ratio of an offset and a gain on the command, from the sums over n samples of c, c^2, a, a c, a^2."""
     # relative to each diagonal term, so the scores keep no unit; a constant command's gain is its offset
-    g11, g22 = L * (1 + SIGNATURE_RIDGE), scc * (1 + SIGNATURE_RIDGE) + 1e-12
-    return _f_ratio(_explained(g11, sc, g22, sa, sac), (a * a).sum(1))  # G = [[L, sum c], [., sum c^2]]
+    g11, g22 = n * (1 + SIGNATURE_RIDGE), scc * (1 + SIGNATURE_RIDGE) + 1e-12
+    return _f_ratio(_explained(g11, sc, g22, sa, sac), saa)  # G = [[n, sum c], [., sum c^2]]
 
 
 def couplings(r: np.ndarray, rd: np.ndarray, rdd: np.ndarray) -> np.ndarray:
@@ -198,9 +223,13 @@ def residual_channels(channels) -> tuple[str, ...]:
 def detector_channels(channels) -> tuple[str, ...]:
     """The channels a robot model appends to the raw windows for the health check alone, after
     :func:`residual_channels`: the sensor signature over the window and over ``SIGNATURE_LONG_WINDOWS``,
-    and its gain share and reading-offset evidence over the window, where there is a torque model."""
-    return ((SIGNATURE_CHANNEL, SIGNATURE_LONG_CHANNEL, SIGNATURE_GAIN_CHANNEL, SIGNATURE_OFFSET_CHANNEL)
-            if torque_spec(channels) else ())
+    and its gain share and reading-offset evidence over the window, where there is a torque model; and where
+    its target is the command, the actuator detector over ``ACTUATOR_LONG_WINDOWS``."""
+    spec = torque_spec(channels)
+    if spec is None:
+        return ()
+    signature = (SIGNATURE_CHANNEL, SIGNATURE_LONG_CHANNEL, SIGNATURE_GAIN_CHANNEL, SIGNATURE_OFFSET_CHANNEL)
+    return signature + ((ACTUATOR_LONG_CHANNEL,) if spec[1] == "command" else ())
 
 
 def input_channels(channels) -> tuple[str, ...]:
@@ -562,12 +591,15 @@ class RobotModel:
         """[M, J, K] of a log read through :meth:`prepare`: the torque residuals, then the tracking residual
         (:func:`residual_channels`), then the sensor signature of the window of ``window`` samples ending at
         each sample and of ``SIGNATURE_LONG_WINDOWS`` of them, and the window's gain share and reading-offset
-        evidence (:func:`detector_channels`)."""
+        evidence; and the actuator detector over ``ACTUATOR_LONG_WINDOWS`` windows (:func:`detector_channels`)."""
         parts = [m.residuals(res) for m in (self.torque, self.tracking) if m is not None]
         if self.torque is not None:  # its target's residual is the first torque residual
             spans = (window, SIGNATURE_LONG_WINDOWS * window)
             scores, gain, evidence = self.torque.signature_scores(res, spans, parts[0][..., 0])
             parts += [scores, gain[..., None], evidence[..., None]]
+            if self.torque.target == "command":
+                parts.append(actuator_span_scores(res.signals["effort"], res.signals["command"],
+                                                  ACTUATOR_LONG_WINDOWS * window)[..., None])
         return np.concatenate(parts, axis=-1)
 
     def to_dict(self) -> dict:
@@ -688,8 +720,9 @@ class Preprocessor:
         """The health check's own detectors [N] of raw windows [N, C', L], where the model has them:
         ``"sensor"`` and ``"sensor_long"``, the sensor signature over the window and over
         ``SIGNATURE_LONG_WINDOWS`` windows (their values at the windows' last sample; ``NOT_HELD`` before a
-        log holds the span), and ``"actuator"``,
-        :func:`actuator_scores` of the windows' actuator residual and command (on arms of several joints)."""
+        log holds the span), ``"actuator"``, :func:`actuator_scores` of the windows' actuator residual and
+        command (on arms of several joints), and ``"actuator_long"``, the same over ``ACTUATOR_LONG_WINDOWS``
+        windows (its value at the last sample, ``NOT_HELD`` before the log holds the span)."""
         out = {}
         if self._carries_signature and self.robot.torque.has_signature:
             for key, channel in (("sensor", SIGNATURE_CHANNEL), ("sensor_long", SIGNATURE_LONG_CHANNEL)):
@@ -698,6 +731,8 @@ class Preprocessor:
         # development arms), and the ratio flagged a 120-s normal run there: no actuator detector.
         if set(ACTUATOR_SIGNALS) <= set(self.channels) and self.robot is not None and self.robot.joints > 1:
             out["actuator"] = actuator_scores(*(x[:, self.channels.index(k)] for k in ACTUATOR_SIGNALS))
+            if ACTUATOR_LONG_CHANNEL in self.window_channels:
+                out["actuator_long"] = x[:, self.window_channels.index(ACTUATOR_LONG_CHANNEL), -1].astype(np.float64)
         return out
 
     @property

@@ -8,9 +8,9 @@ from diagnose.embeddings import _affinities, place
 from diagnose.envelope import windows_beyond
 from diagnose.health import (BOTH_OFFSETS_LEVEL, ISOLATION, NETWORK_UNSURE, OFFSET_SURE, READING_GAIN_SHARE,
                              SIGNATURE_CLASSES, Gaussian, HealthModel, KnownFaults, isolate, tail_threshold, verdicts)
-from diagnose.preprocess import (NOT_HELD, NOT_POINTED, SIGNATURE_LONG_WINDOWS, SPLIT_EXPLAINED,
-                                 TRAINED_READING_OFFSET, Normalizer, Preprocessor, RobotModel, TorqueModel,
-                                 actuator_scores)
+from diagnose.preprocess import (ACTUATOR_LONG_WINDOWS, NOT_HELD, NOT_POINTED, SIGNATURE_LONG_WINDOWS,
+                                 SPLIT_EXPLAINED, TRAINED_READING_OFFSET, Normalizer, Preprocessor, RobotModel,
+                                 TorqueModel, actuator_scores, actuator_span_scores)
 from replay import FAULTS, NORMAL_CLASS, ArmParams, PlanarArm, Resampled
 
 
@@ -364,6 +364,37 @@ def test_the_actuator_detector_reads_an_offset_and_a_gain_that_the_samples_hide(
     assert tail < 0.05 and (offset > tail).mean() > 0.9 and (gain > tail).mean() > 0.9
     np.testing.assert_allclose(actuator_scores(7 * noise, 3 * command), normal, rtol=1e-6)
     assert np.isfinite(actuator_scores(np.zeros((2, length)), np.full((2, length), 30.0))).all()  # at rest, exact
+
+
+def test_over_several_windows_the_actuator_detector_finds_a_small_lasting_offset_that_one_window_misses():
+    """An actuator offset of a fifth of the effort sensor's noise: over one window its scores stay among a normal
+    log's own, over ACTUATOR_LONG_WINDOWS every one is above them; the span's score is the window's formula."""
+    rng = np.random.default_rng(6)
+    window, samples = 216, 20_000
+    span = ACTUATOR_LONG_WINDOWS * window
+    t = np.arange(samples)[:, None] / 100.0
+    command = 80.0 * np.sin(2 * np.pi * np.array([0.11, 0.37]) * t) + 40.0  # two joints
+    normal, faulty = (command + 25.0 * rng.standard_normal(command.shape) + offset for offset in (0.0, 5.0))
+    spans = {n: (actuator_span_scores(normal, command, n), actuator_span_scores(faulty, command, n))
+             for n in (window, span)}
+    for n, (normal_scores, faulty_scores) in spans.items():
+        assert (normal_scores[:n - 1] == NOT_HELD).all() and (normal_scores[n - 1:] >= 0).all()
+        end = 5_000  # the span ending there is the window formula's over those samples
+        np.testing.assert_allclose(faulty_scores[end, 1], actuator_scores(
+            (faulty - command)[end - n + 1:end + 1, 1][None], command[end - n + 1:end + 1, 1][None])[0], rtol=1e-6)
+    start = span - 1  # where both spans are scored
+    (normal_w, faulty_w), (normal_l, faulty_l) = ((a[start:], b[start:]) for a, b in spans.values())
+    assert (faulty_w > normal_w.max(0)).mean() < 0.5 and (faulty_l > normal_l.max(0)).all()
+
+
+def test_the_actuator_score_is_the_larger_of_the_two_spans_each_over_its_own_threshold():
+    health = HealthModel(Gaussian(np.zeros(2, np.float32), np.eye(2, dtype=np.float32)), 1.0, 1.0, {},
+                         actuator_threshold=0.1, actuator_long_threshold=0.02)
+    detectors = {"actuator": np.array([0.05, 0.3, 0.01]), "actuator_long": np.array([0.03, 0.01, NOT_HELD])}
+    np.testing.assert_allclose(health.actuator_score(detectors), [1.5, 3.0, 0.1])
+    assert HealthModel.from_state(*health.state("h"), "h").actuator_long_threshold == 0.02
+    health.actuator_long_threshold = None  # a model fitted before the longer span: the window's alone
+    np.testing.assert_allclose(health.actuator_score(detectors), [0.5, 3.0, 0.1])
 
 
 def _with_effort(res: Resampled, command: np.ndarray, effort: np.ndarray) -> Resampled:
