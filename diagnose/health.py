@@ -43,6 +43,7 @@ import numpy as np
 from replay import FAULTS, N_CLASSES, NORMAL_CLASS, class_index
 
 from .kinds import DEFAULT_FALSE_ALARMS_PER_HOUR
+from .preprocess import ACTUATOR_LONG_WINDOWS
 
 HEALTH_VIEW_ORDER = ("block8", "lstm", "hidden", "input")  # the last feature view each model kind has
 TAIL_QUANTILE = 0.90  # the exponential tail is fitted above this quantile of held-out normal scores
@@ -225,6 +226,13 @@ class HealthModel:
         ratios = {}  # ratios of energies: their tails are heavier than exponential
         for name, held_out in detectors.items():
             ratios[name], report[name] = tail_threshold(held_out, p_physics, heavy=True)
+        if "actuator" in ratios and "actuator_long" in ratios:
+            # On white noise the longer span's ratio is the window's over its length in windows; a lower threshold is
+            # the held-out windows' luck or a model error that adds up over the span, not a sharper detector (a UR's
+            # actuator map, calibrated on three bags, left one twice that and flagged a normal bag's shoulder).
+            floor = ratios["actuator"] / ACTUATOR_LONG_WINDOWS
+            report["actuator_long"]["white_noise_floor"] = floor
+            ratios["actuator_long"] = max(ratios["actuator_long"], floor)
         return cls(normal, threshold, false_alarms_per_hour, report, residual_channels, tuple(thresholds),
                    ratios.get("sensor"), ratios.get("actuator"), ratios.get("sensor_long"), ratios.get("actuator_long"))
 

@@ -397,6 +397,19 @@ def test_the_actuator_score_is_the_larger_of_the_two_spans_each_over_its_own_thr
     np.testing.assert_allclose(health.actuator_score(detectors), [0.5, 3.0, 0.1])
 
 
+def test_the_longer_actuator_spans_threshold_is_no_lower_than_white_noise_would_set_it():
+    """Over ACTUATOR_LONG_WINDOWS windows white noise's ratio is the window's over that many: held-out windows that
+    set it lower (few of them, or a model error that adds up over the span) do not make it sharper."""
+    rng = np.random.default_rng(1)
+    f = rng.normal(size=(400, 2)).astype(np.float32)
+    held_out = {"actuator": rng.exponential(0.05, 400), "actuator_long": rng.exponential(0.001, 400)}
+    health = HealthModel.fit(f[:200], f[200:], 100.0, 29, detectors_held_out=held_out)
+    assert health.actuator_long_threshold == pytest.approx(health.actuator_threshold / ACTUATOR_LONG_WINDOWS)
+    held_out["actuator_long"] = rng.exponential(0.05, 400)  # as spread as the window's: its own tail
+    health = HealthModel.fit(f[:200], f[200:], 100.0, 29, detectors_held_out=held_out)
+    assert health.actuator_long_threshold > 2 * health.actuator_threshold / ACTUATOR_LONG_WINDOWS
+
+
 def _with_effort(res: Resampled, command: np.ndarray, effort: np.ndarray) -> Resampled:
     return Resampled(res.time_ns, res.rate_hz, res.names, {**res.signals, "command": command, "effort": effort},
                      res.valid, res.labels)
