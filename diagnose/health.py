@@ -229,7 +229,7 @@ class HealthModel:
         if "actuator" in ratios and "actuator_long" in ratios:
             # On white noise the longer span's ratio is the window's over its length in windows; a lower threshold is
             # the held-out windows' luck or a model error that adds up over the span, not a sharper detector (a UR's
-            # actuator map, calibrated on three bags, left one twice that and flagged a normal bag's shoulder).
+            # actuator map, calibrated on three bags, set it at half of this and flagged a normal bag's shoulder).
             floor = ratios["actuator"] / ACTUATOR_LONG_WINDOWS
             report["actuator_long"]["white_noise_floor"] = floor
             ratios["actuator_long"] = max(ratios["actuator_long"], floor)
