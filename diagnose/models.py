@@ -18,6 +18,7 @@ trained weights, the checkpoint and the training results stay as they were.
 
 from __future__ import annotations
 
+import functools
 from contextlib import nullcontext
 from dataclasses import asdict, dataclass, field
 
@@ -238,6 +239,7 @@ def inference_network(net: nn.Module) -> nn.Module:
     return FoldedConvNet(net.eval()) if isinstance(net, ConvNet1d) else net.eval()
 
 
+@functools.cache
 def native_bf16() -> bool:
     """Whether this CPU computes bfloat16 natively (AVX512-BF16 or AMX), as oneDNN sees it."""
     return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())

@@ -140,13 +140,18 @@ def actuator_span_scores(effort: np.ndarray, command: np.ndarray, span: int) -> 
     out = np.full(a.shape, NOT_HELD)
     if span > len(a):
         return out
-
-    def spanned(x):
-        total = np.concatenate([np.zeros((1, *x.shape[1:])), np.cumsum(x, axis=0)])
-        return total[span:] - total[:-span]
-
-    out[span - 1:] = _actuator_ratio(span, *(spanned(x) for x in (c, c * c, a, a * c, a * a)))
+    out[span - 1:] = _actuator_ratio(span, *(_spanned(_cumulative(x), span) for x in (c, c * c, a, a * c, a * a)))
     return out
+
+
+def _cumulative(a: np.ndarray) -> np.ndarray:
+    """Running sums along time after a row of zeros: every span's sum is a difference of two rows."""
+    return np.concatenate([np.zeros((1, *a.shape[1:])), np.cumsum(a, axis=0)])
+
+
+def _spanned(c: np.ndarray, span: int) -> np.ndarray:
+    """From :func:`_cumulative` sums, the sums over each span of samples ending at a sample: [M - span + 1, ...]."""
+    return c[span:] - c[:-span]
 
 
 def _actuator_ratio(n, sc, scc, sa, sac, saa):
@@ -390,17 +395,11 @@ class TorqueModel:
         base = self._torque(r, rd, rdd)
         h = SIGNATURE_STEP
 
-        def cumulative(a):  # along time, after a row of zeros: every span's sum is a difference of two rows
-            return np.concatenate([np.zeros((1, *a.shape[1:])), np.cumsum(a, axis=0)])
-
-        def spanned(c, span):  # the sums over each span of samples ending at a sample: [M - span + 1, ...]
-            return c[span:] - c[:-span]
-
-        cz, czz = cumulative(z), cumulative(z ** 2)
-        sz = {span: spanned(cz, span) for _, span in held}
+        cz, czz = _cumulative(z), _cumulative(z ** 2)
+        sz = {span: _spanned(cz, span) for _, span in held}
         explained = {span: np.zeros((M - span + 1, J)) for _, span in held}  # T_k of each span ending at a sample
         gain_share = np.zeros((M - spans[0] + 1, J))  # over the first span
-        offset, offset_fit, offset_energy = (np.zeros((M - spans[0] + 1, J)) for _ in range(3))  # and the offset alone
+        offset, offset_energy = np.zeros((2, M - spans[0] + 1, J))  # and the offset alone
         for k in range(J):
             e = np.eye(J)[k]  # joint k's reading: offset (q_k + h), then gain (q_k, q'_k, q''_k times 1 + h)
             coarse = np.stack([self._torque(r + h * e, rd, rdd) - base,
@@ -408,15 +407,15 @@ class TorqueModel:
             coarse = np.nan_to_num(coarse / (h * spread[:, None]))
             g = coarse[lo] * (1 - frac) + coarse[hi] * frac  # [M, J, 2]
             o, s = g[..., 0], g[..., 1]  # the offset's and the gain's signature [M, J]
-            co, cs = cumulative(o), cumulative(s)
+            co, cs = _cumulative(o), _cumulative(s)
             # the products summed over the joints, each span's sums of them centred (each joint's mean left out)
-            c_oo, c_os, c_ss, c_oz, c_sz = (cumulative(_rowdot(x, y)) for x, y in ((o, o), (o, s), (s, s), (o, z),
+            c_oo, c_os, c_ss, c_oz, c_sz = (_cumulative(_rowdot(x, y)) for x, y in ((o, o), (o, s), (s, s), (o, z),
                                                                                    (s, z)))
             for n, span in held:
-                so, ss = spanned(co, span), spanned(cs, span)
+                so, ss = _spanned(co, span), _spanned(cs, span)
 
                 def centred(c_xy, sx, sy):
-                    return spanned(c_xy, span) - _rowdot(sx, sy) / span  # noqa: B023 (used at once)
+                    return _spanned(c_xy, span) - _rowdot(sx, sy) / span  # noqa: B023 (used at once)
 
                 oo, os_, ss_ = centred(c_oo, so, so), centred(c_os, so, ss), centred(c_ss, ss, ss)
                 bo, bs = centred(c_oz, so, sz[span]), centred(c_sz, ss, sz[span])
@@ -425,9 +424,9 @@ class TorqueModel:
                 if n == 0:
                     alone_o, alone_s = bo ** 2 / (oo + ridge), bs ** 2 / (ss_ + ridge)  # each signature alone
                     gain_share[:, k] = alone_s / (alone_o + alone_s + 1e-300)
-                    offset[:, k], offset_fit[:, k], offset_energy[:, k] = bo / (oo + ridge), alone_o, oo + ridge
+                    offset[:, k], offset_energy[:, k] = bo / (oo + ridge), oo + ridge
         for n, span in held:
-            energy = (spanned(czz, span) - sz[span] ** 2 / span).sum(1)  # the span's centred residual energy
+            energy = (_spanned(czz, span) - sz[span] ** 2 / span).sum(1)  # the span's centred residual energy
             best = explained[span].argmax(1)
             on_best = np.arange(J) == best[:, None]
             ratio = _f_ratio(explained[span][np.arange(len(best)), best], energy)
@@ -435,7 +434,7 @@ class TorqueModel:
             if n == 0:
                 gain[span - 1:] = np.where(on_best, gain_share, NOT_POINTED)
                 dof = max(1, span * J - J - 1)  # the samples less each joint's mean and the offset
-                noise = np.maximum(energy[:, None] - offset_fit, 1e-12) / dof
+                noise = np.maximum(energy[:, None] - offset ** 2 * offset_energy, 1e-12) / dof  # left by the offset
                 b = TRAINED_READING_OFFSET
                 evidence[span - 1:] = b * (np.abs(offset) - b / 2) * offset_energy / noise
         return scores, gain, evidence
