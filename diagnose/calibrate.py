@@ -160,6 +160,7 @@ def calibrate(diag: Diagnoser, data: LogSet, false_alarms_per_hour: float = DEFA
               "signature_long_threshold": health.signature_long_threshold,
               "actuator_threshold": health.actuator_threshold,
               "actuator_long_threshold": health.actuator_long_threshold,
+              "actuator_misfit_threshold": health.actuator_misfit_threshold,  # no detector: unknown above it
               "false_alarms_per_hour": false_alarms_per_hour,
               "held_out_normal_verdicts": float((health.score(f_held, x_held_in, det_held) <= health.threshold).mean()),
               "held_out_network_normal": float((proba_held.argmax(1) == NORMAL_CLASS).mean()),

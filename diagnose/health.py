@@ -30,7 +30,9 @@ classes apart:
 - ``KnownFaults``: one Gaussian per class with a shared covariance, fitted at training; a
   window that the health check calls a fault but that is farther from the fault class the
   network names than that class's own validation windows get (their 99.5th percentile) is an
-  **unknown fault**.
+  **unknown fault**; so is a window named an actuator fault whose effort is unlike what that fault
+  delivers for its command (``preprocess.actuator_misfits``: a dead zone, a gain of 0.5), beyond
+  ``ACTUATOR_MISFIT_SHARE`` of the held-out normal windows' misfit to a healthy actuator.
 """
 
 from __future__ import annotations
@@ -58,6 +60,12 @@ MIN_TAIL_WINDOWS = 100  # held-out windows a detector's threshold is fitted on, 
 SHRINKAGE = 0.1  # covariance shrinkage towards its mean variance: ~300 dimensions from a few thousand windows
 # The classes whose actuator does not deliver what it is asked: the only ones the actuator detector reads.
 ACTUATOR_CLASSES = np.array([f.rho != 1.0 or f.f_a != 0.0 or f.dead_zone != 0.0 for f in FAULTS])
+# The share of a known actuator fault's windows that its misfit (preprocess.actuator_misfits) may call unknown: its
+# threshold is set on held-out normal windows for it (a healthy actuator's misfit is measured the same way), and no
+# lower than white noise's (chi-square of two degrees of freedom): a window of a fault of the ten is as far from its
+# delivery as a normal window from a healthy one's.
+ACTUATOR_MISFIT_SHARE = 1e-3
+ACTUATOR_MISFIT_WHITE = -2.0 * math.log(ACTUATOR_MISFIT_SHARE)
 # The sensor score above which a window named an actuator offset is both offsets. It names a fault already
 # flagged, so it need not clear the false-alarm threshold (1): on the development arms the actuator offsets'
 # own windows scored ~0 there (90 % below 0.03) and half of both offsets' windows below 1; at 0.5 the
@@ -187,6 +195,7 @@ class HealthModel:
     actuator_threshold: float | None = None  # of the actuator detector (preprocess.actuator_scores); None: none
     signature_long_threshold: float | None = None  # of the signature over SIGNATURE_LONG_WINDOWS; None: none
     actuator_long_threshold: float | None = None  # of the actuator detector over ACTUATOR_LONG_WINDOWS; None: none
+    actuator_misfit_threshold: float | None = None  # above it an actuator fault's name is unknown (no detector); None
 
     threshold = 1.0  # of the health score: each detector's score over its own threshold
 
@@ -206,8 +215,11 @@ class HealthModel:
         # The features take their share of the rate and the physics detectors (residual channels, signature,
         # actuator) share the rest, so the union of all the detectors stays within the rate.
         residuals = [*largest_residuals(x_held_out, residual_channels).T] if residual_channels else []
-        detectors = {}
+        detectors, misfit = {}, None
         for name, held_out in (detectors_held_out or {}).items():
+            if name == "actuator_misfit":  # no detector: a test of an actuator fault's name, on healthy actuators
+                misfit = np.asarray(held_out, np.float64)[:, NORMAL_CLASS]
+                continue
             held_out = np.asarray(held_out, np.float64)
             held_out = held_out[held_out >= 0]  # where the log held the detector's span (not NOT_HELD)
             if len(held_out) >= MIN_TAIL_WINDOWS:  # else no such detector: too few windows to set it on
@@ -233,8 +245,13 @@ class HealthModel:
             floor = ratios["actuator"] / ACTUATOR_LONG_WINDOWS
             report["actuator_long"]["white_noise_floor"] = floor
             ratios["actuator_long"] = max(ratios["actuator_long"], floor)
+        misfit_threshold = None
+        if misfit is not None and len(misfit) >= MIN_TAIL_WINDOWS:
+            misfit_threshold, report["actuator_misfit"] = tail_threshold(misfit, ACTUATOR_MISFIT_SHARE, heavy=True)
+            misfit_threshold = max(misfit_threshold, ACTUATOR_MISFIT_WHITE)
         return cls(normal, threshold, false_alarms_per_hour, report, residual_channels, tuple(thresholds),
-                   ratios.get("sensor"), ratios.get("actuator"), ratios.get("sensor_long"), ratios.get("actuator_long"))
+                   ratios.get("sensor"), ratios.get("actuator"), ratios.get("sensor_long"), ratios.get("actuator_long"),
+                   misfit_threshold)
 
     def score(self, f: np.ndarray, x_in: np.ndarray | None = None, detectors: dict[str, np.ndarray] | None = None,
               groups: np.ndarray | None = None, beyond: np.ndarray | None = None) -> np.ndarray:
@@ -295,6 +312,7 @@ class HealthModel:
                  "actuator_threshold": self.actuator_threshold,
                  "signature_long_threshold": self.signature_long_threshold,
                  "actuator_long_threshold": self.actuator_long_threshold,
+                 "actuator_misfit_threshold": self.actuator_misfit_threshold,
                  "false_alarms_per_hour": self.false_alarms_per_hour, "report": self.report},
                 {f"{prefix}.mean": self.normal.mean, f"{prefix}.precision": self.normal.precision})
 
@@ -303,7 +321,8 @@ class HealthModel:
         return cls(Gaussian(arrays[f"{prefix}.mean"], arrays[f"{prefix}.precision"]), float(meta["feature_threshold"]),
                    float(meta["false_alarms_per_hour"]), meta.get("report", {}), tuple(meta["residual_channels"]),
                    tuple(meta["residual_thresholds"]), meta.get("signature_threshold"), meta.get("actuator_threshold"),
-                   meta.get("signature_long_threshold"), meta.get("actuator_long_threshold"))
+                   meta.get("signature_long_threshold"), meta.get("actuator_long_threshold"),
+                   meta.get("actuator_misfit_threshold"))
 
 
 @dataclass
@@ -478,6 +497,10 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
             pointed &= np.abs(gain_odds - 0.5) < NETWORK_UNSURE - 0.5
         named = np.where(pointed, np.where(gain_share > READING_GAIN_SHARE, SENSOR_GAIN, SENSOR_OFFSET), named)
     out = np.where(fault, named, NORMAL_CLASS)
+    misfit = (detectors or {}).get("actuator_misfit")
+    if misfit is not None and health.actuator_misfit_threshold is not None:  # an actuator fault unlike the ten's
+        out[fault & ACTUATOR_CLASSES[named] & (misfit[np.arange(len(named)), named] > health.actuator_misfit_threshold)
+            ] = N_CLASSES
     if known is not None and fault.any():
         # beyond the calibrated reference the features are the motion's: no say in the reach either
         out[fault & ~known.is_known(f, named) & (True if beyond is None else ~beyond)] = N_CLASSES

@@ -37,7 +37,7 @@ from functools import cached_property
 
 import numpy as np
 
-from replay import FAULTS, NORMAL_CLASS, LogError, Resampled
+from replay import FAULTS, N_CLASSES, NORMAL_CLASS, LogError, Resampled
 
 RESIDUAL_CHANNELS = ("command_residual", "effort_residual")
 TRACKING_CHANNEL = "tracking_residual"
@@ -73,6 +73,9 @@ ACTUATOR_SIGNALS = ("actuator_residual", "command")  # the raw channels the actu
 # several the noise averages out and its evidence does not.
 ACTUATOR_LONG_CHANNEL = "actuator_long"
 ACTUATOR_LONG_WINDOWS = SIGNATURE_LONG_WINDOWS
+# What each actuator fault of the ten delivers for a command c: gain * c + offset (none has a dead zone), by class index.
+ACTUATOR_FAULT_MODELS = {i: (f.rho, f.f_a) for i, f in enumerate(FAULTS) if f.rho != 1.0 or f.f_a != 0.0}
+MISFIT_FLOOR = 1e-6  # relative to the residual's energy: the least noise a window may have (below: rounding)
 # The actuator map (ActuatorModel) replaces a joint's command as logged where it takes at least this share off the
 # energy of effort minus command on the normal logs: a unit or gravity takes nearly all of it, noise < 1 %.
 ACTUATOR_MAP_MIN_SHARE = 0.05
@@ -131,6 +134,32 @@ def actuator_scores(residual: np.ndarray, command: np.ndarray) -> np.ndarray:
     """
     a, c = np.nan_to_num(residual.astype(np.float64)), np.nan_to_num(command.astype(np.float64))
     return _actuator_ratio(a.shape[1], c.sum(1), (c * c).sum(1), a.sum(1), (a * c).sum(1), (a * a).sum(1))
+
+
+def actuator_misfits(residual: np.ndarray, command: np.ndarray) -> np.ndarray:
+    """[N, N_CLASSES]: how far windows [N, L] of a joint's effort minus command are from what each actuator fault of
+    the ten delivers (``ACTUATOR_FAULT_MODELS``; NaN for the other classes), from its start or from any sample on
+    (a window across the onset is normal before it): the residual energy of that fault's delivery at the best onset,
+    beyond that of an offset and a gain fitted freely, over the noise those leave. About chi-square of two degrees
+    of freedom where the window is that fault; a fault of another shape (a dead zone, a gain of 0.5) or size reads far
+    beyond. The normal class's column is the same for a healthy actuator (the whole window): its held-out normal
+    windows set the level (:class:`health.HealthModel`)."""
+    a, c = np.nan_to_num(residual.astype(np.float64)), np.nan_to_num(command.astype(np.float64))
+    n = a.shape[1]
+    sc, scc, sa, sac, saa = c.sum(1), (c * c).sum(1), a.sum(1), (a * c).sum(1), (a * a).sum(1)
+    det = n * scc - sc ** 2
+    varies = det > MISFIT_FLOOR * n * scc  # a command held constant (saturated): its gain is its offset
+    affine = (scc * sa ** 2 - 2 * sc * sa * sac + n * sac ** 2) / np.where(varies, det, 1.0)  # [1, c] explains
+    free = np.maximum(saa - np.where(varies, affine, sa ** 2 / n), 0.0)
+    noise = np.maximum(free / (n - 2), MISFIT_FLOOR * saa / n + 1e-300)
+    out = np.full((len(a), N_CLASSES), np.nan)
+    out[:, NORMAL_CLASS] = (saa - free) / noise
+    healthy = _cumulative(a.T ** 2).T  # [N, L + 1]: a healthy actuator's residual energy up to each sample
+    for k, (gain, offset) in ACTUATOR_FAULT_MODELS.items():
+        faulty = _cumulative(((a + (1.0 - gain) * c - offset) ** 2).T).T
+        onset = healthy + (faulty[:, -1:] - faulty)  # healthy before each sample, faulty from it
+        out[:, k] = (onset.min(1) - free) / noise
+    return out
 
 
 def actuator_span_scores(effort: np.ndarray, command: np.ndarray, span: int) -> np.ndarray:
@@ -721,7 +750,9 @@ class Preprocessor:
         ``SIGNATURE_LONG_WINDOWS`` windows (their values at the windows' last sample; ``NOT_HELD`` before a
         log holds the span), ``"actuator"``, :func:`actuator_scores` of the windows' actuator residual and
         command (on arms of several joints), and ``"actuator_long"``, the same over ``ACTUATOR_LONG_WINDOWS``
-        windows (its value at the last sample, ``NOT_HELD`` before the log holds the span)."""
+        windows (its value at the last sample, ``NOT_HELD`` before the log holds the span); and on any arm with a
+        command, ``"actuator_misfit"`` [N, N_CLASSES], :func:`actuator_misfits`, which is no detector but tells the
+        windows of the ten's actuator faults from others."""
         out = {}
         if self._carries_signature and self.robot.torque.has_signature:
             for key, channel in (("sensor", SIGNATURE_CHANNEL), ("sensor_long", SIGNATURE_LONG_CHANNEL)):
@@ -732,6 +763,8 @@ class Preprocessor:
             out["actuator"] = actuator_scores(*(x[:, self.channels.index(k)] for k in ACTUATOR_SIGNALS))
             if ACTUATOR_LONG_CHANNEL in self.window_channels:
                 out["actuator_long"] = x[:, self.window_channels.index(ACTUATOR_LONG_CHANNEL), -1].astype(np.float64)
+        if set(ACTUATOR_SIGNALS) <= set(self.channels) and self.robot is not None:  # any arm: a name's test
+            out["actuator_misfit"] = actuator_misfits(*(x[:, self.channels.index(k)] for k in ACTUATOR_SIGNALS))
         return out
 
     @property

@@ -6,12 +6,12 @@ import pytest
 from diagnose.diagnosis import detection_delay
 from diagnose.embeddings import _affinities, place
 from diagnose.envelope import windows_beyond
-from diagnose.health import (BOTH_OFFSETS_LEVEL, ISOLATION, NETWORK_UNSURE, OFFSET_SURE, READING_GAIN_SHARE,
+from diagnose.health import (ACTUATOR_CLASSES, ACTUATOR_MISFIT_WHITE, BOTH_OFFSETS_LEVEL, ISOLATION, NETWORK_UNSURE, OFFSET_SURE, READING_GAIN_SHARE,
                              SIGNATURE_CLASSES, Gaussian, HealthModel, KnownFaults, isolate, tail_threshold, verdicts)
 from diagnose.preprocess import (ACTUATOR_LONG_WINDOWS, NOT_HELD, NOT_POINTED, SIGNATURE_LONG_WINDOWS,
                                  SPLIT_EXPLAINED, TRAINED_READING_OFFSET, Normalizer, Preprocessor, RobotModel,
-                                 TorqueModel, actuator_scores, actuator_span_scores)
-from replay import FAULTS, NORMAL_CLASS, ArmParams, PlanarArm, Resampled
+                                 TorqueModel, actuator_misfits, actuator_scores, actuator_span_scores)
+from replay import FAULTS, N_CLASSES, NORMAL_CLASS, ArmParams, PlanarArm, Resampled, class_index
 
 
 def test_affinities_are_distributions_with_the_asked_perplexity():
@@ -408,6 +408,57 @@ def test_the_longer_actuator_spans_threshold_is_no_lower_than_white_noise_would_
     held_out["actuator_long"] = rng.exponential(0.05, 400)  # as spread as the window's: its own tail
     health = HealthModel.fit(f[:200], f[200:], 100.0, 29, detectors_held_out=held_out)
     assert health.actuator_long_threshold > 2 * health.actuator_threshold / ACTUATOR_LONG_WINDOWS
+
+
+def test_an_actuator_faults_windows_fit_its_delivery_and_a_dead_zones_do_not():
+    """The misfit of a window to what an actuator fault of the ten delivers is about chi-square of two degrees of
+    freedom on that fault's windows, a window across its onset included, and 0 where a stuck or dead actuator
+    delivers an exact constant; a dead zone's windows and a gain of 0.5 read far beyond, whatever class they are
+    named; the normal column measures a healthy actuator the same way."""
+    rng = np.random.default_rng(4)
+    windows, length = 500, 216
+    t = np.arange(length) / 100.0
+    command = 20.0 + 30.0 * np.sin(2 * np.pi * rng.uniform(0.2, 0.8, (windows, 1)) * t + rng.uniform(0, 6.3, (windows, 1)))
+    noise = 3.0 * rng.standard_normal(command.shape)
+    f1, f2, f3, f4 = (class_index(k) for k in ("F1", "F2", "F3", "F4"))
+    cases = {"normal": (command + noise, NORMAL_CLASS), "offset": (command + 5.0 + noise, f1),
+             "gain": (0.8 * command + noise, f2), "offset onset": (np.where(t > 1.2, command + 5.0, command) + noise, f1),
+             "dead onset": (np.where(t > 0.7, 0.0, command + noise), f4),
+             "stuck": (np.full_like(command, 30.0), f3), "dead": (np.zeros_like(command), f4)}
+    for name, (delivered, cls) in cases.items():
+        misfit = actuator_misfits(delivered - command, command)
+        modelled = ACTUATOR_CLASSES | (np.arange(N_CLASSES) == NORMAL_CLASS)  # the reading's classes: NaN
+        assert np.isfinite(misfit[:, modelled]).all() and np.isnan(misfit[:, ~modelled]).all()
+        if name in ("stuck", "dead"):  # exact constants: no rounding's misfit
+            assert np.abs(misfit[:, cls]).max() < 1e-3, name
+        else:
+            assert np.median(misfit[:, cls]) < 2.0 and np.quantile(misfit[:, cls], 0.99) < ACTUATOR_MISFIT_WHITE, name
+    dead_zone = np.sign(command) * np.maximum(np.abs(command) - 2.0, 0.0) + noise
+    for delivered in (dead_zone, 0.5 * command + noise):
+        misfit = actuator_misfits(delivered - command, command)
+        assert np.median(np.nanmin(misfit[:, ACTUATOR_CLASSES], 1)) > 3 * ACTUATOR_MISFIT_WHITE
+
+
+def test_a_window_named_an_actuator_fault_unlike_what_it_delivers_is_unknown():
+    """Where a flagged window's misfit to the actuator fault it is named is over its threshold, the verdict is an
+    unknown fault; below it, or for a class of the reading, or unflagged, the verdict stands. The threshold is set on
+    held-out normal windows' misfit to a healthy actuator, no lower than white noise's."""
+    rng = np.random.default_rng(2)
+    f = rng.normal(size=(600, 4)).astype(np.float32)
+    held_out = np.full((600, N_CLASSES), np.nan)
+    held_out[:, NORMAL_CLASS] = rng.chisquare(2, 600)
+    health = HealthModel.fit(f[:300], f[300:], 100.0, 29, detectors_held_out={"actuator_misfit": held_out})
+    assert health.actuator_misfit_threshold >= ACTUATOR_MISFIT_WHITE and health.actuator_threshold is None
+    assert HealthModel.from_state(*health.state("h"), "h").actuator_misfit_threshold == health.actuator_misfit_threshold
+    gain, offset = class_index("F2"), class_index("F6")
+    proba = np.zeros((4, N_CLASSES))
+    proba[[0, 1], gain] = proba[2, offset] = proba[3, NORMAL_CLASS] = 1.0
+    far = np.full((4, 4), 50.0, np.float32)  # every window but the last flagged by its features
+    far[3] = 0.0
+    misfit = np.full((4, N_CLASSES), 1e3)
+    misfit[0, gain] = 1.0
+    _, verdict = verdicts(proba, far, health, None, detectors={"actuator_misfit": misfit})
+    assert verdict.tolist() == [gain, N_CLASSES, offset, NORMAL_CLASS]
 
 
 def _with_effort(res: Resampled, command: np.ndarray, effort: np.ndarray) -> Resampled:
