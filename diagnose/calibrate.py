@@ -119,6 +119,7 @@ def calibrate(diag: Diagnoser, data: LogSet, false_alarms_per_hour: float = DEFA
     pre = Preprocessor(diag.channels, robot_model, diag.preprocess.normalizer.with_robot(robot, channels))
     x_fit_in, x_held_in = pre(w_fit.x), pre(w_held.x)
     det_held = pre.detectors(w_held.x)
+    misfit_held = pre.actuator_misfit(w_held.x, NORMAL_CLASS)  # (the same in every health check below: no model)
     det_out, det_run = det_held, w_held.run  # the detectors' thresholds are set on these (and their logs)
     # Each log's robot model fitted on the *other* logs (the actuator map is no model of the motion: the robot's one)
     others = [RobotModel.fit([g for i, g in enumerate(fit.logs) if i != r], diag.channels, like=robot_model)
@@ -137,7 +138,8 @@ def calibrate(diag: Diagnoser, data: LogSet, false_alarms_per_hour: float = DEFA
         """The health check fitted on the features of some windows, with the physics detectors' thresholds set on
         held-out normal network inputs ``x_held`` and detectors ``det_held_out``."""
         return HealthModel.fit(f_fit[fit_rows], f_held[held_rows], diag.rate_hz, diag.replay_stride,
-                               false_alarms_per_hour, x_held, pre.residual_indices, feature_scores, det_held_out)
+                               false_alarms_per_hour, x_held, pre.residual_indices, feature_scores, det_held_out,
+                               misfit_held)
 
     if len(data) > 1:
         log_check = _refuse_faulty_logs(data, (fit, held), others, pre, (w_fit, w_held), (f_fit, f_held),

@@ -144,7 +144,8 @@ class Diagnoser:
                                   self.preprocess.detectors(x_raw), self.preprocess.frozen(x_raw),
                                   self.preprocess.no_torque(x_raw),
                                   windows_beyond(self.calibration.get("envelope"), self.channels, x_raw, joints),
-                                  self.preprocess.gain_share(x_raw), self.preprocess.offset_evidence(x_raw))
+                                  self.preprocess.gain_share(x_raw), self.preprocess.offset_evidence(x_raw),
+                                  lambda rows, classes: self.preprocess.actuator_misfit(x_raw[rows], classes))
         return proba, score, verdict, feats if with_views else {}
 
     def prepare(self, res: Resampled, path=None) -> Resampled:
@@ -317,11 +318,10 @@ def replay_stride(train_stride: int) -> int:
 
 
 def fit_health(clf, x_in: np.ndarray, y: np.ndarray, train: np.ndarray, val: np.ndarray, rate_hz: float,
-               stride: int, pre: Preprocessor, detectors: dict[str, np.ndarray],
-               ) -> tuple[HealthModel | None, KnownFaults | None]:
-    """The health check on the training arms' normal windows (thresholds on the validation ones; ``detectors``:
-    every window's, :meth:`Preprocessor.detectors`) and the reach of every known fault, in the network's last
-    feature view."""
+               stride: int, pre: Preprocessor, x_raw: np.ndarray) -> tuple[HealthModel | None, KnownFaults | None]:
+    """The health check on the training arms' normal windows (thresholds on the validation ones; ``x_raw``: every
+    window's raw channels, for the detectors) and the reach of every known fault, in the network's last feature
+    view."""
     normal_tr, normal_va = train[y[train] == NORMAL_CLASS], val[y[val] == NORMAL_CLASS]
     if not len(normal_tr) or not len(normal_va):
         return None, None
@@ -329,7 +329,8 @@ def fit_health(clf, x_in: np.ndarray, y: np.ndarray, train: np.ndarray, val: np.
         return health_view(network_features(clf, x_in[idx])[1])
     health = HealthModel.fit(view(normal_tr), view(normal_va), rate_hz, replay_stride(stride),
                              x_held_out=x_in[normal_va], residual_channels=pre.residual_indices,
-                             detectors_held_out={k: v[normal_va] for k, v in detectors.items()})
+                             detectors_held_out=pre.detectors(x_raw[normal_va]),
+                             misfit_held_out=pre.actuator_misfit(x_raw[normal_va], NORMAL_CLASS))
     tr = train[np.random.default_rng(0).permutation(len(train))[:4000]]
     known = KnownFaults.fit(view(tr), y[tr], view(val), y[val])
     return health, known
@@ -363,7 +364,7 @@ def fit_on_windows(data: LogSet, kind: str, input_name: str | None = None, split
     t0 = time.perf_counter()
     clf.fit(x_in[tr], ws.y[tr], x_in[va], ws.y[va], progress=progress, desc=desc)
     seconds = time.perf_counter() - t0
-    health, known = fit_health(clf, x_in, ws.y, tr, va, ws.rate_hz, ws.stride, pre, pre.detectors(ws.x))
+    health, known = fit_health(clf, x_in, ws.y, tr, va, ws.rate_hz, ws.stride, pre, ws.x)
     metrics = {"train_seconds": seconds}
     for name, idx in (("train", tr), ("val", va), ("test", te)):
         idx = idx[~ws.straddle[idx]]

@@ -203,23 +203,22 @@ class HealthModel:
     def fit(cls, f_fit: np.ndarray, f_held_out: np.ndarray, rate_hz: float, stride: int,
             false_alarms_per_hour: float = DEFAULT_FALSE_ALARMS_PER_HOUR, x_held_out: np.ndarray | None = None,
             residual_channels: tuple[int, ...] = (), feature_scores: np.ndarray | None = None,
-            detectors_held_out: dict[str, np.ndarray] | None = None) -> "HealthModel":
+            detectors_held_out: dict[str, np.ndarray] | None = None,
+            misfit_held_out: np.ndarray | None = None) -> "HealthModel":
         """Gaussian on ``f_fit``, thresholds on ``f_held_out`` and ``x_held_out`` (normal windows' features and
         network input; the residual detector only with ``residual_channels``) and ``detectors_held_out`` (normal
         windows' sensor signatures over both spans and actuator detector, :meth:`Preprocessor.detectors`, not
         necessarily the same windows). ``feature_scores``: held-out feature scores to set the features'
-        threshold on instead (:func:`out_of_group_scores`)."""
+        threshold on instead (:func:`out_of_group_scores`). ``misfit_held_out``: normal windows' misfit to a healthy
+        actuator (:meth:`Preprocessor.actuator_misfit`), the level of an actuator fault's name."""
         normal = Gaussian.fit(f_fit[_sample(len(f_fit))])
         p = false_alarms_per_hour / windows_per_hour(rate_hz, stride)
         residual_channels = tuple(residual_channels) if x_held_out is not None else ()
         # The features take their share of the rate and the physics detectors (residual channels, signature,
         # actuator) share the rest, so the union of all the detectors stays within the rate.
         residuals = [*largest_residuals(x_held_out, residual_channels).T] if residual_channels else []
-        detectors, misfit = {}, None
+        detectors = {}
         for name, held_out in (detectors_held_out or {}).items():
-            if name == "actuator_misfit":  # no detector: a test of an actuator fault's name, on healthy actuators
-                misfit = np.asarray(held_out, np.float64)[:, NORMAL_CLASS]
-                continue
             held_out = np.asarray(held_out, np.float64)
             held_out = held_out[held_out >= 0]  # where the log held the detector's span (not NOT_HELD)
             if len(held_out) >= MIN_TAIL_WINDOWS:  # else no such detector: too few windows to set it on
@@ -246,9 +245,9 @@ class HealthModel:
             report["actuator_long"]["white_noise_floor"] = floor
             ratios["actuator_long"] = max(ratios["actuator_long"], floor)
         misfit_threshold = None
-        if misfit is not None and len(misfit) >= MIN_TAIL_WINDOWS:
-            misfit_threshold, report["actuator_misfit"] = tail_threshold(misfit, ACTUATOR_MISFIT_SHARE, heavy=True)
-            misfit_threshold = max(misfit_threshold, ACTUATOR_MISFIT_WHITE)
+        if misfit_held_out is not None and len(misfit_held_out) >= MIN_TAIL_WINDOWS:
+            t, report["actuator_misfit"] = tail_threshold(misfit_held_out, ACTUATOR_MISFIT_SHARE, heavy=True)
+            misfit_threshold = max(t, ACTUATOR_MISFIT_WHITE)
         return cls(normal, threshold, false_alarms_per_hour, report, residual_channels, tuple(thresholds),
                    ratios.get("sensor"), ratios.get("actuator"), ratios.get("sensor_long"), ratios.get("actuator_long"),
                    misfit_threshold)
@@ -445,7 +444,7 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
              x_in: np.ndarray | None = None, groups: np.ndarray | None = None,
              detectors: dict[str, np.ndarray] | None = None, frozen: np.ndarray | None = None,
              no_torque: np.ndarray | None = None, beyond: np.ndarray | None = None,
-             gain_share: np.ndarray | None = None, offset_evidence: np.ndarray | None = None):
+             gain_share: np.ndarray | None = None, offset_evidence: np.ndarray | None = None, misfit=None):
     """Per window: (health score, verdict). Verdicts are class indices, ``N_CLASSES`` for unknown fault.
 
     Normal where the score is at or below the threshold, where a reading fault located by the
@@ -463,7 +462,9 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
     name's reach; where the signature is no detector (one joint), only where the network is unsure
     (``NETWORK_UNSURE``). Between an actuator offset (F1) and both offsets (F5), the network reading one joint
     and the sensor score (``BOTH_OFFSETS_LEVEL``) name it, but an actuator offset where ``offset_evidence``
-    (:meth:`Preprocessor.offset_evidence`) is sure the reading is not offset (``OFFSET_SURE``).
+    (:meth:`Preprocessor.offset_evidence`) is sure the reading is not offset (``OFFSET_SURE``). A window named an
+    actuator fault is unknown where ``misfit(rows, classes)`` (:meth:`Preprocessor.actuator_misfit` of those rows'
+    windows to those classes, asked for the flagged ones alone) is over its threshold.
     ``beyond``: :meth:`HealthModel.score`'s.
     """
     score = health.score(f, x_in, detectors, groups, beyond)
@@ -497,10 +498,10 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
             pointed &= np.abs(gain_odds - 0.5) < NETWORK_UNSURE - 0.5
         named = np.where(pointed, np.where(gain_share > READING_GAIN_SHARE, SENSOR_GAIN, SENSOR_OFFSET), named)
     out = np.where(fault, named, NORMAL_CLASS)
-    misfit = (detectors or {}).get("actuator_misfit")
     if misfit is not None and health.actuator_misfit_threshold is not None:  # an actuator fault unlike the ten's
-        out[fault & ACTUATOR_CLASSES[named] & (misfit[np.arange(len(named)), named] > health.actuator_misfit_threshold)
-            ] = N_CLASSES
+        rows = np.flatnonzero(fault & ACTUATOR_CLASSES[named])
+        if len(rows):
+            out[rows[misfit(rows, named[rows]) > health.actuator_misfit_threshold]] = N_CLASSES
     if known is not None and fault.any():
         # beyond the calibrated reference the features are the motion's: no say in the reach either
         out[fault & ~known.is_known(f, named) & (True if beyond is None else ~beyond)] = N_CLASSES

@@ -136,30 +136,32 @@ def actuator_scores(residual: np.ndarray, command: np.ndarray) -> np.ndarray:
     return _actuator_ratio(a.shape[1], c.sum(1), (c * c).sum(1), a.sum(1), (a * c).sum(1), (a * a).sum(1))
 
 
-def actuator_misfits(residual: np.ndarray, command: np.ndarray) -> np.ndarray:
-    """[N, N_CLASSES]: how far windows [N, L] of a joint's effort minus command are from what each actuator fault of
-    the ten delivers (``ACTUATOR_FAULT_MODELS``; NaN for the other classes), from its start or from any sample on
-    (a window across the onset is normal before it): the residual energy of that fault's delivery at the best onset,
-    beyond that of an offset and a gain fitted freely, over the noise those leave. About chi-square of two degrees
-    of freedom where the window is that fault; a fault of another shape (a dead zone, a gain of 0.5) or size reads far
-    beyond. The normal class's column is the same for a healthy actuator (the whole window): its held-out normal
-    windows set the level (:class:`health.HealthModel`)."""
+def actuator_misfits(residual: np.ndarray, command: np.ndarray, classes: np.ndarray) -> np.ndarray:
+    """[N]: how far windows [N, L] of a joint's effort minus command are from what the actuator fault of the ten named
+    for each (``classes``, ``ACTUATOR_FAULT_MODELS``; a healthy actuator for ``NORMAL_CLASS``; NaN for the other
+    classes) delivers, from its start or from any sample on (a window across the onset is normal before it): the
+    residual energy of that delivery at the best onset, beyond that of an offset and a gain fitted freely, over the
+    noise those leave. About chi-square of two degrees of freedom where the window is that fault (or normal); a fault
+    of another shape (a dead zone) or size (a gain of 0.5) reads far beyond."""
     a, c = np.nan_to_num(residual.astype(np.float64)), np.nan_to_num(command.astype(np.float64))
     n = a.shape[1]
     sc, scc, sa, sac, saa = c.sum(1), (c * c).sum(1), a.sum(1), (a * c).sum(1), (a * a).sum(1)
     det = n * scc - sc ** 2
     varies = det > MISFIT_FLOOR * n * scc  # a command held constant (saturated): its gain is its offset
-    affine = (scc * sa ** 2 - 2 * sc * sa * sac + n * sac ** 2) / np.where(varies, det, 1.0)  # [1, c] explains
+    affine = (scc * sa ** 2 - 2 * sc * sa * sac + n * sac ** 2) / np.where(varies, det, 1.0)  # what [1, c] explains
     free = np.maximum(saa - np.where(varies, affine, sa ** 2 / n), 0.0)
     noise = np.maximum(free / (n - 2), MISFIT_FLOOR * saa / n + 1e-300)
-    out = np.full((len(a), N_CLASSES), np.nan)
-    out[:, NORMAL_CLASS] = (saa - free) / noise
-    healthy = _cumulative(a.T ** 2).T  # [N, L + 1]: a healthy actuator's residual energy up to each sample
-    for k, (gain, offset) in ACTUATOR_FAULT_MODELS.items():
-        faulty = _cumulative(((a + (1.0 - gain) * c - offset) ** 2).T).T
-        onset = healthy + (faulty[:, -1:] - faulty)  # healthy before each sample, faulty from it
-        out[:, k] = (onset.min(1) - free) / noise
-    return out
+    table = np.full((N_CLASSES, 2), np.nan)  # gain and offset by class: a healthy actuator's, the ten's faults'
+    table[NORMAL_CLASS] = 1.0, 0.0
+    for k, model in ACTUATOR_FAULT_MODELS.items():
+        table[k] = model
+    k = np.asarray(classes)
+    gain, offset = np.where(((k >= 0) & (k < N_CLASSES))[:, None], table[np.clip(k, 0, N_CLASSES - 1)], np.nan).T
+    healthy = np.cumsum(a * a, axis=1)  # a healthy actuator's residual energy to each sample
+    faulty = np.cumsum((a + (1.0 - gain[:, None]) * c - offset[:, None]) ** 2, axis=1)
+    # healthy before each sample and faulty from it (from the first: faulty throughout)
+    onset = np.minimum(faulty[:, -1], (healthy[:, :-1] + faulty[:, -1:] - faulty[:, :-1]).min(1, initial=np.inf))
+    return np.where(np.isfinite(gain), (np.minimum(onset, saa) - free) / noise, np.nan)
 
 
 def actuator_span_scores(effort: np.ndarray, command: np.ndarray, span: int) -> np.ndarray:
@@ -750,9 +752,7 @@ class Preprocessor:
         ``SIGNATURE_LONG_WINDOWS`` windows (their values at the windows' last sample; ``NOT_HELD`` before a
         log holds the span), ``"actuator"``, :func:`actuator_scores` of the windows' actuator residual and
         command (on arms of several joints), and ``"actuator_long"``, the same over ``ACTUATOR_LONG_WINDOWS``
-        windows (its value at the last sample, ``NOT_HELD`` before the log holds the span); and on any arm with a
-        command, ``"actuator_misfit"`` [N, N_CLASSES], :func:`actuator_misfits`, which is no detector but tells the
-        windows of the ten's actuator faults from others."""
+        windows (its value at the last sample, ``NOT_HELD`` before the log holds the span)."""
         out = {}
         if self._carries_signature and self.robot.torque.has_signature:
             for key, channel in (("sensor", SIGNATURE_CHANNEL), ("sensor_long", SIGNATURE_LONG_CHANNEL)):
@@ -763,9 +763,15 @@ class Preprocessor:
             out["actuator"] = actuator_scores(*(x[:, self.channels.index(k)] for k in ACTUATOR_SIGNALS))
             if ACTUATOR_LONG_CHANNEL in self.window_channels:
                 out["actuator_long"] = x[:, self.window_channels.index(ACTUATOR_LONG_CHANNEL), -1].astype(np.float64)
-        if set(ACTUATOR_SIGNALS) <= set(self.channels) and self.robot is not None:  # any arm: a name's test
-            out["actuator_misfit"] = actuator_misfits(*(x[:, self.channels.index(k)] for k in ACTUATOR_SIGNALS))
         return out
+
+    def actuator_misfit(self, x: np.ndarray, classes) -> np.ndarray | None:
+        """[N]: :func:`actuator_misfits` of raw windows [N, C', L] to the class named for each (or one for all); None
+        without a command and an effort (and a robot model: the command in the effort's terms)."""
+        if not set(ACTUATOR_SIGNALS) <= set(self.channels) or self.robot is None:
+            return None
+        return actuator_misfits(*(x[:, self.channels.index(k)] for k in ACTUATOR_SIGNALS),
+                                np.broadcast_to(classes, (len(x),)))
 
     @property
     def _carries_signature(self) -> bool:

@@ -426,17 +426,18 @@ def test_an_actuator_faults_windows_fit_its_delivery_and_a_dead_zones_do_not():
              "dead onset": (np.where(t > 0.7, 0.0, command + noise), f4),
              "stuck": (np.full_like(command, 30.0), f3), "dead": (np.zeros_like(command), f4)}
     for name, (delivered, cls) in cases.items():
-        misfit = actuator_misfits(delivered - command, command)
-        modelled = ACTUATOR_CLASSES | (np.arange(N_CLASSES) == NORMAL_CLASS)  # the reading's classes: NaN
-        assert np.isfinite(misfit[:, modelled]).all() and np.isnan(misfit[:, ~modelled]).all()
+        misfit = actuator_misfits(delivered - command, command, np.full(windows, cls))
         if name in ("stuck", "dead"):  # exact constants: no rounding's misfit
-            assert np.abs(misfit[:, cls]).max() < 1e-3, name
+            assert np.abs(misfit).max() < 1e-3, name
         else:
-            assert np.median(misfit[:, cls]) < 2.0 and np.quantile(misfit[:, cls], 0.99) < ACTUATOR_MISFIT_WHITE, name
+            assert np.median(misfit) < 2.0 and np.quantile(misfit, 0.99) < ACTUATOR_MISFIT_WHITE, name
     dead_zone = np.sign(command) * np.maximum(np.abs(command) - 2.0, 0.0) + noise
     for delivered in (dead_zone, 0.5 * command + noise):
-        misfit = actuator_misfits(delivered - command, command)
-        assert np.median(np.nanmin(misfit[:, ACTUATOR_CLASSES], 1)) > 3 * ACTUATOR_MISFIT_WHITE
+        nearest = np.min([actuator_misfits(delivered - command, command, np.full(windows, k))
+                          for k in np.flatnonzero(ACTUATOR_CLASSES)], axis=0)
+        assert np.median(nearest) > 3 * ACTUATOR_MISFIT_WHITE
+    reading = class_index("F6")  # no actuator model: no misfit
+    assert np.isnan(actuator_misfits(noise, command, np.full(windows, reading))).all()
 
 
 def test_a_window_named_an_actuator_fault_unlike_what_it_delivers_is_unknown():
@@ -445,9 +446,7 @@ def test_a_window_named_an_actuator_fault_unlike_what_it_delivers_is_unknown():
     held-out normal windows' misfit to a healthy actuator, no lower than white noise's."""
     rng = np.random.default_rng(2)
     f = rng.normal(size=(600, 4)).astype(np.float32)
-    held_out = np.full((600, N_CLASSES), np.nan)
-    held_out[:, NORMAL_CLASS] = rng.chisquare(2, 600)
-    health = HealthModel.fit(f[:300], f[300:], 100.0, 29, detectors_held_out={"actuator_misfit": held_out})
+    health = HealthModel.fit(f[:300], f[300:], 100.0, 29, misfit_held_out=rng.chisquare(2, 300))
     assert health.actuator_misfit_threshold >= ACTUATOR_MISFIT_WHITE and health.actuator_threshold is None
     assert HealthModel.from_state(*health.state("h"), "h").actuator_misfit_threshold == health.actuator_misfit_threshold
     gain, offset = class_index("F2"), class_index("F6")
@@ -455,10 +454,15 @@ def test_a_window_named_an_actuator_fault_unlike_what_it_delivers_is_unknown():
     proba[[0, 1], gain] = proba[2, offset] = proba[3, NORMAL_CLASS] = 1.0
     far = np.full((4, 4), 50.0, np.float32)  # every window but the last flagged by its features
     far[3] = 0.0
-    misfit = np.full((4, N_CLASSES), 1e3)
-    misfit[0, gain] = 1.0
-    _, verdict = verdicts(proba, far, health, None, detectors={"actuator_misfit": misfit})
+    asked = []
+
+    def misfit(rows, classes):  # the first window delivers as F2 does, the others do not
+        asked.append(rows.tolist())
+        return np.where(rows == 0, 1.0, 1e3)
+
+    _, verdict = verdicts(proba, far, health, None, misfit=misfit)
     assert verdict.tolist() == [gain, N_CLASSES, offset, NORMAL_CLASS]
+    assert asked == [[0, 1]]  # asked for the flagged windows named an actuator fault alone
 
 
 def _with_effort(res: Resampled, command: np.ndarray, effort: np.ndarray) -> Resampled:
