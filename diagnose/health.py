@@ -31,8 +31,8 @@ classes apart:
   window that the health check calls a fault but that is farther from the fault class the
   network names than that class's own validation windows get (their 99.5th percentile) is an
   **unknown fault**; so is a window named an actuator fault whose effort is unlike what that fault
-  delivers for its command (``preprocess.actuator_misfits``: a dead zone, a gain of 0.5), beyond
-  ``ACTUATOR_MISFIT_SHARE`` of the held-out normal windows' misfit to a healthy actuator.
+  delivers for its command (``preprocess.actuator_misfits``: a dead zone, a gain of 0.5), beyond what
+  the held-out normal windows' misfit to a healthy actuator reaches at the false alarms' rate.
 """
 
 from __future__ import annotations
@@ -60,12 +60,6 @@ MIN_TAIL_WINDOWS = 100  # held-out windows a detector's threshold is fitted on, 
 SHRINKAGE = 0.1  # covariance shrinkage towards its mean variance: ~300 dimensions from a few thousand windows
 # The classes whose actuator does not deliver what it is asked: the only ones the actuator detector reads.
 ACTUATOR_CLASSES = np.array([f.rho != 1.0 or f.f_a != 0.0 or f.dead_zone != 0.0 for f in FAULTS])
-# The share of a known actuator fault's windows that its misfit (preprocess.actuator_misfits) may call unknown: its
-# threshold is set on held-out normal windows for it (a healthy actuator's misfit is measured the same way), and no
-# lower than white noise's (chi-square of two degrees of freedom): a window of a fault of the ten is as far from its
-# delivery as a normal window from a healthy one's.
-ACTUATOR_MISFIT_SHARE = 1e-3
-ACTUATOR_MISFIT_WHITE = -2.0 * math.log(ACTUATOR_MISFIT_SHARE)
 # The sensor score above which a window named an actuator offset is both offsets. It names a fault already
 # flagged, so it need not clear the false-alarm threshold (1): on the development arms the actuator offsets'
 # own windows scored ~0 there (90 % below 0.03) and half of both offsets' windows below 1; at 0.5 the
@@ -172,6 +166,11 @@ def tail_threshold(scores: np.ndarray, p_window: float, heavy: bool = False) -> 
                "held_out_above": int((scores > t).sum())}
 
 
+def misfit_white_level(p_window: float) -> float:
+    """The actuator misfit white noise exceeds with probability ``p_window`` (chi-square of two degrees of freedom)."""
+    return -2.0 * math.log(p_window)
+
+
 def windows_per_hour(rate_hz: float, stride: int) -> float:
     return 3600.0 * rate_hz / stride
 
@@ -246,8 +245,11 @@ class HealthModel:
             ratios["actuator_long"] = max(ratios["actuator_long"], floor)
         misfit_threshold = None
         if misfit_held_out is not None and len(misfit_held_out) >= MIN_TAIL_WINDOWS:
-            t, report["actuator_misfit"] = tail_threshold(misfit_held_out, ACTUATOR_MISFIT_SHARE, heavy=True)
-            misfit_threshold = max(t, ACTUATOR_MISFIT_WHITE)
+            # A known actuator fault's window is called unknown as rarely as a normal window a fault: the level is set
+            # on held-out normal windows' misfit to a healthy actuator (measured as a fault's to its delivery) for the
+            # false alarms' rate a window, and no lower than white noise's (chi-square of two degrees of freedom).
+            t, report["actuator_misfit"] = tail_threshold(misfit_held_out, p, heavy=True)
+            misfit_threshold = max(t, misfit_white_level(p))
         return cls(normal, threshold, false_alarms_per_hour, report, residual_channels, tuple(thresholds),
                    ratios.get("sensor"), ratios.get("actuator"), ratios.get("sensor_long"), ratios.get("actuator_long"),
                    misfit_threshold)

@@ -6,8 +6,10 @@ import pytest
 from diagnose.diagnosis import detection_delay
 from diagnose.embeddings import _affinities, place
 from diagnose.envelope import windows_beyond
-from diagnose.health import (ACTUATOR_CLASSES, ACTUATOR_MISFIT_WHITE, BOTH_OFFSETS_LEVEL, ISOLATION, NETWORK_UNSURE, OFFSET_SURE, READING_GAIN_SHARE,
-                             SIGNATURE_CLASSES, Gaussian, HealthModel, KnownFaults, isolate, tail_threshold, verdicts)
+from diagnose.kinds import DEFAULT_FALSE_ALARMS_PER_HOUR
+from diagnose.health import (ACTUATOR_CLASSES, BOTH_OFFSETS_LEVEL, ISOLATION, NETWORK_UNSURE, OFFSET_SURE, READING_GAIN_SHARE,
+                             SIGNATURE_CLASSES, Gaussian, HealthModel, KnownFaults, isolate, misfit_white_level,
+                             tail_threshold, verdicts, windows_per_hour)
 from diagnose.preprocess import (ACTUATOR_LONG_WINDOWS, NOT_HELD, NOT_POINTED, SIGNATURE_LONG_WINDOWS,
                                  SPLIT_EXPLAINED, TRAINED_READING_OFFSET, Normalizer, Preprocessor, RobotModel,
                                  TorqueModel, actuator_misfits, actuator_scores, actuator_span_scores)
@@ -430,12 +432,12 @@ def test_an_actuator_faults_windows_fit_its_delivery_and_a_dead_zones_do_not():
         if name in ("stuck", "dead"):  # exact constants: no rounding's misfit
             assert np.abs(misfit).max() < 1e-3, name
         else:
-            assert np.median(misfit) < 2.0 and np.quantile(misfit, 0.99) < ACTUATOR_MISFIT_WHITE, name
+            assert np.median(misfit) < 2.0 and np.quantile(misfit, 0.99) < misfit_white_level(1e-3), name
     dead_zone = np.sign(command) * np.maximum(np.abs(command) - 2.0, 0.0) + noise
     for delivered in (dead_zone, 0.5 * command + noise):
         nearest = np.min([actuator_misfits(delivered - command, command, np.full(windows, k))
                           for k in np.flatnonzero(ACTUATOR_CLASSES)], axis=0)
-        assert np.median(nearest) > 3 * ACTUATOR_MISFIT_WHITE
+        assert np.median(nearest) > 3 * misfit_white_level(1e-3)
     reading = class_index("F6")  # no actuator model: no misfit
     assert np.isnan(actuator_misfits(noise, command, np.full(windows, reading))).all()
 
@@ -447,7 +449,8 @@ def test_a_window_named_an_actuator_fault_unlike_what_it_delivers_is_unknown():
     rng = np.random.default_rng(2)
     f = rng.normal(size=(600, 4)).astype(np.float32)
     health = HealthModel.fit(f[:300], f[300:], 100.0, 29, misfit_held_out=rng.chisquare(2, 300))
-    assert health.actuator_misfit_threshold >= ACTUATOR_MISFIT_WHITE and health.actuator_threshold is None
+    p = DEFAULT_FALSE_ALARMS_PER_HOUR / windows_per_hour(100.0, 29)  # the false alarms' rate a window
+    assert health.actuator_misfit_threshold >= misfit_white_level(p) > 20 and health.actuator_threshold is None
     assert HealthModel.from_state(*health.state("h"), "h").actuator_misfit_threshold == health.actuator_misfit_threshold
     gain, offset = class_index("F2"), class_index("F6")
     proba = np.zeros((4, N_CLASSES))
