@@ -148,7 +148,8 @@ def actuator_misfits(residual: np.ndarray, command: np.ndarray, classes: np.ndar
     sc, scc, sa, sac, saa = c.sum(1), (c * c).sum(1), a.sum(1), (a * c).sum(1), (a * a).sum(1)
     det = n * scc - sc ** 2
     varies = det > MISFIT_FLOOR * n * scc  # a command held constant (saturated): its gain is its offset
-    affine = (scc * sa ** 2 - 2 * sc * sa * sac + n * sac ** 2) / np.where(varies, det, 1.0)  # what [1, c] explains
+    with np.errstate(divide="ignore", invalid="ignore"):  # (not where the command is held: an offset alone there)
+        affine = _explained(n, sc, scc, sa, sac)  # what [1, c] explains
     free = np.maximum(saa - np.where(varies, affine, sa ** 2 / n), 0.0)
     noise = np.maximum(free / (n - 2), MISFIT_FLOOR * saa / n + 1e-300)
     table = np.full((N_CLASSES, 2), np.nan)  # gain and offset by class: a healthy actuator's, the ten's faults'
