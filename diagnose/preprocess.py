@@ -37,7 +37,7 @@ from functools import cached_property
 
 import numpy as np
 
-from replay import FAULTS, N_CLASSES, NORMAL_CLASS, LogError, Resampled
+from replay import FAULTS, NORMAL_CLASS, LogError, Resampled
 
 RESIDUAL_CHANNELS = ("command_residual", "effort_residual")
 TRACKING_CHANNEL = "tracking_residual"
@@ -73,8 +73,10 @@ ACTUATOR_SIGNALS = ("actuator_residual", "command")  # the raw channels the actu
 # several the noise averages out and its evidence does not.
 ACTUATOR_LONG_CHANNEL = "actuator_long"
 ACTUATOR_LONG_WINDOWS = SIGNATURE_LONG_WINDOWS
-# What each actuator fault of the ten delivers for a command c: gain * c + offset (none has a dead zone), by class index.
-ACTUATOR_FAULT_MODELS = {i: (f.rho, f.f_a) for i, f in enumerate(FAULTS) if f.rho != 1.0 or f.f_a != 0.0}
+# [N_CLASSES, 2]: what each actuator fault of the ten (and a healthy actuator) delivers for a command c, gain * c +
+# offset (none has a dead zone), by class index; NaN for the reading's faults, which have no say in the effort.
+DELIVERY = np.array([(f.rho, f.f_a) if f.rho != 1.0 or f.f_a != 0.0 or f.is_normal else (np.nan, np.nan)
+                     for f in FAULTS])
 MISFIT_FLOOR = 1e-6  # relative to the residual's energy: the least noise a window may have (below: rounding)
 # The actuator map (ActuatorModel) replaces a joint's command as logged where it takes at least this share off the
 # energy of effort minus command on the normal logs: a unit or gravity takes nearly all of it, noise < 1 %.
@@ -138,8 +140,8 @@ def actuator_scores(residual: np.ndarray, command: np.ndarray) -> np.ndarray:
 
 def actuator_misfits(residual: np.ndarray, command: np.ndarray, classes: np.ndarray) -> np.ndarray:
     """[N]: how far windows [N, L] of a joint's effort minus command are from what the actuator fault of the ten named
-    for each (``classes``, ``ACTUATOR_FAULT_MODELS``; a healthy actuator for ``NORMAL_CLASS``; NaN for the other
-    classes) delivers, from its start or from any sample on (a window across the onset is normal before it): the
+    for each (``classes``, ``DELIVERY``; a healthy actuator for ``NORMAL_CLASS``; NaN for the reading's faults)
+    delivers, from its start or from any sample on (a window across the onset is normal before it): the
     residual energy of that delivery at the best onset, beyond that of an offset and a gain fitted freely, over the
     noise those leave. About chi-square of two degrees of freedom where the window is that fault (or normal); a fault
     of another shape (a dead zone) or size (a gain of 0.5) reads far beyond."""
@@ -152,17 +154,12 @@ def actuator_misfits(residual: np.ndarray, command: np.ndarray, classes: np.ndar
         affine = _explained(n, sc, scc, sa, sac)  # what [1, c] explains
     free = np.maximum(saa - np.where(varies, affine, sa ** 2 / n), 0.0)
     noise = np.maximum(free / (n - 2), MISFIT_FLOOR * saa / n + 1e-300)
-    table = np.full((N_CLASSES, 2), np.nan)  # gain and offset by class: a healthy actuator's, the ten's faults'
-    table[NORMAL_CLASS] = 1.0, 0.0
-    for k, model in ACTUATOR_FAULT_MODELS.items():
-        table[k] = model
-    k = np.asarray(classes)
-    gain, offset = np.where(((k >= 0) & (k < N_CLASSES))[:, None], table[np.clip(k, 0, N_CLASSES - 1)], np.nan).T
+    gain, offset = DELIVERY[np.asarray(classes)].T  # (NaN carries through to the result)
     healthy = np.cumsum(a * a, axis=1)  # a healthy actuator's residual energy to each sample
     faulty = np.cumsum((a + (1.0 - gain[:, None]) * c - offset[:, None]) ** 2, axis=1)
     # healthy before each sample and faulty from it (from the first: faulty throughout)
     onset = np.minimum(faulty[:, -1], (healthy[:, :-1] + faulty[:, -1:] - faulty[:, :-1]).min(1, initial=np.inf))
-    return np.where(np.isfinite(gain), (np.minimum(onset, saa) - free) / noise, np.nan)
+    return (np.minimum(onset, saa) - free) / noise
 
 
 def actuator_span_scores(effort: np.ndarray, command: np.ndarray, span: int) -> np.ndarray:
