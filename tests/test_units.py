@@ -7,9 +7,9 @@ from diagnose.diagnosis import detection_delay
 from diagnose.embeddings import _affinities, place
 from diagnose.envelope import windows_beyond
 from diagnose.kinds import DEFAULT_FALSE_ALARMS_PER_HOUR
-from diagnose.health import (ACTUATOR_CLASSES, BOTH_OFFSETS_LEVEL, ISOLATION, NETWORK_UNSURE, OFFSET_SURE, READING_GAIN_SHARE,
-                             SIGNATURE_CLASSES, Gaussian, HealthModel, KnownFaults, isolate, misfit_white_level,
-                             tail_threshold, verdicts, windows_per_hour)
+from diagnose.health import (ACTUATOR_CLASSES, BOTH_OFFSETS_LEVEL, ISOLATION, NETWORK_UNSURE, OFFSET_SURE,
+                             READING_GAIN_SHARE, SIGNATURE_CLASSES, Gaussian, HealthModel, KnownFaults, isolate,
+                             misfit_white_level, tail_threshold, verdicts, windows_per_hour)
 from diagnose.preprocess import (ACTUATOR_LONG_WINDOWS, NOT_HELD, NOT_POINTED, SIGNATURE_LONG_WINDOWS,
                                  SPLIT_EXPLAINED, TRAINED_READING_OFFSET, Normalizer, Preprocessor, RobotModel,
                                  TorqueModel, actuator_misfits, actuator_scores, actuator_span_scores)
@@ -416,15 +416,17 @@ def test_an_actuator_faults_windows_fit_its_delivery_and_a_dead_zones_do_not():
     """The misfit of a window to what an actuator fault of the ten delivers is about chi-square of two degrees of
     freedom on that fault's windows, a window across its onset included, and 0 where a stuck or dead actuator
     delivers an exact constant; a dead zone's windows and a gain of 0.5 read far beyond, whatever class they are
-    named; the normal column measures a healthy actuator the same way."""
+    named; a healthy actuator (the normal class) is measured the same way; a reading's fault has no misfit."""
     rng = np.random.default_rng(4)
     windows, length = 500, 216
     t = np.arange(length) / 100.0
-    command = 20.0 + 30.0 * np.sin(2 * np.pi * rng.uniform(0.2, 0.8, (windows, 1)) * t + rng.uniform(0, 6.3, (windows, 1)))
+    frequency, phase = rng.uniform(0.2, 0.8, (windows, 1)), rng.uniform(0, 6.3, (windows, 1))
+    command = 20.0 + 30.0 * np.sin(2 * np.pi * frequency * t + phase)
     noise = 3.0 * rng.standard_normal(command.shape)
     f1, f2, f3, f4 = (class_index(k) for k in ("F1", "F2", "F3", "F4"))
     cases = {"normal": (command + noise, NORMAL_CLASS), "offset": (command + 5.0 + noise, f1),
-             "gain": (0.8 * command + noise, f2), "offset onset": (np.where(t > 1.2, command + 5.0, command) + noise, f1),
+             "gain": (0.8 * command + noise, f2),
+             "offset onset": (np.where(t > 1.2, command + 5.0, command) + noise, f1),
              "dead onset": (np.where(t > 0.7, 0.0, command + noise), f4),
              "stuck": (np.full_like(command, 30.0), f3), "dead": (np.zeros_like(command), f4)}
     for name, (delivered, cls) in cases.items():
