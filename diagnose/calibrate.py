@@ -163,6 +163,7 @@ def calibrate(diag: Diagnoser, data: LogSet, false_alarms_per_hour: float = DEFA
               "actuator_threshold": health.actuator_threshold,
               "actuator_long_threshold": health.actuator_long_threshold,
               "actuator_misfit_threshold": health.actuator_misfit_threshold,  # no detector: unknown above it
+              "noise_threshold": health.noise_threshold,
               "false_alarms_per_hour": false_alarms_per_hour,
               "held_out_normal_verdicts": float((health.score(f_held, x_held_in, det_held) <= health.threshold).mean()),
               "held_out_network_normal": float((proba_held.argmax(1) == NORMAL_CLASS).mean()),

@@ -254,6 +254,7 @@ def cmd_calibrate(args) -> int:
           + ("" if rep["actuator_threshold"] is None else f", actuator {rep['actuator_threshold']:.3g}")
           + ("" if rep["actuator_long_threshold"] is None
              else f" (over {ACTUATOR_LONG_WINDOWS} windows {rep['actuator_long_threshold']:.3g})")
+          + ("" if rep.get("noise_threshold") is None else f", reading's noise {rep['noise_threshold']:.3g}")
           + ") for "
           f"{rep['false_alarms_per_hour']:g} false alarms an hour a joint ({100 * rep['held_out_normal_verdicts']:.2f} % "
           f"of held-out windows read normal)" + _least_normal(rep["least_normal_log"])

@@ -23,7 +23,10 @@ classes apart:
   the part of a joint's effort minus command that an offset and a gain explain over a window and,
   with a threshold of its own, over ``ACTUATOR_LONG_WINDOWS`` of them, a joint's own detector like
   the residuals; where it flags a window the fault is named among the actuator faults
-  (``ACTUATOR_CLASSES``). The health
+  (``ACTUATOR_CLASSES``). A fifth, on any model that reads the position, is the reading's noise
+  (``preprocess.reading_noise_scores``: its noisiest span against the whole window), a joint's own
+  detector too; none of the ten changes a reading's noise, so where it flags a window the fault is
+  unknown (bursts of noise on a sensor). The health
   score is the largest of the scores over their thresholds, so a window is a fault above 1. It is
   fitted at training (on the training arms' normal windows) and again by calibration on the
   robot's own.
@@ -195,6 +198,7 @@ class HealthModel:
     signature_long_threshold: float | None = None  # of the signature over SIGNATURE_LONG_WINDOWS; None: none
     actuator_long_threshold: float | None = None  # of the actuator detector over ACTUATOR_LONG_WINDOWS; None: none
     actuator_misfit_threshold: float | None = None  # above it an actuator fault's name is unknown (no detector); None
+    noise_threshold: float | None = None  # of the reading's noise (preprocess.reading_noise_scores); None: none
 
     threshold = 1.0  # of the health score: each detector's score over its own threshold
 
@@ -252,7 +256,7 @@ class HealthModel:
             misfit_threshold = max(t, misfit_white_level(p))
         return cls(normal, threshold, false_alarms_per_hour, report, residual_channels, tuple(thresholds),
                    ratios.get("sensor"), ratios.get("actuator"), ratios.get("sensor_long"), ratios.get("actuator_long"),
-                   misfit_threshold)
+                   misfit_threshold, ratios.get("noise"))
 
     def score(self, f: np.ndarray, x_in: np.ndarray | None = None, detectors: dict[str, np.ndarray] | None = None,
               groups: np.ndarray | None = None, beyond: np.ndarray | None = None) -> np.ndarray:
@@ -274,9 +278,9 @@ class HealthModel:
         if self.residual_channels and x_in is not None:
             r = largest_residuals(x_in, self.residual_channels) / np.asarray(self.residual_thresholds)
             s = np.maximum(s, r.max(axis=1))
-        actuator = self.actuator_score(detectors)
-        if actuator is not None:
-            s = np.maximum(s, actuator)
+        for own in (self.actuator_score(detectors), self.noise_score(detectors)):
+            if own is not None:
+                s = np.maximum(s, own)
         sig = self.sensor_score(detectors, groups)
         if sig is None:
             return s
@@ -291,6 +295,10 @@ class HealthModel:
         window's)."""
         return _larger_over_thresholds(detectors, (("actuator", self.actuator_threshold),
                                                    ("actuator_long", self.actuator_long_threshold)))
+
+    def noise_score(self, detectors: dict[str, np.ndarray] | None) -> np.ndarray | None:
+        """The reading's noise over its threshold (bursts of noise on the joint's sensor above 1), or None."""
+        return _larger_over_thresholds(detectors, (("noise", self.noise_threshold),))
 
     def sensor_score(self, detectors: dict[str, np.ndarray] | None, groups: np.ndarray | None = None
                      ) -> np.ndarray | None:
@@ -313,7 +321,7 @@ class HealthModel:
                  "actuator_threshold": self.actuator_threshold,
                  "signature_long_threshold": self.signature_long_threshold,
                  "actuator_long_threshold": self.actuator_long_threshold,
-                 "actuator_misfit_threshold": self.actuator_misfit_threshold,
+                 "actuator_misfit_threshold": self.actuator_misfit_threshold, "noise_threshold": self.noise_threshold,
                  "false_alarms_per_hour": self.false_alarms_per_hour, "report": self.report},
                 {f"{prefix}.mean": self.normal.mean, f"{prefix}.precision": self.normal.precision})
 
@@ -323,7 +331,7 @@ class HealthModel:
                    float(meta["false_alarms_per_hour"]), meta.get("report", {}), tuple(meta["residual_channels"]),
                    tuple(meta["residual_thresholds"]), meta.get("signature_threshold"), meta.get("actuator_threshold"),
                    meta.get("signature_long_threshold"), meta.get("actuator_long_threshold"),
-                   meta.get("actuator_misfit_threshold"))
+                   meta.get("actuator_misfit_threshold"), meta.get("noise_threshold"))
 
 
 @dataclass
@@ -403,7 +411,9 @@ def isolate(score: np.ndarray, verdict: np.ndarray, groups: np.ndarray,
     Above all that, a flagged joint whose reading is ``frozen`` (:meth:`Preprocessor.frozen`) is the
     group's fault, and the others' flags are its coupling: a stuck reading on a light last link opens
     its loop and shakes the links below it harder than its own residuals show (on a 6-joint
-    development arm the score rule put 510 of an F8 run's windows on the healthy joints).
+    development arm the score rule put 510 of an F8 run's windows on the healthy joints). So is one whose
+    reading is noisy (:meth:`HealthModel.noise_score`, passed in ``frozen`` by :func:`verdicts`): no
+    coupling makes another joint's reading noisy.
     """
     if not len(score):
         return verdict
@@ -466,8 +476,9 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
     and the sensor score (``BOTH_OFFSETS_LEVEL``) name it, but an actuator offset where ``offset_evidence``
     (:meth:`Preprocessor.offset_evidence`) is sure the reading is not offset (``OFFSET_SURE``). A window named an
     actuator fault is unknown where ``misfit(rows, classes)`` (:meth:`Preprocessor.actuator_misfit` of those rows'
-    windows to those classes, asked for the flagged ones alone) is over its threshold.
-    ``beyond``: :meth:`HealthModel.score`'s.
+    windows to those classes, asked for the flagged ones alone) is over its threshold, and so is a window whose
+    reading's noise is over its own (:meth:`HealthModel.noise_score`: none of the ten changes it); that joint's
+    reading shows its fault itself, as a frozen one does, in the isolation. ``beyond``: :meth:`HealthModel.score`'s.
     """
     score = health.score(f, x_in, detectors, groups, beyond)
     fault = score > health.threshold
@@ -481,11 +492,12 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
     if no_torque is not None:
         dead = np.isin(named, (ACTUATOR_STUCK, ACTUATOR_BROKEN))
         named = np.where(dead, np.where(no_torque, ACTUATOR_BROKEN, ACTUATOR_STUCK), named)
+    noise = health.noise_score(detectors)
+    noisy = np.zeros(len(score), bool) if noise is None else noise > health.threshold
+    shows = noisy if frozen is None else frozen | noisy  # the joint's reading shows its fault itself
     sensor = health.sensor_score(detectors, groups)
     if groups is not None and sensor is not None:
-        own_fault = np.zeros(len(score), bool) if actuator is None else actuator > health.threshold
-        if frozen is not None:
-            own_fault |= frozen
+        own_fault = shows if actuator is None else shows | (actuator > health.threshold)
         was = fault
         network_reads = SIGNATURE_CLASSES[proba.argmax(1)] | (proba.argmax(1) == NORMAL_CLASS)
         fault, score = _reading_coupling(score, fault, sensor, network_reads, own_fault, groups, health.threshold)
@@ -504,6 +516,7 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
         rows = np.flatnonzero(fault & ACTUATOR_CLASSES[named])
         if len(rows):
             out[rows[misfit(rows, named[rows]) > health.actuator_misfit_threshold]] = N_CLASSES
+    out[noisy] = N_CLASSES  # a reading noisier than any of the ten reads (noisy windows are faults: in the score)
     if known is not None and fault.any():
         # beyond the calibrated reference the features are the motion's: no say in the reach either
         out[fault & ~known.is_known(f, named) & (True if beyond is None else ~beyond)] = N_CLASSES
@@ -513,5 +526,5 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
             out[(out == BOTH_OFFSETS) & (offset_evidence < -OFFSET_SURE)] = ACTUATOR_OFFSET
     if groups is not None:
         located = None if sensor is None else sensor > health.threshold
-        out = isolate(score, out, groups, proba.argmax(1), frozen, located)
+        out = isolate(score, out, groups, proba.argmax(1), shows, located)
     return score, out

@@ -78,6 +78,15 @@ ACTUATOR_LONG_WINDOWS = SIGNATURE_LONG_WINDOWS
 DELIVERY = np.array([(f.rho, f.f_a) if f.rho != 1.0 or f.f_a != 0.0 or f.is_normal else (np.nan, np.nan)
                      for f in FAULTS])
 MISFIT_FLOOR = 1e-6  # relative to the residual's energy: the least noise a window may have (below: rounding)
+# Bursts of noise on a reading (a loose connector, a failing encoder) change its noise for a while, which none of the
+# ten does (each keeps the sensor's noise): reading_noise_scores compares the noisiest span of a window with the
+# whole window. A span is this share of the window (0.22 s of 216 samples at 100 Hz), one every quarter span; its
+# NOISE_TRIM largest squared second differences are left out, so that one jump (the onset of a zeroed or offset
+# reading, an impact at a joint's limit: two samples of the second difference) or one outlying sample (three) does
+# not count as noise.
+NOISE_SPAN = 0.1
+NOISE_TRIM = 3
+NOISE_CHUNK = 512  # windows scored at a time: every window's spans at once would be ~20 times the windows' memory
 # The actuator map (ActuatorModel) replaces a joint's command as logged where it takes at least this share off the
 # energy of effort minus command on the normal logs: a unit or gravity takes nearly all of it, noise < 1 %.
 ACTUATOR_MAP_MIN_SHARE = 0.05
@@ -160,6 +169,34 @@ def actuator_misfits(residual: np.ndarray, command: np.ndarray, classes: np.ndar
     # healthy before each sample and faulty from it (from the first: faulty throughout)
     onset = np.minimum(faulty[:, -1], (healthy[:, :-1] + faulty[:, -1:] - faulty[:, :-1]).min(1, initial=np.inf))
     return (np.minimum(onset, saa) - free) / noise
+
+
+def reading_noise_scores(position: np.ndarray) -> np.ndarray:
+    """[N]: how much noisier windows [N, L] of a joint's position reading are over their noisiest span than over the
+    whole window: the mean square of the reading's second difference over a span of ``NOISE_SPAN`` of the window
+    (its ``NOISE_TRIM`` largest left out), at its largest, over the median of the window's nonzero ones.
+
+    At a robot's rates a smooth motion's second difference is far below a sensor's noise, so this reads the noise,
+    and as a ratio within the window it needs no unit and no level of the sensor's own (which a simulated reading's
+    sets by its signal's power). A reading frozen over part of the window (no difference at all) has no say in the
+    median; with fewer moving samples than a span (frozen, or noise-free and at rest) the window scores 0."""
+    n, length = position.shape
+    span = max(NOISE_TRIM + 2, round(NOISE_SPAN * length))
+    out = np.zeros(n)
+    if length - 2 < span:
+        return out
+    for lo in range(0, n, NOISE_CHUNK):
+        d2 = np.diff(position[lo:lo + NOISE_CHUNK].astype(np.float64), n=2, axis=1)
+        energy = d2 * d2
+        ordered = np.sort(energy, axis=1)
+        moving = (ordered > 0).sum(1)  # the nonzero ones, sorted last
+        last = ordered.shape[1] - 1
+        median = ordered[np.arange(len(ordered)), np.minimum(last + 1 - moving + moving // 2, last)]
+        spans = np.sort(np.lib.stride_tricks.sliding_window_view(energy, span, axis=1)[:, ::max(1, span // 4)], -1)
+        loudest = spans[..., :-NOISE_TRIM].mean(-1).max(1)
+        ok = moving >= span
+        out[lo:lo + NOISE_CHUNK] = np.where(ok, loudest / np.where(ok, median, 1.0), 0.0)
+    return out
 
 
 def actuator_span_scores(effort: np.ndarray, command: np.ndarray, span: int) -> np.ndarray:
@@ -749,9 +786,12 @@ class Preprocessor:
         ``"sensor"`` and ``"sensor_long"``, the sensor signature over the window and over
         ``SIGNATURE_LONG_WINDOWS`` windows (their values at the windows' last sample; ``NOT_HELD`` before a
         log holds the span), ``"actuator"``, :func:`actuator_scores` of the windows' actuator residual and
-        command (on arms of several joints), and ``"actuator_long"``, the same over ``ACTUATOR_LONG_WINDOWS``
-        windows (its value at the last sample, ``NOT_HELD`` before the log holds the span)."""
+        command (on arms of several joints), ``"actuator_long"``, the same over ``ACTUATOR_LONG_WINDOWS``
+        windows (its value at the last sample, ``NOT_HELD`` before the log holds the span), and ``"noise"``,
+        :func:`reading_noise_scores` of the position reading (any model that reads it)."""
         out = {}
+        if "position" in self.channels:
+            out["noise"] = reading_noise_scores(x[:, self.channels.index("position")])
         if self._carries_signature and self.robot.torque.has_signature:
             for key, channel in (("sensor", SIGNATURE_CHANNEL), ("sensor_long", SIGNATURE_LONG_CHANNEL)):
                 out[key] = x[:, self.window_channels.index(channel), -1].astype(np.float64)

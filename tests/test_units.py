@@ -12,7 +12,8 @@ from diagnose.health import (ACTUATOR_CLASSES, BOTH_OFFSETS_LEVEL, ISOLATION, NE
                              misfit_white_level, tail_threshold, verdicts, windows_per_hour)
 from diagnose.preprocess import (ACTUATOR_LONG_WINDOWS, NOT_HELD, NOT_POINTED, SIGNATURE_LONG_WINDOWS,
                                  SPLIT_EXPLAINED, TRAINED_READING_OFFSET, Normalizer, Preprocessor, RobotModel,
-                                 TorqueModel, actuator_misfits, actuator_scores, actuator_span_scores)
+                                 TorqueModel, actuator_misfits, actuator_scores, actuator_span_scores,
+                                 reading_noise_scores)
 from replay import FAULTS, N_CLASSES, NORMAL_CLASS, ArmParams, PlanarArm, Resampled, class_index
 
 
@@ -468,6 +469,57 @@ def test_a_window_named_an_actuator_fault_unlike_what_it_delivers_is_unknown():
     _, verdict = verdicts(proba, far, health, None, misfit=misfit)
     assert verdict.tolist() == [gain, N_CLASSES, offset, NORMAL_CLASS]
     assert asked == [[0, 1]]  # asked for the flagged windows named an actuator fault alone
+
+
+def test_a_reading_noisier_over_a_span_than_over_its_window_scores_high_and_one_jump_does_not():
+    """The noise score is a ratio within each window: white noise scores the same at any level; a burst of noise
+    four times as loud over a fifth of a second scores several times more; one jump (a reading zeroed) or one outlying
+    sample does not; a reading frozen for the whole window scores 0, and one frozen from halfway scores as its moving
+    half does."""
+    rng = np.random.default_rng(3)
+    noise = 0.1 * rng.normal(size=(400, 216))
+    normal = reading_noise_scores(noise)
+    np.testing.assert_allclose(reading_noise_scores(7 * noise + 0.5), normal, rtol=1e-6)  # no unit, no offset
+    burst = noise.copy()
+    burst[:, 100:120] *= 4
+    jump, outlier, frozen, half = noise.copy(), noise.copy(), noise.copy(), noise.copy()
+    jump[:, 150:] = 0.0 + 1e-9 * rng.normal(size=(400, 66))  # the reading zeroed (with a trace of noise) 1 rad away
+    jump[:, :150] += 1.0
+    outlier[:, 80] += 3.0  # 30 noise deviations
+    frozen[:] = 0.3
+    half[:, 108:] = half[:, 107:108]  # stuck from halfway
+    top = np.quantile(normal, 0.99)
+    assert 2 < np.median(normal) < 4 and top < 8
+    assert np.median(reading_noise_scores(burst)) > 2 * top
+    assert np.quantile(reading_noise_scores(outlier), 0.99) < 1.5 * top  # (its span keeps the noise's largest)
+    assert (reading_noise_scores(frozen) == 0).all()
+    assert np.quantile(reading_noise_scores(half), 0.99) < 1.5 * top
+    assert np.quantile(reading_noise_scores(jump[:, :200]), 0.99) < 3 * top  # the zeroed part's trace is its own
+    assert (reading_noise_scores(noise[:, :6]) == 0).all()  # shorter than a span (of 4 samples + 1) and its ends
+
+
+def test_a_noisy_reading_is_an_unknown_fault_of_its_own_joint():
+    """A window whose reading's noise is over its threshold is a fault, and unknown whatever the network names (none
+    of the ten changes a reading's noise); in its arm's group the noisy joint keeps its fault and another joint
+    flagged louder by its features is its coupling. The threshold is fitted on held-out windows and saved."""
+    rng = np.random.default_rng(4)
+    f = rng.normal(size=(600, 2)).astype(np.float32)
+    health = HealthModel.fit(f[:300], f[300:], 100.0, 76, detectors_held_out={"noise": 3 + rng.exponential(size=300)})
+    assert 3 < health.noise_threshold < 30
+    assert HealthModel.from_state(*health.state("h"), "h").noise_threshold == health.noise_threshold
+    health.noise_threshold = 10.0
+    proba = np.full((3, N_CLASSES), 0.01, np.float32)
+    proba[:, class_index("F6")] = 0.9  # the network names a reading's offset everywhere
+    features = np.zeros((3, 2), np.float32)
+    features[1] = 20.0  # joint 1 flagged by its features, far louder than the noise on joint 0
+    detectors = {"noise": np.array([12.0, 3.0, 3.0])}
+    score, verdict = verdicts(proba, features, health, None, detectors=detectors)
+    assert score[0] == pytest.approx(1.2) and verdict.tolist() == [N_CLASSES, class_index("F6"), NORMAL_CLASS]
+    _, verdict = verdicts(proba, features, health, None, groups=np.zeros(3, int), detectors=detectors)
+    assert verdict.tolist() == [N_CLASSES, NORMAL_CLASS, NORMAL_CLASS]
+    health.noise_threshold = None  # a model fitted before the detector: no say
+    assert verdicts(proba, features, health, None, detectors=detectors)[1].tolist() == [
+        NORMAL_CLASS, class_index("F6"), NORMAL_CLASS]
 
 
 def _with_effort(res: Resampled, command: np.ndarray, effort: np.ndarray) -> Resampled:

@@ -56,6 +56,7 @@ def calibrated(teleop_model, robot):
     proc = run_cli("calibrate", teleop_model, robot / "normal", "--out", out, *MAP, check_rc=0)
     assert f"3 log(s) of {', '.join(ARM_JOINTS)}" in proc.stdout
     assert ", sensor signature " in proc.stdout  # an arm of several joints has the third detector
+    assert ", reading's noise " in proc.stdout  # and every model that reads the position the reading's noise
     return out
 
 
@@ -66,6 +67,7 @@ def test_the_checkpoint_records_the_signals_it_reads(teleop_model, calibrated):
     assert cal.signals == SIGNALS.split(",") and cal.preprocess.robot.joints == len(ARM_JOINTS)
     assert "tracking_residual" in cal.preprocess.input_channels
     assert cal.health.signature_threshold > 0 and cal.health.signature_long_threshold > 0
+    assert cal.health.noise_threshold > 0 and cal.calibration["noise_threshold"] == cal.health.noise_threshold
     assert cal.preprocess.window_channels[-4:] == ("sensor_signature", "sensor_signature_long", "sensor_gain_share",
                                                    "sensor_offset_evidence")
 
