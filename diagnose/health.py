@@ -5,7 +5,7 @@ channel's mean and maximum over the window), where the network has learnt what t
 classes apart:
 
 - ``HealthModel``: how far a window is from the robot's *normal* windows, by two detectors (four
-  on an arm of several joints): the Mahalanobis distance to their Gaussian in the feature view
+  on an arm of several joints) and the reading's noise (below): the Mahalanobis distance to their Gaussian in the feature view
   (mean and a shrunk covariance; squared and divided by the dimension), and the largest residual
   of the robot model in the window, per residual channel (``preprocess.residual_channels``, as the
   network reads them: a frozen or offset reading shows there from its first sample, before it
@@ -23,7 +23,7 @@ classes apart:
   the part of a joint's effort minus command that an offset and a gain explain over a window and,
   with a threshold of its own, over ``ACTUATOR_LONG_WINDOWS`` of them, a joint's own detector like
   the residuals; where it flags a window the fault is named among the actuator faults
-  (``ACTUATOR_CLASSES``). A fifth, on any model that reads the position, is the reading's noise
+  (``ACTUATOR_CLASSES``). The last, on any model that reads the position, is the reading's noise
   (``preprocess.reading_noise_scores``: its noisiest span against the whole window), a joint's own
   detector too; none of the ten changes a reading's noise, so where it flags a window the fault is
   unknown (bursts of noise on a sensor). The health
