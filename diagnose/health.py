@@ -5,8 +5,9 @@ channel's mean and maximum over the window), where the network has learnt what t
 classes apart:
 
 - ``HealthModel``: how far a window is from the robot's *normal* windows, by two detectors (four
-  on an arm of several joints) and the reading's noise (below): the Mahalanobis distance to their Gaussian in the feature view
-  (mean and a shrunk covariance; squared and divided by the dimension), and the largest residual
+  on an arm of several joints) and the reading's noise (below): the Mahalanobis distance to their
+  Gaussian in the feature view (mean and a shrunk covariance; squared and divided by the
+  dimension), and the largest residual
   of the robot model in the window, per residual channel (``preprocess.residual_channels``, as the
   network reads them: a frozen or offset reading shows there from its first sample, before it
   moves the features). The features' threshold is set on held-out normal windows for a tenth of

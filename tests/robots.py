@@ -11,7 +11,7 @@
   ``control_msgs/msg/JointTrajectoryControllerState`` in the layout of one distribution
   (``old``: Foxy / Humble <= 4.3; ``humble``: 4.4+ with both sets; ``jazzy``: 5.3+).
 - :func:`inject_fault`: a recorded follower's reading made faulty from a time on (frozen,
-  zeroed or offset position), the rest of the file copied as it is; :func:`apply_reading_fault`
+  zeroed or offset position, or bursts of noise on it), the rest of the file copied as it is; :func:`apply_reading_fault`
   does the same to arrays (the generators use it).
 
 Every generator returns what it wrote (:class:`Topic` per JointState topic) so tests compare
@@ -60,7 +60,8 @@ class Topic:
 class Fault:
     """A reading fault from ``onset_s`` (seconds after the topic's first message) on one joint."""
 
-    kind: str  # "frozen" (position holds, velocity 0), "zeroed" (both 0), "offset" (position + value)
+    kind: str  # "frozen" (position holds, velocity 0), "zeroed" (both 0), "offset" (position + value),
+    # "bursts" (position + white noise of std value for 0.2 s of every second: a loose connector)
     joint: str
     onset_s: float
     value: float = 0.1
@@ -86,6 +87,9 @@ def apply_reading_fault(t_s: np.ndarray, position: np.ndarray, velocity: np.ndar
         position[on, col] = 0.0
     elif fault.kind == "offset":
         position[on, col] += fault.value
+    elif fault.kind == "bursts":
+        inside = on & ((t_s - fault.onset_s) % 1.0 < 0.2)
+        position[inside, col] += np.random.default_rng(col).normal(0.0, fault.value, int(inside.sum()))
     else:
         raise ValueError(f"unknown reading fault {fault.kind!r}")
     if velocity is not None and fault.kind in ("frozen", "zeroed"):

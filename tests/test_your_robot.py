@@ -100,6 +100,20 @@ def test_replay_of_a_faulty_log(cli, calibrated, robot, tmp_path):
     assert "warning" not in proc.stderr  # calibrated
 
 
+def test_noise_bursts_on_a_reading_are_an_unknown_fault_on_its_joint_alone(cli, calibrated, tmp_path):
+    """None of the ten changes a reading's noise: bursts on one follower joint (0.2 s of every second, ten times the
+    encoder's noise) are flagged within a second of their onset, on that joint, as an unknown fault."""
+    fault = Fault("bursts", "forearm_roll", 12.0, 0.02)
+    log = write_teleop_log(tmp_path / "bursts.mcap", duration_s=30.0, sides=("left",), seed=77,
+                           fault=("left", fault)).path
+    summary = json.loads(cli("replay", log, "--model", calibrated, "--save", tmp_path / "b.rrd", "--json", *MAP,
+                             check_rc=0).stdout.split("\nsaved")[0])["summary"]
+    verdicts = {j["joint"]: j for j in summary["per_joint"]}
+    mine = verdicts.pop(fault.joint)
+    assert mine["verdict"] == "unknown" and fault.onset_s <= mine["first_fault_s"] <= fault.onset_s + 1.0, mine
+    assert {j["verdict"] for j in verdicts.values()} == {"F10"}, verdicts
+
+
 def test_windows_across_a_hole_get_no_verdict(cli, calibrated, robot, tmp_path):
     """The log's 90 ms holes are gaps at 50 Hz: a window that touches one is not judged (the health check's
     thresholds were set on whole windows) in the replay's rows, the batch's tables and the recording."""
