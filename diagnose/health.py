@@ -98,6 +98,11 @@ READING_GAIN_SHARE = 0.5
 NETWORK_UNSURE = 0.9
 # The classes the sensor signature models: a reading offset or scaled that still moves (F5, F6, F7).
 SIGNATURE_CLASSES = np.array([(f.f_b != 0.0 or f.lam != 1.0) and f.lam != 0.0 for f in FAULTS] + [False])
+# In the isolation the sensor signature points at a reading among joints that are all named a reading's fault from
+# this share of its threshold on (it decides between faults already flagged, so it need not clear it): on the 3-joint
+# development arms (seeds 81,000 and 90,000) the joint it pointed at was the faulty one in all 35 such arm-windows
+# from 0.25 up and in 30 of the 44 below.
+POINTED_LEVEL = 0.25
 
 
 def health_view(features: dict[str, np.ndarray]) -> np.ndarray:
@@ -400,9 +405,9 @@ def isolate(score: np.ndarray, verdict: np.ndarray, groups: np.ndarray,
     ``ISOLATION`` of the group's largest, or where the network calls it normal while it names a
     fault on another flagged joint of the group (the network was trained on the healthy joints of
     faulty runs as normal). Two joints as abnormal, or none flagged and named, stay flagged.
-    Over that, where the sensor signature ``located`` a joint's reading (over its threshold: it is
-    the joint that explains the whole arm's residuals, and on the development arms over 90 % of the
-    time the faulty one) and that joint's verdict is a fault of the reading the signature models
+    Over that, where the sensor signature ``located`` a joint's reading (it is the joint that explains
+    the whole arm's residuals: over the threshold, on the development arms over 90 % of the time the
+    faulty one; :func:`verdicts` passes it from ``POINTED_LEVEL`` on) and that joint's verdict is a fault of the reading the signature models
     (``SIGNATURE_CLASSES``), that verdict stands and the others' verdicts of those classes are its
     coupling: the network reads one joint, and the moved links read as sensor faults of their own
     (on two 3-joint development arms 5 and 10 % of the healthy joints' windows of such runs). Not
@@ -526,6 +531,6 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
         if offset_evidence is not None:  # where the arm's torques are sure the reading is not offset: the actuator's
             out[(out == BOTH_OFFSETS) & (offset_evidence < -OFFSET_SURE)] = ACTUATOR_OFFSET
     if groups is not None:
-        located = None if sensor is None else sensor > health.threshold
+        located = None if sensor is None else sensor > POINTED_LEVEL * health.threshold  # (its group's largest alone)
         out = isolate(score, out, groups, proba.argmax(1), shows, located)
     return score, out

@@ -8,7 +8,7 @@ from diagnose.embeddings import _affinities, place
 from diagnose.envelope import windows_beyond
 from diagnose.kinds import DEFAULT_FALSE_ALARMS_PER_HOUR
 from diagnose.health import (ACTUATOR_CLASSES, BOTH_OFFSETS_LEVEL, ISOLATION, NETWORK_UNSURE, OFFSET_SURE,
-                             READING_GAIN_SHARE, SIGNATURE_CLASSES, Gaussian, HealthModel, KnownFaults, isolate,
+                             POINTED_LEVEL, READING_GAIN_SHARE, SIGNATURE_CLASSES, Gaussian, HealthModel, KnownFaults, isolate,
                              misfit_white_level, tail_threshold, verdicts, windows_per_hour)
 from diagnose.preprocess import (ACTUATOR_LONG_WINDOWS, NOT_HELD, NOT_POINTED, SIGNATURE_LONG_WINDOWS,
                                  SPLIT_EXPLAINED, TRAINED_READING_OFFSET, Normalizer, Preprocessor, RobotModel,
@@ -647,6 +647,22 @@ def test_the_joint_the_sensor_signature_locates_keeps_its_reading_fault_and_the_
                             NORMAL_CLASS, f6, f7,  # not flagged there: no rule (it only clears and keeps)
                             NORMAL_CLASS, f3, f6]  # an actuator fault in the arm: the score rule alone
     assert SIGNATURE_CLASSES[[f.id for f in FAULTS].index("F5")] and not SIGNATURE_CLASSES[[f.id for f in FAULTS].index("F8")]
+
+
+def test_among_joints_all_named_a_readings_fault_the_one_the_signature_points_at_keeps_it_below_its_threshold():
+    """Two joints of an arm flagged and named a reading's offset, joint 1 louder: the score rule alone keeps joint 1.
+    The signature pointing at joint 0 from POINTED_LEVEL of its threshold on makes joint 0 the fault (its decision
+    between flagged faults needs no threshold of its own); below that level the score rule stands."""
+    health = HealthModel(Gaussian(np.zeros(2, np.float32), np.eye(2, dtype=np.float32)), 1.0, 1.0, {},
+                         signature_threshold=10.0)
+    features = np.array([[2, 0], [3, 0]], np.float32)  # scores 2 and 4.5: joint 0 below half of joint 1's
+    proba = np.full((2, 10), 0.01, np.float32)
+    proba[:, class_index("F6")] = 0.9
+    groups = np.zeros(2, int)
+    f6 = class_index("F6")
+    for level, expect in ((POINTED_LEVEL + 0.05, [f6, NORMAL_CLASS]), (POINTED_LEVEL - 0.05, [NORMAL_CLASS, f6])):
+        detectors = {"sensor": np.array([10.0 * level, 1.0])}
+        assert verdicts(proba, features, health, None, groups=groups, detectors=detectors)[1].tolist() == expect
 
 
 def test_a_dead_actuator_is_stuck_or_broken_by_what_its_effort_shows():
