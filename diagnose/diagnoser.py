@@ -141,7 +141,7 @@ class Diagnoser:
         if self.health is None:  # a model without a health check: the network's class alone
             return proba, np.full(len(proba), np.nan), proba.argmax(1), feats if with_views else {}
         score, verdict = verdicts(proba, health_view(feats), self.health, self.known, x_in, groups,
-                                  self.preprocess.detectors(x_raw), self.preprocess.frozen(x_raw),
+                                  self.preprocess.detectors(x_raw), self.preprocess.frozen_scores(x_raw),
                                   self.preprocess.no_torque(x_raw),
                                   windows_beyond(self.calibration.get("envelope"), self.channels, x_raw, joints),
                                   self.preprocess.gain_share(x_raw), self.preprocess.offset_evidence(x_raw),

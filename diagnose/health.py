@@ -96,6 +96,8 @@ READING_GAIN_SHARE = 0.5
 # windows where the split disagreed, the split was right in all 41 where the network's odds were below 9:1 and
 # in 6 of the 37 where they were above (applied everywhere the split cost one arm 0.6 points; here +0 to +1.0).
 NETWORK_UNSURE = 0.9
+# The classes of a reading that no longer moves (F8 stuck, F9 zero): a frozen reading is one of them.
+FROZEN_CLASSES = np.array([f.lam == 0.0 for f in FAULTS])
 # The classes the sensor signature models: a reading offset or scaled that still moves (F5, F6, F7).
 SIGNATURE_CLASSES = np.array([(f.f_b != 0.0 or f.lam != 1.0) and f.lam != 0.0 for f in FAULTS] + [False])
 # In the isolation the sensor signature points at a reading among joints that are all named a reading's fault from
@@ -265,9 +267,12 @@ class HealthModel:
                    misfit_threshold, ratios.get("noise"))
 
     def score(self, f: np.ndarray, x_in: np.ndarray | None = None, detectors: dict[str, np.ndarray] | None = None,
-              groups: np.ndarray | None = None, beyond: np.ndarray | None = None) -> np.ndarray:
+              groups: np.ndarray | None = None, beyond: np.ndarray | None = None,
+              frozen: np.ndarray | None = None) -> np.ndarray:
         """The health score of windows (features ``f``, network input ``x_in``, ``detectors``:
-        :meth:`Preprocessor.detectors`): a fault above 1. Where ``beyond`` [N] (the window's reference
+        :meth:`Preprocessor.detectors`): a fault above 1. ``frozen``: :meth:`Preprocessor.frozen_scores`, a
+        joint's own detector whose threshold is no fit but an encoder's resolution (a reading that stays exactly
+        the same while its reference moves is stuck or dead). Where ``beyond`` [N] (the window's reference
         leaves the calibration's motion, :func:`envelope.windows_beyond`) the features do not count,
         nor do they silence the signature (below) there: they read the new motion, not a fault.
 
@@ -284,7 +289,7 @@ class HealthModel:
         if self.residual_channels and x_in is not None:
             r = largest_residuals(x_in, self.residual_channels) / np.asarray(self.residual_thresholds)
             s = np.maximum(s, r.max(axis=1))
-        for own in (self.actuator_score(detectors), self.noise_score(detectors)):
+        for own in (self.actuator_score(detectors), self.noise_score(detectors), frozen):
             if own is not None:
                 s = np.maximum(s, own)
         sig = self.sensor_score(detectors, groups)
@@ -405,15 +410,15 @@ def isolate(score: np.ndarray, verdict: np.ndarray, groups: np.ndarray,
     ``ISOLATION`` of the group's largest, or where the network calls it normal while it names a
     fault on another flagged joint of the group (the network was trained on the healthy joints of
     faulty runs as normal). Two joints as abnormal, or none flagged and named, stay flagged.
-    Over that, where the sensor signature ``located`` a joint's reading (it is the joint that explains
-    the whole arm's residuals: over the threshold, on the development arms over 90 % of the time the
-    faulty one; :func:`verdicts` passes it from ``POINTED_LEVEL`` on) and that joint's verdict is a fault of the reading the signature models
-    (``SIGNATURE_CLASSES``), that verdict stands and the others' verdicts of those classes are its
-    coupling: the network reads one joint, and the moved links read as sensor faults of their own
-    (on two 3-joint development arms 5 and 10 % of the healthy joints' windows of such runs). Not
-    where the group holds a fault of another kind (an actuator's, a stuck reading's, unknown): its
-    disturbance of the arm's torques reads as a sensor fault too, the reason the signature is
-    silent in the health score there (:meth:`HealthModel.score`).
+    Over that, where the sensor signature ``located`` a joint's reading (it is the joint that explains the
+    whole arm's residuals: over the threshold, on the development arms over 90 % of the time the faulty one;
+    :func:`verdicts` passes it from ``POINTED_LEVEL`` on) and that joint's verdict is a fault of the reading
+    the signature models (``SIGNATURE_CLASSES``), that verdict stands and the others' verdicts of those
+    classes are its coupling: the network reads one joint, and the moved links read as sensor faults of their
+    own (on two 3-joint development arms 5 and 10 % of the healthy joints' windows of such runs). Not where
+    the group holds a fault of another kind (an actuator's, a stuck reading's, unknown): its disturbance of
+    the arm's torques reads as a sensor fault too, the reason the signature is silent in the health score
+    there (:meth:`HealthModel.score`).
     Above all that, a flagged joint whose reading is ``frozen`` (:meth:`Preprocessor.frozen`) is the
     group's fault, and the others' flags are its coupling: a stuck reading on a light last link opens
     its loop and shakes the links below it harder than its own residuals show (on a 6-joint
@@ -460,7 +465,7 @@ def _reading_coupling(score, fault, sensor, network_reads, own_fault, groups, th
 
 def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: KnownFaults | None,
              x_in: np.ndarray | None = None, groups: np.ndarray | None = None,
-             detectors: dict[str, np.ndarray] | None = None, frozen: np.ndarray | None = None,
+             detectors: dict[str, np.ndarray] | None = None, frozen_score: np.ndarray | None = None,
              no_torque: np.ndarray | None = None, beyond: np.ndarray | None = None,
              gain_share: np.ndarray | None = None, offset_evidence: np.ndarray | None = None, misfit=None):
     """Per window: (health score, verdict). Verdicts are class indices, ``N_CLASSES`` for unknown fault.
@@ -484,9 +489,14 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
     actuator fault is unknown where ``misfit(rows, classes)`` (:meth:`Preprocessor.actuator_misfit` of those rows'
     windows to those classes, asked for the flagged ones alone) is over its threshold, and so is a window whose
     reading's noise is over its own (:meth:`HealthModel.noise_score`: none of the ten changes it); that joint's
-    reading shows its fault itself, as a frozen one does, in the isolation. ``beyond``: :meth:`HealthModel.score`'s.
+    reading shows its fault itself, as a frozen one does, in the isolation. A frozen reading
+    (``frozen_score`` over 1, :meth:`Preprocessor.frozen_scores`) is a fault of its own, named stuck or zero (F8,
+    F9: ``FROZEN_CLASSES``) by the network's ranking of the two, never unknown: the 6-joint development arms left 73
+    of their 1,045 frozen windows unflagged and named 48 others another class (47 a reading's offset or gain).
+    ``beyond``: :meth:`HealthModel.score`'s.
     """
-    score = health.score(f, x_in, detectors, groups, beyond)
+    score = health.score(f, x_in, detectors, groups, beyond, frozen_score)
+    frozen = None if frozen_score is None else frozen_score > health.threshold
     fault = score > health.threshold
     ranked = proba.copy()
     ranked[:, NORMAL_CLASS] = -1.0
@@ -495,6 +505,10 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
     if actuator is not None:  # the effort unlike the command: an actuator fault, whatever the network reads
         ranked[:, ~ACTUATOR_CLASSES] = -1.0
         named = np.where(actuator > health.threshold, ranked.argmax(1), named)
+    if frozen is not None and frozen.any():  # the reading's stuck or zero, whatever else the arm shows
+        still = proba.copy()
+        still[:, ~FROZEN_CLASSES] = -1.0
+        named = np.where(frozen, still.argmax(1), named)
     if no_torque is not None:
         dead = np.isin(named, (ACTUATOR_STUCK, ACTUATOR_BROKEN))
         named = np.where(dead, np.where(no_torque, ACTUATOR_BROKEN, ACTUATOR_STUCK), named)
@@ -526,6 +540,8 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
     if known is not None and fault.any():
         # beyond the calibrated reference the features are the motion's: no say in the reach either
         out[fault & ~known.is_known(f, named) & (True if beyond is None else ~beyond)] = N_CLASSES
+    if frozen is not None:  # a frozen reading is a fault the ten know, however its window reads
+        out = np.where(frozen, named, out)
     if sensor is not None:  # an actuator offset with a sensor fault on the same joint: the network reads one joint
         out[(out == ACTUATOR_OFFSET) & (sensor > BOTH_OFFSETS_LEVEL)] = BOTH_OFFSETS  # and cannot see the arm's part
         if offset_evidence is not None:  # where the arm's torques are sure the reading is not offset: the actuator's

@@ -834,16 +834,18 @@ class Preprocessor:
             return None
         return x[:, self.window_channels.index(SIGNATURE_OFFSET_CHANNEL), -1].astype(np.float64)
 
-    def frozen(self, x: np.ndarray) -> np.ndarray | None:
-        """[N]: whether each raw window's position reading stays exactly the same over the window's last
-        ``ONSET_TAIL`` while its reference moves there (more than ``FROZEN_MOTION_RAD``): a stuck or dead
-        encoder, not a joint at rest; None without both. The tail, not the window: across the onset of a stuck
-        reading the window holds the motion it read before, while the arm already shakes from it."""
+    def frozen_scores(self, x: np.ndarray) -> np.ndarray | None:
+        """[N]: how far each raw window's reference moves over the window's last ``ONSET_TAIL`` where its
+        position reading stays exactly the same there, in ``FROZEN_MOTION_RAD`` (0 where the reading changes):
+        above 1 a stuck or dead encoder, not a joint at rest; None without both. The tail, not the window:
+        across the onset of a stuck reading the window holds the motion it read before, while the arm already
+        shakes from it."""
         if not {"position", "reference"} <= set(self.channels):
             return None
         tail = -max(2, round(ONSET_TAIL * x.shape[-1]))
-        position, reference = (x[:, self.channels.index(k), tail:] for k in ("position", "reference"))
-        return (np.ptp(position, axis=1) == 0) & (np.ptp(reference, axis=1) > FROZEN_MOTION_RAD)
+        position, reference = (x[:, self.channels.index(k), tail:].astype(np.float64)
+                               for k in ("position", "reference"))
+        return np.where(np.ptp(position, axis=1) == 0, np.ptp(reference, axis=1) / FROZEN_MOTION_RAD, 0.0)
 
     def no_torque(self, x: np.ndarray) -> np.ndarray | None:
         """[N]: whether each raw window's effort is zero over the window's last ``ONSET_TAIL``: its mean

@@ -7,7 +7,7 @@ from diagnose.diagnosis import detection_delay
 from diagnose.embeddings import _affinities, place
 from diagnose.envelope import windows_beyond
 from diagnose.kinds import DEFAULT_FALSE_ALARMS_PER_HOUR
-from diagnose.health import (ACTUATOR_CLASSES, BOTH_OFFSETS_LEVEL, ISOLATION, NETWORK_UNSURE, OFFSET_SURE,
+from diagnose.health import (ACTUATOR_CLASSES, BOTH_OFFSETS_LEVEL, FROZEN_CLASSES, ISOLATION, NETWORK_UNSURE, OFFSET_SURE,
                              POINTED_LEVEL, READING_GAIN_SHARE, SIGNATURE_CLASSES, Gaussian, HealthModel, KnownFaults, isolate,
                              misfit_white_level, tail_threshold, verdicts, windows_per_hour)
 from diagnose.preprocess import (ACTUATOR_LONG_WINDOWS, NOT_HELD, NOT_POINTED, SIGNATURE_LONG_WINDOWS,
@@ -188,9 +188,9 @@ def test_a_reading_faults_coupling_on_other_joints_gives_the_signature_its_say_b
     assert health.score(features, detectors=detectors, groups=groups).tolist() == [4.5, 0, 0]  # silenced
     score, verdict = verdicts(proba, features, health, None, groups=groups, detectors=detectors)
     assert verdict.tolist() == [NORMAL_CLASS, NORMAL_CLASS, 5] and score[2] == 5.0
-    frozen = np.array([True, False, False])
-    assert verdicts(proba, features, health, None, groups=groups, detectors=detectors, frozen=frozen)[1].tolist() == [
-        0, NORMAL_CLASS, NORMAL_CLASS]  # joint 0's frozen reading is the fault (named by the network's ranking)
+    frozen = np.array([2.0, 0.0, 0.0])  # joint 0's reading still while its reference moves 0.02 rad
+    assert verdicts(proba, features, health, None, groups=groups, detectors=detectors, frozen_score=frozen)[1].tolist(
+        ) == [class_index("F8"), NORMAL_CLASS, NORMAL_CLASS]  # the frozen reading is the fault, stuck or zero
     proba[0, NORMAL_CLASS], proba[0, 1] = 0.01, 0.9  # the network names an actuator gain on joint 0
     assert verdicts(proba, features, health, None, groups=groups, detectors=detectors)[1].tolist() == [
         1, NORMAL_CLASS, NORMAL_CLASS]
@@ -665,6 +665,21 @@ def test_among_joints_all_named_a_readings_fault_the_one_the_signature_points_at
         assert verdicts(proba, features, health, None, groups=groups, detectors=detectors)[1].tolist() == expect
 
 
+def test_a_frozen_reading_is_a_fault_stuck_or_zero_even_where_no_detector_flags_it_or_the_network_reads_another():
+    """A reading that stays exactly the same while its reference moves is a fault whatever the detectors score
+    (its own score: the reference's motion over FROZEN_MOTION_RAD), named F8 or F9 by the network's ranking of the
+    two, and never unknown; below 1 (a reference that hardly moves) it is no fault."""
+    health = HealthModel(Gaussian(np.zeros(2, np.float32), np.eye(2, dtype=np.float32)), 1.0, 1.0, {})
+    features = np.zeros((3, 2), np.float32)
+    proba = np.full((3, N_CLASSES), 0.01, np.float32)
+    proba[:, NORMAL_CLASS] = 0.8
+    proba[:, class_index("F7")] = 0.15  # the network's first fault: a reading's gain
+    proba[:, class_index("F9")] = 0.03
+    score, verdict = verdicts(proba, features, health, None, frozen_score=np.array([3.0, 0.5, 0.0]))
+    assert score.tolist() == [3.0, 0.5, 0.0] and verdict.tolist() == [class_index("F9"), NORMAL_CLASS, NORMAL_CLASS]
+    assert FROZEN_CLASSES.sum() == 2 and FROZEN_CLASSES[class_index("F8")] and FROZEN_CLASSES[class_index("F9")]
+
+
 def test_a_dead_actuator_is_stuck_or_broken_by_what_its_effort_shows():
     """F3 delivers a torque that is not the one asked, F4 none: the window's effort decides between the two
     names, within its own noise (a dead drive's reading is its noise around 0), whatever the network ranks."""
@@ -697,7 +712,10 @@ def test_a_reading_is_frozen_only_while_its_reference_moves():
     windows[0, 0], windows[0, 1] = 0.3, 0.2 * t  # stuck while the reference moves 0.2 rad
     windows[1, 0] = windows[1, 1] = 0.2 * t  # following it
     windows[2, 0], windows[2, 1] = 0.1, 0.1 + 1e-4 * t  # at rest, the reference's noise only
-    assert pre.frozen(windows).tolist() == [True, False, False]
+    tail = 11 / 49  # of the time, the window's last quarter (12 samples)
+    scores = pre.frozen_scores(windows)
+    np.testing.assert_allclose(scores, [0.2 * tail / 0.01, 0.0, 1e-4 * tail / 0.01], rtol=1e-3)  # in FROZEN_MOTION_RAD
+    assert (scores > 1).tolist() == [True, False, False]
 
 
 @pytest.mark.parametrize("joints", [1, 3])
