@@ -419,7 +419,7 @@ def isolate(score: np.ndarray, verdict: np.ndarray, groups: np.ndarray,
     the group holds a fault of another kind (an actuator's, a stuck reading's, unknown): its disturbance of
     the arm's torques reads as a sensor fault too, the reason the signature is silent in the health score
     there (:meth:`HealthModel.score`).
-    Above all that, a flagged joint whose reading is ``frozen`` (:meth:`Preprocessor.frozen`) is the
+    Above all that, a flagged joint whose reading is ``frozen`` (:meth:`Preprocessor.frozen_scores` over 1) is the
     group's fault, and the others' flags are its coupling: a stuck reading on a light last link opens
     its loop and shakes the links below it harder than its own residuals show (on a 6-joint
     development arm the score rule put 510 of an F8 run's windows on the healthy joints). So is one whose

@@ -86,7 +86,7 @@ MISFIT_FLOOR = 1e-6  # relative to the residual's energy: the least noise a wind
 # not count as noise.
 NOISE_SPAN = 0.1
 NOISE_TRIM = 3
-NOISE_CHUNK = 512  # windows scored at a time: every window's spans at once would be ~20 times the windows' memory
+NOISE_CHUNK = 512  # windows scored at a time: their sorted spans take ~8 times the windows' memory
 # The actuator map (ActuatorModel) replaces a joint's command as logged where it takes at least this share off the
 # energy of effort minus command on the normal logs: a unit or gravity takes nearly all of it, noise < 1 %.
 ACTUATOR_MAP_MIN_SHARE = 0.05
