@@ -786,8 +786,9 @@ class Preprocessor:
         ``"sensor"`` and ``"sensor_long"``, the sensor signature over the window and over
         ``SIGNATURE_LONG_WINDOWS`` windows (their values at the windows' last sample; ``NOT_HELD`` before a
         log holds the span), ``"actuator"``, :func:`actuator_scores` of the windows' actuator residual and
-        command (on arms of several joints), ``"actuator_long"``, the same over ``ACTUATOR_LONG_WINDOWS``
-        windows (its value at the last sample, ``NOT_HELD`` before the log holds the span), and ``"noise"``,
+        command (a model that reads both, with a robot model), ``"actuator_long"``, the same over
+        ``ACTUATOR_LONG_WINDOWS`` windows (its value at the last sample, ``NOT_HELD`` before the log holds the
+        span), and ``"noise"``,
         :func:`reading_noise_scores` of the position reading (any model that reads it)."""
         out = {}
         if "position" in self.channels:
@@ -795,9 +796,7 @@ class Preprocessor:
         if self._carries_signature and self.robot.torque.has_signature:
             for key, channel in (("sensor", SIGNATURE_CHANNEL), ("sensor_long", SIGNATURE_LONG_CHANNEL)):
                 out[key] = x[:, self.window_channels.index(channel), -1].astype(np.float64)
-        # On one joint the network reads the joint's every actuator fault itself (F1-F5 >= 95 % on the 1-joint
-        # development arms), and the ratio flagged a 120-s normal run there: no actuator detector.
-        if set(ACTUATOR_SIGNALS) <= set(self.channels) and self.robot is not None and self.robot.joints > 1:
+        if set(ACTUATOR_SIGNALS) <= set(self.channels) and self.robot is not None:
             out["actuator"] = actuator_scores(*(x[:, self.channels.index(k)] for k in ACTUATOR_SIGNALS))
             if ACTUATOR_LONG_CHANNEL in self.window_channels:
                 out["actuator_long"] = x[:, self.window_channels.index(ACTUATOR_LONG_CHANNEL), -1].astype(np.float64)
