@@ -4,8 +4,9 @@ Both live in the network's last feature space (``HEALTH_VIEW``: the last residua
 channel's mean and maximum over the window), where the network has learnt what tells the
 classes apart:
 
-- ``HealthModel``: how far a window is from the robot's *normal* windows, by two detectors (four
-  on an arm of several joints) and the reading's noise (below): the Mahalanobis distance to their
+- ``HealthModel``: how far a window is from the robot's *normal* windows, by two detectors (up to
+  four: the sensor signature on an arm of several joints, the actuator detector where the logs give a
+  command) and the reading's noise (below): the Mahalanobis distance to their
   Gaussian in the feature view (mean and a shrunk covariance; squared and divided by the
   dimension), and the largest residual
   of the robot model in the window, per residual channel (``preprocess.residual_channels``, as the
@@ -19,12 +20,13 @@ classes apart:
   a time, cannot see on a multi-joint arm; over the window and, with a threshold of its own, over
   ``SIGNATURE_LONG_WINDOWS`` of them (a small lasting fault's evidence adds up), each sharing the
   residuals' part of the rate, its tail fitted by a generalised Pareto law (a ratio's tail is
-  heavier than exponential). A fourth, on an
-  arm of several joints with a command, is the actuator detector (``preprocess.actuator_scores``):
+  heavier than exponential). Another, where
+  the logs give a command beside the effort, is the actuator detector (``preprocess.actuator_scores``):
   the part of a joint's effort minus command that an offset and a gain explain over a window and,
   with a threshold of its own, over ``ACTUATOR_LONG_WINDOWS`` of them, a joint's own detector like
-  the residuals; where it flags a window the fault is named among the actuator faults
-  (``ACTUATOR_CLASSES``). The last, on any model that reads the position, is the reading's noise
+  the residuals; where it flags a window the fault is the actuator fault (``ACTUATOR_CLASSES``) whose
+  delivery fits the effort best (``preprocess.DELIVERY``, by the misfit below), a known fault however
+  its features read. The last, on any model that reads the position, is the reading's noise
   (``preprocess.reading_noise_scores``: its noisiest span against the whole window), a joint's own
   detector too; none of the ten changes a reading's noise, so where it flags a window the fault is
   unknown (bursts of noise on a sensor). The health
@@ -49,7 +51,7 @@ import numpy as np
 from replay import FAULTS, N_CLASSES, NORMAL_CLASS, class_index
 
 from .kinds import DEFAULT_FALSE_ALARMS_PER_HOUR
-from .preprocess import ACTUATOR_LONG_WINDOWS
+from .preprocess import ACTUATOR_LONG_WINDOWS, DELIVERY
 
 HEALTH_VIEW_ORDER = ("block8", "lstm", "hidden", "input")  # the last feature view each model kind has
 TAIL_QUANTILE = 0.90  # the exponential tail is fitted above this quantile of held-out normal scores
@@ -463,6 +465,18 @@ def _reading_coupling(score, fault, sensor, network_reads, own_fault, groups, th
     return np.where(mine, located, fault), np.where(mine & located, np.maximum(score, sensor), score)
 
 
+def _by_delivery(ranked, rows, misfit):
+    """The actuator fault whose delivery (``preprocess.DELIVERY``) fits each of ``rows`` best (``misfit``), and that
+    misfit; between faults of one delivery (an actuator offset alone or with a reading's, F1 and F5) the network's
+    ranking (``ranked``, the other classes at -1)."""
+    classes = np.flatnonzero(ACTUATOR_CLASSES)
+    deliveries, first = np.unique(DELIVERY[classes], axis=0, return_index=True)
+    fits = np.stack([misfit(rows, np.full(len(rows), classes[k])) for k in first], 1)  # [R, deliveries]
+    best = deliveries[fits.argmin(1)]
+    same = (DELIVERY[None, :, :] == best[:, None, :]).all(-1)  # [R, N_CLASSES]: classes of the best delivery
+    return np.where(same, ranked, -1.0).argmax(1), fits.min(1)
+
+
 def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: KnownFaults | None,
              x_in: np.ndarray | None = None, groups: np.ndarray | None = None,
              detectors: dict[str, np.ndarray] | None = None, frozen_score: np.ndarray | None = None,
@@ -474,10 +488,13 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
     sensor signature explains the group's other flags (:func:`_reading_coupling`: on the 14
     multi-joint development arms +0 to +1.8 points, none lower), or where :func:`isolate` (with
     ``groups``) puts the fault on another joint; else the fault class the network ranks first
-    (normal left out; only the actuator faults where the actuator detector flags the window), or
-    unknown where the window is beyond that class's reach. Between an actuator stuck (F3: it
-    delivers a torque, not the one asked) and broken (F4: it delivers none), what the window's
-    effort shows decides (``no_torque``, :meth:`Preprocessor.no_torque`): on arms whose torques
+    (normal left out), or unknown where the window is beyond that class's reach. Where the actuator
+    detector flags the window, the actuator fault whose delivery fits its effort best (``misfit``,
+    :func:`_by_delivery`), the network choosing between faults of one delivery (F1 and F5); where
+    that fit is within the misfit's threshold the window is that known fault whatever its features
+    read (the reach has no say: an uncalibrated arm's features read an actuator gain as normal).
+    Between an actuator stuck (F3: it delivers a torque, not the one asked) and broken (F4: it delivers
+    none), what the window's effort shows decides (``no_torque``, :meth:`Preprocessor.no_torque`): on arms whose torques
     are large the network's own choice between the two was close to a coin's (a 6-joint
     development arm: 1 of 262 F4 windows named F4). Between a reading's offset (F6) and gain (F7) on
     the joint the sensor signature points at, its own split decides (``gain_share``,
@@ -502,9 +519,16 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
     ranked[:, NORMAL_CLASS] = -1.0
     named = ranked.argmax(1)
     actuator = health.actuator_score(detectors)
+    delivered = np.zeros(len(score), bool)  # windows whose effort is what the actuator fault named delivers
     if actuator is not None:  # the effort unlike the command: an actuator fault, whatever the network reads
         ranked[:, ~ACTUATOR_CLASSES] = -1.0
-        named = np.where(actuator > health.threshold, ranked.argmax(1), named)
+        flagged = actuator > health.threshold
+        named = np.where(flagged, ranked.argmax(1), named)
+        if misfit is not None and flagged.any():
+            rows = np.flatnonzero(flagged)
+            named[rows], fits = _by_delivery(ranked[rows], rows, misfit)
+            if health.actuator_misfit_threshold is not None:
+                delivered[rows] = fits <= health.actuator_misfit_threshold
     if frozen is not None and frozen.any():  # the reading's stuck or zero, whatever else the arm shows
         still = proba.copy()
         still[:, ~FROZEN_CLASSES] = -1.0
@@ -538,8 +562,9 @@ def verdicts(proba: np.ndarray, f: np.ndarray, health: HealthModel, known: Known
             out[rows[misfit(rows, named[rows]) > health.actuator_misfit_threshold]] = N_CLASSES
     out[noisy] = N_CLASSES  # a reading noisier than any of the ten reads (noisy windows are faults: in the score)
     if known is not None and fault.any():
-        # beyond the calibrated reference the features are the motion's: no say in the reach either
-        out[fault & ~known.is_known(f, named) & (True if beyond is None else ~beyond)] = N_CLASSES
+        # beyond the calibrated reference the features are the motion's: no say in the reach either; nor where the
+        # effort shows the named fault's delivery (an uncalibrated arm's features read an actuator gain as normal)
+        out[fault & ~known.is_known(f, named) & (True if beyond is None else ~beyond) & ~delivered] = N_CLASSES
     if frozen is not None:  # a frozen reading is a fault the ten know, however its window reads
         out = np.where(frozen, named, out)
     if sensor is not None:  # an actuator offset with a sensor fault on the same joint: the network reads one joint

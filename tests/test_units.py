@@ -471,6 +471,38 @@ def test_a_window_named_an_actuator_fault_unlike_what_it_delivers_is_unknown():
     assert asked == [[0, 1]]  # asked for the flagged windows named an actuator fault alone
 
 
+def test_a_flagged_actuator_fault_is_named_by_the_delivery_its_effort_fits_and_known_whatever_its_features_read():
+    """Where the actuator detector flags a window, the actuator fault whose delivery fits its effort best names it,
+    the network choosing between faults of one delivery (an offset alone or with the reading's, F1 and F5); such a
+    window is a known fault even where its features are beyond every class's reach (an uncalibrated arm's network
+    reads an actuator gain as normal), and an effort no fault of the ten delivers stays unknown."""
+    rng = np.random.default_rng(3)
+    t = np.arange(216) / 100.0
+    command = 20.0 + 30.0 * np.sin(2 * np.pi * np.array([[0.3], [0.5], [0.4], [0.6]]) * t)
+    effort = np.stack([0.8 * command[0], command[1] + 5.0, 0.5 * command[2], command[3] + 5.0])
+    effort += 3.0 * rng.standard_normal(effort.shape)
+    f1, f2, f3, f5 = (class_index(k) for k in ("F1", "F2", "F3", "F5"))
+    proba = np.full((4, N_CLASSES), 0.01, np.float32)
+    proba[0, [NORMAL_CLASS, f1]] = 0.8, 0.1  # the network: normal, then F1
+    proba[1, [f5, f1]] = 0.6, 0.3
+    proba[2, f3] = 0.9
+    proba[3, [f2, f1, f5]] = 0.7, 0.2, 0.05
+    health = HealthModel(Gaussian(np.zeros(2, np.float32), np.eye(2, dtype=np.float32)), 1.0, 1.0, {},
+                         actuator_threshold=1.0, actuator_misfit_threshold=20.0)
+    far = np.full((4, 2), 3.0, np.float32)  # beyond the reach of every class below
+    known = KnownFaults(Gaussian(np.zeros((N_CLASSES, 2), np.float32), np.eye(2, dtype=np.float32)),
+                        np.ones(N_CLASSES, np.float32))
+
+    def misfit(rows, classes):
+        return actuator_misfits((effort - command)[rows], command[rows], classes)
+
+    detectors = {"actuator": np.full(4, 2.0)}
+    _, verdict = verdicts(proba, far, health, known, detectors=detectors, misfit=misfit)
+    assert verdict.tolist() == [f2, f5, N_CLASSES, f1]
+    _, verdict = verdicts(proba, far, health, known, detectors={"actuator": np.zeros(4)}, misfit=misfit)
+    assert verdict.tolist() == [N_CLASSES] * 4  # unflagged: the features' reach has its say
+
+
 def test_a_reading_noisier_over_a_span_than_over_its_window_scores_high_and_one_jump_does_not():
     """The noise score is a ratio within each window: white noise scores the same at any level; a burst of noise
     four times as loud over a fifth of a second scores several times more; one jump (a reading zeroed) or one outlying
