@@ -46,3 +46,14 @@ def test_readme_blocks_run_in_order(workdir, monkeypatch):
     assert w.x.shape[2] == len(scope["model"].preprocess.window_channels)  # the model's channels, residuals too
     per_joint = scope["result"].summary()["per_joint"]
     assert [r["joint"] for r in per_joint] == log.names and per_joint[0]["truth"] == "F6"
+
+
+def test_the_readmes_transfer_tables_are_the_benchs_own_output():
+    """The tables under "A model for any arm (`jointdiag bench --transfer`)" are docs/bench/transfer.md's, the
+    bench's output kept beside the README, each under the same heading: a rerun's numbers go in both or neither."""
+    bench = (README.parent / "docs" / "bench" / "transfer.md").read_text()
+    tables = re.findall(r"^## (\d+ joint\(s\), target arms .*?)\n\n(\|.*?)\n(?:\n|\Z)", bench, re.S | re.M)
+    assert len(tables) >= 6
+    readme = README.read_text()
+    for title, table in tables:
+        assert f"#### {title}\n\n{table}\n" in readme, title
