@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 import sys
@@ -136,8 +137,8 @@ def _arm_ranges(texts: list[str]) -> replay.ArmRanges:
     return replay.ArmRanges(**{**names, **changes})
 
 
-def _drawn_arms(args) -> list[replay.DrawnArm] | None:
-    """The arms of --randomize (None without it)."""
+def _drawn_arms(args, config: replay.SimulationConfig) -> list[replay.DrawnArm] | None:
+    """The arms of --randomize (None without it), each simulated with ``config``'s other settings."""
     if not args.randomize:
         for flag, given in (("--arms", args.arms is not None), ("--arm-range", bool(args.arm_range)),
                             ("--outside", args.outside is not None)):
@@ -149,7 +150,15 @@ def _drawn_arms(args) -> list[replay.DrawnArm] | None:
         raise ConfigError(f"--outside must be > 1 (how far past its range a parameter is drawn: 1.5 is up to 1.5 "
                           f"times), got {args.outside:g}")
     outside = {} if args.outside is None else {"outside": True, "beyond": args.outside}
-    return replay.draw_arms(arms, args.joints, args.seed, _arm_ranges(args.arm_range), **outside)
+    ranges = _arm_ranges(args.arm_range)
+    fastest = ranges.bandwidth_rad_s[1] * (args.outside or 1.0)  # the range's top, as far out as it is drawn
+    try:  # checked on the range itself, so that no seed draws an arm the simulator refuses
+        dataclasses.replace(config, bandwidth_rad_s=fastest)
+    except ConfigError as err:
+        beyond = f", drawn up to {args.outside:g} times past it" if args.outside else ""
+        raise ConfigError(f"--arm-range bandwidth_rad_s = {ranges.bandwidth_rad_s[0]:g}:{ranges.bandwidth_rad_s[1]:g}"
+                          f"{beyond}: {err}") from None
+    return replay.draw_arms(arms, args.joints, args.seed, ranges, **outside)
 
 
 def cmd_simulate(args) -> int:
@@ -158,7 +167,7 @@ def cmd_simulate(args) -> int:
     if isinstance(args.fault_joint, int) and args.fault_joint >= config.joints:
         raise ConfigError(f"--fault-joint joint_{args.fault_joint + 1}: the arm has {config.joints} joint(s), joint_1"
                           + (f" to joint_{config.joints}" if config.joints > 1 else ""))
-    arms = _drawn_arms(args)
+    arms = _drawn_arms(args, config)
     normal_runs = args.normal_runs if args.normal_runs is not None else DEFAULT_NORMAL_RUNS if arms else 0
     summary = replay.simulate_folder(args.out, faults, args.runs_per_fault, config, onset_s=args.onset,
                                      fault_joint=args.fault_joint, seed=args.seed, arms=arms,

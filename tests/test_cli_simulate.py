@@ -149,6 +149,10 @@ def test_outside_arms(cli, tmp_path):
     (["--randomize", "--arm-range", "mass=1:2"], "unknown range 'mass'"),
     (["--randomize", "--arm-range", "mass_kg=heavy"], "expected NAME=LO:HI"),
     (["--randomize", "--arm-range", "bandwidth_rad_s=150:200"], "rad/s is too fast for the integration step of 1 ms"),
+    # the range's top, whatever a seed draws (seed 0 draws below 100 rad/s from this one)
+    (["--randomize", "--arms", "1", "--arm-range", "bandwidth_rad_s=90:110"], "--arm-range bandwidth_rad_s = 90:110"),
+    (["--randomize", "--outside", "1.5", "--arm-range", "bandwidth_rad_s=50:70"], "drawn up to 1.5 times past it"),
+    (["--randomize", "--arm-range", "mass_kg=1e308:1e308"], "torques beyond any number"),
     (["--randomize", "--outside", "1"], "--outside must be > 1"),
     (["--fault-joint", "sometimes"], "or random, got 'sometimes'"),
 ])

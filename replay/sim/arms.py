@@ -210,9 +210,14 @@ def _draw_arm(i: int, n: int, seed: int, r: dict, outside: bool, beyond: float) 
     params = ArmParams(mass=_floats(mass), length=_floats(length), com=_floats(v["com_fraction"] * length),
                        inertia=_floats(mass * length**2 / 12), viscous=_floats(v["viscous"]),
                        coulomb=_floats(v["coulomb"]), payload=float(v["payload_kg"]))
-    params = replace(params, armature=_floats(v["armature_ratio"] * PlanarArm(params).home_inertia()))
     band = (float(v["band_low_hz"]), float(v["band_high_hz"]))
-    limit = torque_limits_for(params, band)
+    with np.errstate(over="ignore", invalid="ignore"):  # (said below, in the ranges' terms)
+        params = replace(params, armature=_floats(v["armature_ratio"] * PlanarArm(params).home_inertia()))
+        limit = torque_limits_for(params, band)
+    if not all(math.isfinite(x) for x in (*params.armature, *limit)):
+        spans = ", ".join(f"{k} = ({r[k][0]:g}, {r[k][1]:g})" for k in ("mass_kg", "length_m", "payload_kg"))
+        raise ConfigError(f"arm ranges {spans}: an arm drawn from them has torques beyond any number (a mass or a "
+                          "length far too large)")
     bandwidth = float(v["bandwidth_rad_s"])
     digest = hashlib.sha256(json.dumps([params.as_dict(), bandwidth, band, limit], sort_keys=True).encode())
     arm_id = f"arm-{'out-' if outside else ''}{i:03d}-{digest.hexdigest()[:6]}"
