@@ -173,6 +173,13 @@ def test_batch_bad_model(cli, setup, tmp_path):
     assert not list((tmp_path / "r").iterdir())  # no table, no temporary file, no empty parts folder left
 
 
+def test_batch_of_no_logs_leaves_no_folder(cli, setup, tmp_path):
+    model, _ = setup
+    proc = cli("batch", tmp_path / "nope", "--model", model, "--out", tmp_path / "r")
+    assert proc.returncode == 2 and "nope" in proc.stderr and proc.stderr.count("\n") == 1, proc.stderr
+    assert not (tmp_path / "r").exists()
+
+
 def test_tables_gather_parts_into_row_groups(setup, tmp_path, monkeypatch):
     """The tables are the same whether the parts' rows go out one row group a part or gathered."""
     import pyarrow.parquet as pq

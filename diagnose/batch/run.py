@@ -125,10 +125,10 @@ def run_batch(inputs, model_path: str | Path, out: str | Path, *, rrd: bool = Fa
     replaces the checkpoint's."""
     if engine not in ("local", "ray"):
         raise JointDiagError(f"unknown engine {engine!r}; use local or ray")
-    out = prepare_out_dir(out)
     todo = find_log_paths(inputs)  # strings, not Paths: see find_log_paths
-    if not todo:
+    if not todo:  # (before the folder is made: a batch of nothing leaves none)
         raise JointDiagError(f"{' '.join(map(str, inputs))}: no .mcap logs found")
+    out = prepare_out_dir(out)
     parts = out / PARTS  # made, with rrd/, once the model reads: a batch that cannot start leaves no folder
     rrd_dir = str(out / "rrd") if rrd else None
     job = Job(str(model_path), precision, str(parts), rrd_dir, done_keys(parts), workers, read_options)
