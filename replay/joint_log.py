@@ -204,7 +204,7 @@ def scan_log(path: Path, ground_truth_topic: str | None = None) -> tuple[list[Sc
     scans = [scan_mcap(p, wanted) for p in _bag_files(path)]
     notes = []
     for s in scans:
-        if s.truncated:
+        if s.truncated and (s.chunks or len(scans) > 1):  # (one file and nothing read: read_scanned's error alone)
             msg = (f"{s.path}: the recording is cut off; read {s.chunks} complete chunk(s), "
                    f"{s.recovered_bytes:,} of {s.file_bytes:,} bytes ({100 * s.recovered_bytes / max(1, s.file_bytes):.0f} %)")
             warnings.warn(msg, TruncatedLogWarning, stacklevel=4)
