@@ -116,7 +116,7 @@ class RunDiagnosis:
         ok = (self.truth[:, j] >= 0) & ~self.straddle[:, j] & (self.verdict[:, j] != NO_VERDICT)
         return {"joint": name, "verdict": verdict_id(verdict), "verdict_name": _name(verdict),
                 "first_fault_s": first, "truth": FAULT_IDS[true_class] if true_class is not None else None,
-                "onset_s": onset, "detection_delay_s": delay,
+                "onset_s": onset, "detection_delay_s": None if delay is None else round(delay, 6),  # (no float dust)
                 "accuracy": float((self.predicted[ok, j] == self.truth[ok, j]).mean()) if ok.any() else None,
                 "windows": len(voted), "fault_windows": int(faulty.sum()),
                 "no_verdict_windows": int((self.verdict[:, j] == NO_VERDICT).sum()),
@@ -358,6 +358,8 @@ def format_run(summary: dict) -> str:
     lines = [f"replayed {summary['run_id']}{arm}: {summary['windows']} windows{gaps}{acc}"]
     for r in summary["per_joint"]:
         first = "" if r["first_fault_s"] is None else f", first fault verdict at {r['first_fault_s']:.2f} s"
+        if r["first_fault_s"] is not None and r["verdict"] in (FAULT_IDS[NORMAL_CLASS], None):  # flagged, never held
+            first = f", a window flagged at {r['first_fault_s']:.2f} s but no fault held"
         truth = ""
         if r["truth"]:
             truth = f"; truth {r['truth']}"

@@ -183,6 +183,29 @@ def test_the_echo_of_a_faults_onset_on_the_other_joints_is_no_fault_of_theirs():
     assert [j["verdict"] for j in run.summary()["per_joint"]] == ["F10", "F7", "F10", "F6"]
 
 
+def test_a_runs_first_alarm_is_on_its_faulty_joint_where_one_window_flags_several():
+    """A fault's first window may flag the joints it shakes too: the batch row's first alarm goes to the joint the
+    run's verdict names, and replay says of a joint flagged but never held that it has no fault."""
+    from diagnose.batch.analyse import _fill
+    from diagnose.batch.parts import WINDOW_SCHEMA
+
+    n, f6 = NORMAL_CLASS, class_index("F6")
+    w = 30
+    verdict = np.full((w, 3), n)
+    verdict[5:, 2] = f6  # c: the fault, from window 5 on
+    verdict[5:7, 0] = verdict[5:7, 1] = f6  # a and b: flagged in the same windows, not held
+    run = RunDiagnosis(Path("r.mcap"), "r", ["a", "b", "c"], 50.0, 34.0, np.arange(w), np.arange(w) + 4.0,
+                       np.full((w, 3, 10), 0.1), np.ones((w, 3)), verdict, 1.0, np.full((w, 3), -1),
+                       np.zeros((w, 3), bool), np.full(w, np.nan))
+    row: dict = {}
+    _fill(row, {k: [] for k in WINDOW_SCHEMA}, run)
+    assert row["verdict"] == "F6" and row["fault_joint"] == "c" and row["first_fault_s"] == [9.0, 9.0, 9.0]
+    assert row["first_alarm_joint"] == "c" and row["first_alarm_s"] == 9.0
+    text = format_run(run.summary())
+    assert "a: F10 normal, a window flagged at 9.00 s but no fault held" in text, text
+    assert "c: F6 sensor offset, first fault verdict at 9.00 s" in text, text
+
+
 def test_an_uncalibrated_model_of_many_arms_is_a_warning(cli, teleop_model, tmp_path):
     """Its pooled normal part is no robot's: every verb that diagnoses logs says so, in one line, and goes on."""
     cli("simulate", "--out", tmp_path / "sim", "--rate", 50, "--duration", 10, "--runs-per-fault", 1,

@@ -87,8 +87,10 @@ def _fill(run: dict, windows: dict, result) -> None:
     else:  # normal, or none where no joint had a window with all its samples
         run["verdict"] = NORMAL.id if any(r["verdict"] for r in per_joint) else None
         run["fault_joint"] = None
-    firsts = [(r["first_fault_s"], r["joint"]) for r in per_joint if r["first_fault_s"] is not None]
-    run["first_alarm_s"], run["first_alarm_joint"] = min(firsts) if firsts else (None, None)
+    alarmed = [r for r in per_joint if r["first_fault_s"] is not None]
+    # one window may flag several joints (a fault's pull on the arm): the tie goes to the run's faulty joint
+    first = min(alarmed, key=lambda r: (r["first_fault_s"], r["joint"] != run["fault_joint"]), default=None)
+    run["first_alarm_s"], run["first_alarm_joint"] = (first["first_fault_s"], first["joint"]) if first else (None, None)
     true_faulty = [r for r in per_joint if r["truth"] not in (None, NORMAL.id)]
     if true_faulty:
         t = true_faulty[0]
