@@ -153,6 +153,10 @@ def calibrate(diag: Diagnoser, data: LogSet, false_alarms_per_hour: float = DEFA
     report = {"files": [str(f) for f in data.files], "hashes": list(data.hashes), "joints": list(data.logs[0].names),
               "topic": data.topics[0],  # the arm's JointState topic: another arm's logs are warned of
               "seconds": float(sum(len(r.time_ns) for r in data.logs) / diag.rate_hz),
+              # what the windows clear of gaps and missing values cover (exact where a log has neither)
+              "source_rates_hz": [float(r) for r in data.source_rate_hz],  # each log's own, before resampling
+              "usable_seconds": float(((len(w_fit.x) + len(w_held.x)) / joints * data.stride
+                                       + (len(fit) + len(held)) * (data.length - data.stride)) / diag.rate_hz),
               "envelope": motion_envelope(data.logs, diag.channels),
               "windows": {"fit": int(len(w_fit.x)), "held_out": int(len(w_held.x))},
               # the actuator map's effort per unit of command, per joint (None: the command taken as logged)

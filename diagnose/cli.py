@@ -234,6 +234,20 @@ def cmd_evaluate(args) -> int:
     return 0
 
 
+def _usable(rep: dict, rate_hz: float) -> str:
+    """What of the calibration logs' time their usable windows cover, where gaps or missing values took a part,
+    and which logs were resampled to the model's rate."""
+    usable = rep["usable_seconds"]
+    said = "" if usable >= 0.98 * rep["seconds"] else \
+        f" (about {usable / 60:.1f} min of it clear of gaps and missing values)"
+    other = sorted({round(r, 1) for r in rep["source_rates_hz"] if abs(r - rate_hz) > 0.01 * rate_hz})
+    if other:
+        n = sum(abs(r - rate_hz) > 0.01 * rate_hz for r in rep["source_rates_hz"])
+        said += f" ({n} of {len(rep['source_rates_hz'])} log(s) resampled to the model's {rate_hz:g} Hz from " \
+                f"{', '.join(f'{r:g}' for r in other)} Hz)"
+    return said
+
+
 def _actuator_map(gain: list[float] | None) -> str:
     """The calibrate line's clause on the actuator map (nothing where the command is taken as logged)."""
     if gain is None:
@@ -253,7 +267,8 @@ def cmd_calibrate(args) -> int:
     calibrated, rep = calibrate(diag, data, args.false_alarms_per_hour)
     calibrated.save(args.out)
     print(f"calibrated {args.model} ({diag.identity}) to {len(data)} log(s) of {', '.join(rep['joints'])}: "
-          f"{rep['seconds'] / 60:.1f} min of normal operation, {rep['windows']['fit']:,} windows fitted, "
+          f"{rep['seconds'] / 60:.1f} min of normal operation{_usable(rep, diag.rate_hz)}, "
+          f"{rep['windows']['fit']:,} windows fitted, "
           f"{rep['windows']['held_out']:,} held out; " + _actuator_map(rep['actuator_gain'])
           + f"health thresholds (features {rep['feature_threshold']:.3g}, "
           f"largest residuals {', '.join(f'{t:.3g}' for t in rep['residual_thresholds'])}"

@@ -125,3 +125,30 @@ def test_evaluate_refuses_what_replay_refuses_of_a_calibrated_model(cli, setup, 
         proc = cli(*verb)
         assert proc.returncode == 2 and f"{three}: the model has a robot model of a 1-joint arm" in proc.stderr, proc.stderr
         assert proc.stderr.count("\n") == 1 and not proc.stdout
+
+
+def test_the_summary_says_what_calibration_logs_with_missing_efforts_or_another_rate_gave(cli, setup, tmp_path):
+    """A log whose effort is missing (NaN) for 10 s calibrates on the rest, and the summary says what the usable
+    windows cover; logs without gaps or missing values get no such remark; a log at half the model's rate is
+    resampled to it, and the summary says so."""
+    from robots import rewrite_joint_states
+
+    root, model, normal, _ = setup
+
+    def hole(t, names, pos, vel, eff):
+        eff = eff.copy()
+        eff[(t >= 20.0) & (t < 30.0)] = np.nan
+        return pos, vel, eff
+
+    holed = rewrite_joint_states(normal[0], tmp_path / "holed.mcap", topic="/joint_states", edit=hole)
+    proc = cli("calibrate", model, holed, *normal[1:], "--out", tmp_path / "holed.pt", check_rc=0)
+    said = proc.stdout.split("min of normal operation (about ")
+    assert proc.stdout.startswith("calibrated") and len(said) == 2, proc.stdout
+    usable = float(said[1].split(" min of it clear of gaps and missing values)")[0])
+    assert 2.6 < usable < 2.85  # 3 min, less the 10 s and the windows across them (2.16 s each side)
+    proc = cli("calibrate", model, *normal, "--out", tmp_path / "whole.pt", check_rc=0)
+    assert "min of normal operation, " in proc.stdout and "clear of gaps" not in proc.stdout
+    slower = simulate_folder(tmp_path / "slower", [get_fault("F10")], 1,
+                             SimulationConfig(duration_s=60.0, rate_hz=50.0, arm=HEAVY), seed=74, progress=False).files
+    proc = cli("calibrate", model, *normal, *slower, "--out", tmp_path / "mixed.pt", check_rc=0)
+    assert "(1 of 4 log(s) resampled to the model's 100 Hz from 50 Hz)" in proc.stdout, proc.stdout
