@@ -31,7 +31,7 @@ from .classifier import Classifier, classifier_from_state, make_classifier
 from .dataset import LogSet, load_windows
 from .embeddings import network_features
 from .envelope import windows_beyond
-from .health import HEALTH_VIEW_ORDER, HealthModel, KnownFaults, health_view, verdicts
+from .health import HEALTH_VIEW_ORDER, MIN_TAIL_WINDOWS, HealthModel, KnownFaults, health_view, verdicts
 from .kinds import MODEL_KINDS
 from .metrics import evaluate_predictions
 from .models import ArchConfig
@@ -97,7 +97,8 @@ class Diagnoser:
     @property
     def uncalibrated(self) -> bool:
         """Trained on several arms and not calibrated: its normal part is every training arm's pooled, which
-        is no robot's (README, the transfer benchmark: an unseen arm's windows 56 % right so, 99 % calibrated)."""
+        is no robot's (README, the transfer benchmark: an unseen 1-joint arm's windows 73 % right so, 99 %
+        calibrated)."""
         return self.data.get("arms", 1) > 1 and not self.calibration
 
     def warn_if_uncalibrated(self, path) -> None:
@@ -317,22 +318,41 @@ def replay_stride(train_stride: int) -> int:
     return min(train_stride, DEFAULT_STRIDE)
 
 
+def _as_shipped(data: LogSet, pre: Preprocessor, ws: WindowSet, train: np.ndarray,
+                val: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """Raw windows of the training and of the validation part's normal runs as the model's own normal part reads
+    them (``pre``: a model of several arms, all of them pooled), or None where the validation part's give fewer
+    than ``MIN_TAIL_WINDOWS`` a joint, too few to set a threshold on (a small training set, as the quick bench's)."""
+    runs = [data.normal_runs(np.unique(ws.run[idx])) for idx in (train, val)]
+    if not all(len(r) for r in runs):
+        return None
+    fit, held = (data.windows(lambda r: pre.robot, runs=r).x for r in runs)
+    return (fit, held) if len(held) >= MIN_TAIL_WINDOWS * pre.robot.joints else None
+
+
 def fit_health(clf, x_in: np.ndarray, y: np.ndarray, train: np.ndarray, val: np.ndarray, rate_hz: float,
-               stride: int, pre: Preprocessor, x_raw: np.ndarray) -> tuple[HealthModel | None, KnownFaults | None]:
+               stride: int, pre: Preprocessor, x_raw: np.ndarray,
+               shipped: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[HealthModel | None, KnownFaults | None]:
     """The health check on the training arms' normal windows (thresholds on the validation ones; ``x_raw``: every
     window's raw channels, for the detectors) and the reach of every known fault, in the network's last feature
-    view."""
+    view. ``shipped`` (:func:`_as_shipped`): the normal runs' raw windows as the model's own normal part reads
+    them, which the health check is fitted on instead (a model of several arms judges another arm through its
+    pooled normal part until it is calibrated, and calibration fits a health check of its own)."""
     normal_tr, normal_va = train[y[train] == NORMAL_CLASS], val[y[val] == NORMAL_CLASS]
     if not len(normal_tr) or not len(normal_va):
         return None, None
-    def view(idx):
-        return health_view(network_features(clf, x_in[idx])[1])
-    health = HealthModel.fit(view(normal_tr), view(normal_va), rate_hz, replay_stride(stride),
-                             x_held_out=x_in[normal_va], residual_channels=pre.residual_indices,
-                             detectors_held_out=pre.detectors(x_raw[normal_va]),
-                             misfit_held_out=pre.actuator_misfit(x_raw[normal_va], NORMAL_CLASS))
+    def view(x):
+        return health_view(network_features(clf, x)[1])
+    if shipped is None:
+        fit_in, held_in, held_raw = x_in[normal_tr], x_in[normal_va], x_raw[normal_va]
+    else:
+        fit_in, held_in, held_raw = pre(shipped[0]), pre(shipped[1]), shipped[1]
+    health = HealthModel.fit(view(fit_in), view(held_in), rate_hz, replay_stride(stride),
+                             x_held_out=held_in, residual_channels=pre.residual_indices,
+                             detectors_held_out=pre.detectors(held_raw),
+                             misfit_held_out=pre.actuator_misfit(held_raw, NORMAL_CLASS))
     tr = train[np.random.default_rng(0).permutation(len(train))[:4000]]
-    known = KnownFaults.fit(view(tr), y[tr], view(val), y[val])
+    known = KnownFaults.fit(view(x_in[tr]), y[tr], view(x_in[val]), y[val])
     return health, known
 
 
@@ -364,7 +384,8 @@ def fit_on_windows(data: LogSet, kind: str, input_name: str | None = None, split
     t0 = time.perf_counter()
     clf.fit(x_in[tr], ws.y[tr], x_in[va], ws.y[va], progress=progress, desc=desc)
     seconds = time.perf_counter() - t0
-    health, known = fit_health(clf, x_in, ws.y, tr, va, ws.rate_hz, ws.stride, pre, ws.x)
+    shipped = _as_shipped(data, pre, ws, tr, va) if len(data.arms) > 1 and pre.robot is not None else None
+    health, known = fit_health(clf, x_in, ws.y, tr, va, ws.rate_hz, ws.stride, pre, ws.x, shipped)
     metrics = {"train_seconds": seconds}
     for name, idx in (("train", tr), ("val", va), ("test", te)):
         idx = idx[~ws.straddle[idx]]

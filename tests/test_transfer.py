@@ -48,6 +48,31 @@ def test_transfer_quick_writes_a_table_per_condition(quick_bench):
         assert r["calibration_s"] >= 120  # 5 normal runs of 30 s
 
 
+def test_an_uncalibrated_model_of_several_arms_reads_other_arms_normal_runs_as_normal(tmp_path):
+    """Until it is calibrated, a model of several arms judges a log through its own normal part, all its arms'
+    pooled, with a health check fitted on its arms' normal runs read that way (the validation runs setting the
+    thresholds): `batch` of normal runs of arms it never saw, inside the ranges, finds them normal."""
+    from diagnose import TrainConfig, fit_on_windows, load_windows
+    from replay import SimulationConfig, draw_arms, get_fault, simulate_folder
+
+    config = SimulationConfig(duration_s=20.0)
+    simulate_folder(tmp_path / "train", [get_fault(f) for f in ("F1", "F6", "F10")], 2, config, seed=4,
+                    arms=draw_arms(8, 1, seed=11), normal_runs=3, progress=False)
+    res = fit_on_windows(load_windows(tmp_path / "train", "multi", 216, 29, progress=False), "resnet", "multi",
+                         train_cfg=TrainConfig(epochs=2, seed=0), progress=False)
+    res.attach_maps()
+    res.diagnoser.save(tmp_path / "arms.pt")
+    assert res.diagnoser.health.noise_threshold is not None  # a full health check: enough validation windows
+    normal = simulate_folder(tmp_path / "unseen", [get_fault("F10")], 1, config, seed=5,
+                             arms=draw_arms(4, 1, seed=12), normal_runs=2, progress=False).files
+    proc = run_cli("batch", *normal, "--model", tmp_path / "arms.pt", "--out", tmp_path / "report", check_rc=0)
+    assert "calibrate" in proc.stderr  # the warning that a model of several arms is used as it is
+    runs = pl.read_parquet(tmp_path / "report" / "runs.parquet")
+    assert runs.height == len(normal) == 9 and (runs["verdict"] == "F10").all(), runs["verdict"].to_list()
+    windows = pl.read_parquet(tmp_path / "report" / "windows.parquet").filter(pl.col("verdict").is_not_null())
+    assert windows.filter(pl.col("verdict") != "F10").height <= 0.01 * windows.height
+
+
 def test_an_actuator_gain_is_flagged_on_its_joint_of_a_3_joint_arm(quick_bench, tmp_path):
     """The actuator detector (effort against command over a window) of a calibrated 3-joint model: the
     bench's run of an actuator gain of 0.5 is a fault on its joint from the first window, the others stay normal."""
