@@ -133,6 +133,8 @@ def _arm_ranges(texts: list[str]) -> replay.ArmRanges:
             lo, hi = (float(x) for x in span.split(":"))
         except ValueError:
             raise ConfigError(f"--arm-range {text!r}: expected NAME=LO:HI, e.g. payload_kg=0:5") from None
+        if name.strip() in changes:
+            raise ConfigError(f"--arm-range {name.strip()} given twice; give each range once")
         changes[name.strip()] = (lo, hi)
     return replay.ArmRanges(**{**names, **changes})
 

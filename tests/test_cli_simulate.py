@@ -153,6 +153,7 @@ def test_outside_arms(cli, tmp_path):
     (["--randomize", "--arms", "1", "--arm-range", "bandwidth_rad_s=90:110"], "--arm-range bandwidth_rad_s = 90:110"),
     (["--randomize", "--outside", "1.5", "--arm-range", "bandwidth_rad_s=50:70"], "drawn up to 1.5 times past it"),
     (["--randomize", "--arm-range", "mass_kg=1e308:1e308"], "torques beyond any number"),
+    (["--randomize", "--arm-range", "mass_kg=1:2", "--arm-range", "mass_kg=2:3"], "--arm-range mass_kg given twice"),
     (["--randomize", "--outside", "1"], "--outside must be > 1"),
     (["--fault-joint", "sometimes"], "or random, got 'sometimes'"),
 ])
