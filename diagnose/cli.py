@@ -242,11 +242,10 @@ def _usable(rep: dict, rate_hz: float) -> str:
     usable = rep["usable_seconds"]
     said = "" if usable >= 0.98 * rep["seconds"] else \
         f" (about {usable / 60:.1f} min of it clear of gaps and missing values)"
-    other = sorted({round(r, 1) for r in rep["source_rates_hz"] if abs(r - rate_hz) > 0.01 * rate_hz})
-    if other:
-        n = sum(abs(r - rate_hz) > 0.01 * rate_hz for r in rep["source_rates_hz"])
-        said += f" ({n} of {len(rep['source_rates_hz'])} log(s) resampled to the model's {rate_hz:g} Hz from " \
-                f"{', '.join(f'{r:g}' for r in other)} Hz)"
+    resampled = [r for r in rep["source_rates_hz"] if abs(r - rate_hz) > 0.01 * rate_hz]
+    if resampled:
+        said += f" ({len(resampled)} of {len(rep['source_rates_hz'])} log(s) resampled to the model's {rate_hz:g} Hz " \
+                f"from {', '.join(f'{r:g}' for r in sorted({round(r, 1) for r in resampled}))} Hz)"
     return said
 
 

@@ -326,8 +326,10 @@ def _as_shipped(data: LogSet, pre: Preprocessor, ws: WindowSet, train: np.ndarra
     runs = [data.normal_runs(np.unique(ws.run[idx])) for idx in (train, val)]
     if not all(len(r) for r in runs):
         return None
-    fit, held = (data.windows(lambda r: pre.robot, runs=r).x for r in runs)
-    return (fit, held) if len(held) >= MIN_TAIL_WINDOWS * pre.robot.joints else None
+    held = data.windows(lambda r: pre.robot, runs=runs[1]).x
+    if len(held) < MIN_TAIL_WINDOWS * pre.robot.joints:
+        return None
+    return data.windows(lambda r: pre.robot, runs=runs[0]).x, held
 
 
 def fit_health(clf, x_in: np.ndarray, y: np.ndarray, train: np.ndarray, val: np.ndarray, rate_hz: float,

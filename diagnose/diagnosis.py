@@ -357,9 +357,11 @@ def format_run(summary: dict) -> str:
     gaps = f" ({shared} touch a gap in the log: no verdict)" if shared else ""
     lines = [f"replayed {summary['run_id']}{arm}: {summary['windows']} windows{gaps}{acc}"]
     for r in summary["per_joint"]:
-        first = "" if r["first_fault_s"] is None else f", first fault verdict at {r['first_fault_s']:.2f} s"
-        if r["first_fault_s"] is not None and r["verdict"] in (FAULT_IDS[NORMAL_CLASS], None):  # flagged, never held
-            first = f", a window flagged at {r['first_fault_s']:.2f} s but no fault held"
+        first = ""
+        if r["first_fault_s"] is not None:  # a joint flagged but never held has no fault verdict to date
+            held = r["verdict"] not in (FAULT_IDS[NORMAL_CLASS], None)
+            first = f", first fault verdict at {r['first_fault_s']:.2f} s" if held else \
+                f", a window flagged at {r['first_fault_s']:.2f} s but no fault held"
         truth = ""
         if r["truth"]:
             truth = f"; truth {r['truth']}"
