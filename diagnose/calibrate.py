@@ -59,7 +59,7 @@ def _time_slice(res: Resampled, a: float, b: float) -> Resampled:
     m = len(res.time_ns)
     sl = slice(int(a * m), int(b * m))
     return Resampled(res.time_ns[sl], res.rate_hz, res.names, {k: v[sl] for k, v in res.signals.items()},
-                     res.valid[sl], res.labels[sl], [])
+                     res.valid[sl], res.labels[sl], [], res.source_rate_hz)
 
 
 def _part(data: LogSet, a: float, b: float) -> LogSet:
@@ -118,7 +118,7 @@ def calibrate(diag: Diagnoser, data: LogSet, false_alarms_per_hour: float = DEFA
     robot = Normalizer.fit(w_fit.x[:, :len(channels)])
     pre = Preprocessor(diag.channels, robot_model, diag.preprocess.normalizer.with_robot(robot, channels))
     x_fit_in, x_held_in = pre(w_fit.x), pre(w_held.x)
-    det_held = pre.detectors(w_held.x)
+    det_held = pre.detectors(w_held.x, w_held.source_steps)
     misfit_held = pre.actuator_misfit(w_held.x, NORMAL_CLASS)  # (the same in every health check below: no model)
     det_out, det_run = det_held, w_held.run  # the detectors' thresholds are set on these (and their logs)
     # Each log's robot model fitted on the *other* logs (the actuator map is no model of the motion: the robot's one)
@@ -129,7 +129,8 @@ def calibrate(diag: Diagnoser, data: LogSet, false_alarms_per_hour: float = DEFA
         # explains its rest better than a new log (with the in-log threshold, 2 of 50 normal 120-s runs of a
         # held-out 3-joint arm had a fault verdict; with each log's last 30 % under the others' model, 1).
         w_out = data.windows(lambda r: others[r], labelled_only=False)
-        det_out, det_run = pre.detectors(w_out.x), w_out.run  # the actuator's needs no model: more windows
+        # (the actuator's detector needs no model: more windows)
+        det_out, det_run = pre.detectors(w_out.x, w_out.source_steps), w_out.run
     _, feats_fit = network_features(diag.classifier, x_fit_in)
     proba_held, feats_held = network_features(diag.classifier, x_held_in)
     f_fit, f_held = health_view(feats_fit), health_view(feats_held)
@@ -216,11 +217,11 @@ def _refuse_faulty_logs(data: LogSet, parts: tuple[LogSet, LogSet], others: list
         # the same windows as the pass over the robot model of all the logs: only their residual channels differ
         assert all(np.array_equal(getattr(wf, k), getattr(w_fit, k)[mine_fit]) and
                    np.array_equal(getattr(wh, k), getattr(w_held, k)) for k in ("run", "joint", "end_s"))
-        x_held, det_held = pre(wh.x), pre.detectors(wh.x)
+        x_held, det_held = pre(wh.x), pre.detectors(wh.x, wh.source_steps)
         rest_of = log_of != r
         scores = out_of_group_scores(f_all[rest_of], log_of[rest_of]) if len(data) > 2 else None
         health = health_of(~mine_fit, ~mine_held, x_held[rest], _rows(det_out, det_run != r), scores)
-        mine = np.concatenate([health.score(f_fit[mine_fit], pre(wf.x), pre.detectors(wf.x)),
+        mine = np.concatenate([health.score(f_fit[mine_fit], pre(wf.x), pre.detectors(wf.x, wf.source_steps)),
                                health.score(f_held[mine_held], x_held[~rest], _rows(det_held, ~rest))])
         flagged = mine > health.threshold
         joint_of = np.concatenate([wf.joint, wh.joint[~rest]])

@@ -93,7 +93,8 @@ class LogSet:
                          cat[3].astype(np.int64), cat[4].astype(bool), cat[5].astype(np.float64), self.files,
                          self.hashes, self.run_class, channels, self.rate_hz, self.length, self.stride,
                          joints=[list(res.names) for res in self.logs], topics=list(self.topics),
-                         run_arm=np.array([arms.index(a) for a in self.arm]), arms=arms)
+                         run_arm=np.array([arms.index(a) for a in self.arm]), arms=arms,
+                         run_source_step=np.array([res.source_step for res in self.logs], np.int64))
 
 
 def load_windows(data, input_name: str = "multi", window: int = DEFAULT_WINDOW, stride: int = DEFAULT_STRIDE,

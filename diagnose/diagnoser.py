@@ -128,21 +128,22 @@ class Diagnoser:
         return self.predict_proba(x_raw).argmax(1)
 
     def assess(self, x_raw: np.ndarray, with_views: bool = False, groups: np.ndarray | None = None,
-               joints: np.ndarray | None = None):
+               joints: np.ndarray | None = None, source_steps=1):
         """(probabilities [N, 10], health score [N], verdict [N], views) of windows [N, C, L].
 
         The verdict is a class index, ``replay.UNKNOWN_CLASS`` for an unknown fault; views
         are every feature view (for the t-SNE maps) when ``with_views``, else {}. ``groups`` [N]
         names the windows of one arm at one time (its joints), for the fault's isolation; ``joints``
         [N] each window's joint (index in the log), to hold its reference against the calibration's
-        motion (:mod:`envelope`).
+        motion (:mod:`envelope`); ``source_steps`` (one or [N]) the grid samples per sample of each window's
+        log (``Resampled.source_step``), for the reading's noise.
         """
         x_in = self.preprocess(x_raw)
         proba, feats = network_features(self.classifier, x_in, views=None if with_views else HEALTH_VIEW_ORDER)
         if self.health is None:  # a model without a health check: the network's class alone
             return proba, np.full(len(proba), np.nan), proba.argmax(1), feats if with_views else {}
         score, verdict = verdicts(proba, health_view(feats), self.health, self.known, x_in, groups,
-                                  self.preprocess.detectors(x_raw), self.preprocess.frozen_scores(x_raw),
+                                  self.preprocess.detectors(x_raw, source_steps), self.preprocess.frozen_scores(x_raw),
                                   self.preprocess.no_torque(x_raw),
                                   windows_beyond(self.calibration.get("envelope"), self.channels, x_raw, joints),
                                   self.preprocess.gain_share(x_raw), self.preprocess.offset_evidence(x_raw),
@@ -179,7 +180,7 @@ class Diagnoser:
     def assess_windows(self, ws: WindowSet):
         """:meth:`assess` of a window set, the joints of each run at each time isolated together."""
         groups = np.unique(np.stack([ws.run.astype(np.float64), ws.end_s]), axis=1, return_inverse=True)[1]
-        return self.assess(ws.x, groups=np.asarray(groups).reshape(-1), joints=ws.joint)
+        return self.assess(ws.x, groups=np.asarray(groups).reshape(-1), joints=ws.joint, source_steps=ws.source_steps)
 
     def windows(self, data: LogSet) -> WindowSet:
         """The labelled windows of ``data`` as this model reads them (with its own robot model)."""
@@ -319,25 +320,25 @@ def replay_stride(train_stride: int) -> int:
 
 
 def _as_shipped(data: LogSet, pre: Preprocessor, ws: WindowSet, train: np.ndarray,
-                val: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+                val: np.ndarray) -> tuple[WindowSet, WindowSet] | None:
     """Raw windows of the training and of the validation part's normal runs as the model's own normal part reads
     them (``pre``: a model of several arms, all of them pooled), or None where the validation part's give fewer
     than ``MIN_TAIL_WINDOWS`` a joint, too few to set a threshold on (a small training set, as the quick bench's)."""
     runs = [data.normal_runs(np.unique(ws.run[idx])) for idx in (train, val)]
     if not all(len(r) for r in runs):
         return None
-    held = data.windows(lambda r: pre.robot, runs=runs[1]).x
+    held = data.windows(lambda r: pre.robot, runs=runs[1])
     if len(held) < MIN_TAIL_WINDOWS * pre.robot.joints:
         return None
-    return data.windows(lambda r: pre.robot, runs=runs[0]).x, held
+    return data.windows(lambda r: pre.robot, runs=runs[0]), held
 
 
 def fit_health(clf, x_in: np.ndarray, y: np.ndarray, train: np.ndarray, val: np.ndarray, rate_hz: float,
-               stride: int, pre: Preprocessor, x_raw: np.ndarray,
-               shipped: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[HealthModel | None, KnownFaults | None]:
-    """The health check on the training arms' normal windows (thresholds on the validation ones; ``x_raw``: every
-    window's raw channels, for the detectors) and the reach of every known fault, in the network's last feature
-    view. ``shipped`` (:func:`_as_shipped`): the normal runs' raw windows as the model's own normal part reads
+               stride: int, pre: Preprocessor, raw: WindowSet,
+               shipped: tuple[WindowSet, WindowSet] | None = None) -> tuple[HealthModel | None, KnownFaults | None]:
+    """The health check on the training arms' normal windows (thresholds on the validation ones; ``raw``: every
+    window with its raw channels, for the detectors) and the reach of every known fault, in the network's last
+    feature view. ``shipped`` (:func:`_as_shipped`): the normal runs' windows as the model's own normal part reads
     them, which the health check is fitted on instead (a model of several arms judges another arm through its
     pooled normal part until it is calibrated, and calibration fits a health check of its own)."""
     normal_tr, normal_va = train[y[train] == NORMAL_CLASS], val[y[val] == NORMAL_CLASS]
@@ -346,13 +347,13 @@ def fit_health(clf, x_in: np.ndarray, y: np.ndarray, train: np.ndarray, val: np.
     def view(x):
         return health_view(network_features(clf, x)[1])
     if shipped is None:
-        fit_in, held_in, held_raw = x_in[normal_tr], x_in[normal_va], x_raw[normal_va]
+        fit_in, held_in, held_raw = x_in[normal_tr], x_in[normal_va], raw.subset(normal_va)
     else:
-        fit_in, held_in, held_raw = pre(shipped[0]), pre(shipped[1]), shipped[1]
+        fit_in, held_in, held_raw = pre(shipped[0].x), pre(shipped[1].x), shipped[1]
     health = HealthModel.fit(view(fit_in), view(held_in), rate_hz, replay_stride(stride),
                              x_held_out=held_in, residual_channels=pre.residual_indices,
-                             detectors_held_out=pre.detectors(held_raw),
-                             misfit_held_out=pre.actuator_misfit(held_raw, NORMAL_CLASS))
+                             detectors_held_out=pre.detectors(held_raw.x, held_raw.source_steps),
+                             misfit_held_out=pre.actuator_misfit(held_raw.x, NORMAL_CLASS))
     tr = train[np.random.default_rng(0).permutation(len(train))[:4000]]
     known = KnownFaults.fit(view(x_in[tr]), y[tr], view(x_in[val]), y[val])
     return health, known
@@ -387,7 +388,7 @@ def fit_on_windows(data: LogSet, kind: str, input_name: str | None = None, split
     clf.fit(x_in[tr], ws.y[tr], x_in[va], ws.y[va], progress=progress, desc=desc)
     seconds = time.perf_counter() - t0
     shipped = _as_shipped(data, pre, ws, tr, va) if len(data.arms) > 1 and pre.robot is not None else None
-    health, known = fit_health(clf, x_in, ws.y, tr, va, ws.rate_hz, ws.stride, pre, ws.x, shipped)
+    health, known = fit_health(clf, x_in, ws.y, tr, va, ws.rate_hz, ws.stride, pre, ws, shipped)
     metrics = {"train_seconds": seconds}
     for name, idx in (("train", tr), ("val", va), ("test", te)):
         idx = idx[~ws.straddle[idx]]

@@ -308,7 +308,7 @@ def diagnose_log(path, diag: Diagnoser, *, sink=None, speed: float | None = None
             if not whole.all():  # no copy where nothing is missing
                 x, groups, joints = x[whole], groups[whole], joints[whole]
             proba[whole], score[whole], verdict[whole], views = diag.assess(x, with_views=maps, groups=groups,
-                                                                            joints=joints)
+                                                                            joints=joints, source_steps=res.source_step)
             for view, p in (place(diag.tsne, views) if maps else {}).items():
                 pos[view] = np.full((len(whole), 2), np.nan, np.float32)
                 pos[view][whole] = p

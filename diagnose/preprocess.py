@@ -83,7 +83,10 @@ MISFIT_FLOOR = 1e-6  # relative to the residual's energy: the least noise a wind
 # whole window. A span is this share of the window (0.22 s of 216 samples at 100 Hz), one every quarter span; its
 # NOISE_TRIM largest squared second differences are left out, so that one jump (the onset of a zeroed or offset
 # reading, an impact at a joint's limit: two samples of the second difference) or one outlying sample (three) does
-# not count as noise.
+# not count as noise. On a log resampled to a finer grid (``Resampled.source_step`` grid samples to one of the
+# log's), the difference is taken over that many samples and NOISE_TRIM times as many left out: an interpolated
+# grid's second difference is near nil between the log's samples, which drowned the median (a 50 Hz log on a
+# 100 Hz grid: normal windows scoring up to thousands, above noise bursts).
 NOISE_SPAN = 0.1
 NOISE_TRIM = 3
 NOISE_CHUNK = 512  # windows scored at a time: their sorted spans take ~8 times the windows' memory
@@ -171,29 +174,33 @@ def actuator_misfits(residual: np.ndarray, command: np.ndarray, classes: np.ndar
     return (np.minimum(onset, saa) - free) / noise
 
 
-def reading_noise_scores(position: np.ndarray) -> np.ndarray:
+def reading_noise_scores(position: np.ndarray, step: int = 1) -> np.ndarray:
     """[N]: how much noisier windows [N, L] of a joint's position reading are over their noisiest span than over the
     whole window: the mean square of the reading's second difference over a span of ``NOISE_SPAN`` of the window
-    (its ``NOISE_TRIM`` largest left out), at its largest, over the median of the window's nonzero ones.
+    (its ``NOISE_TRIM`` largest left out), at its largest, over the median of the window's nonzero ones. ``step``:
+    the grid samples per sample of the log (``Resampled.source_step``), the second difference's lag.
 
     At a robot's rates a smooth motion's second difference is far below a sensor's noise, so this reads the noise,
     and as a ratio within the window it needs no unit and no level of the sensor's own (which a simulated reading's
     sets by its signal's power). A reading frozen over part of the window (no difference at all) has no say in the
     median; with fewer moving samples than a span (frozen, or noise-free and at rest) the window scores 0."""
     n, length = position.shape
-    span = max(NOISE_TRIM + 2, round(NOISE_SPAN * length))
+    trim = NOISE_TRIM * step
+    span = max(trim + 2, round(NOISE_SPAN * length))
     out = np.zeros(n)
-    if length - 2 < span:
+    if length - 2 * step < span:
         return out
     for lo in range(0, n, NOISE_CHUNK):
-        d2 = np.diff(position[lo:lo + NOISE_CHUNK].astype(np.float64), n=2, axis=1)
+        chunk = position[lo:lo + NOISE_CHUNK].astype(np.float64)
+        d1 = chunk[:, step:] - chunk[:, :-step]
+        d2 = d1[:, step:] - d1[:, :-step]  # (with step 1 np.diff's, to the bit)
         energy = d2 * d2
         ordered = np.sort(energy, axis=1)
         moving = (ordered > 0).sum(1)  # the nonzero ones, sorted last
         last = ordered.shape[1] - 1
         median = ordered[np.arange(len(ordered)), np.minimum(last + 1 - moving + moving // 2, last)]
         spans = np.sort(np.lib.stride_tricks.sliding_window_view(energy, span, axis=1)[:, ::max(1, span // 4)], -1)
-        loudest = spans[..., :-NOISE_TRIM].mean(-1).max(1)
+        loudest = spans[..., :-trim].mean(-1).max(1)
         ok = moving >= span
         out[lo:lo + NOISE_CHUNK] = np.where(ok, loudest / np.where(ok, median, 1.0), 0.0)
     return out
@@ -781,8 +788,9 @@ class Preprocessor:
         """Raw windows [N, C', L] with the extra channels -> network input."""
         return self.normalizer(x[:, :len(self.input_channels)])
 
-    def detectors(self, x: np.ndarray) -> dict[str, np.ndarray]:
-        """The health check's own detectors [N] of raw windows [N, C', L], where the model has them:
+    def detectors(self, x: np.ndarray, source_steps=1) -> dict[str, np.ndarray]:
+        """The health check's own detectors [N] of raw windows [N, C', L], where the model has them
+        (``source_steps``, one or [N]: the grid samples per sample of each window's log, ``Resampled.source_step``):
         ``"sensor"`` and ``"sensor_long"``, the sensor signature over the window and over
         ``SIGNATURE_LONG_WINDOWS`` windows (their values at the windows' last sample; ``NOT_HELD`` before a
         log holds the span), ``"actuator"``, :func:`actuator_scores` of the windows' actuator residual and
@@ -792,7 +800,11 @@ class Preprocessor:
         :func:`reading_noise_scores` of the position reading (any model that reads it)."""
         out = {}
         if "position" in self.channels:
-            out["noise"] = reading_noise_scores(x[:, self.channels.index("position")])
+            position, steps = x[:, self.channels.index("position")], np.broadcast_to(source_steps, (len(x),))
+            out["noise"] = np.zeros(len(x))
+            for step in np.unique(steps):
+                rows = steps == step
+                out["noise"][rows] = reading_noise_scores(position if rows.all() else position[rows], int(step))
         if self._carries_signature and self.robot.torque.has_signature:
             for key, channel in (("sensor", SIGNATURE_CHANNEL), ("sensor_long", SIGNATURE_LONG_CHANNEL)):
                 out[key] = x[:, self.window_channels.index(channel), -1].astype(np.float64)

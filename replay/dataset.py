@@ -52,14 +52,21 @@ class WindowSet:
     topics: list[str] = field(default_factory=list)  # per run: the arm's JointState topic
     run_arm: np.ndarray | None = None  # int64 [runs]: which robot (arm) each run is of, indexing ``arms``
     arms: list[str] = field(default_factory=list)
+    run_source_step: np.ndarray | None = None  # int64 [runs]: each run's Resampled.source_step (None: all 1)
 
     def __len__(self) -> int:
         return len(self.y)
 
+    @property
+    def source_steps(self) -> np.ndarray:
+        """int64 [N]: grid samples per sample of each window's log (``Resampled.source_step``)."""
+        return np.ones(len(self.y), np.int64) if self.run_source_step is None else self.run_source_step[self.run]
+
     def subset(self, idx: np.ndarray) -> "WindowSet":
         return WindowSet(self.x[idx], self.y[idx], self.run[idx], self.joint[idx], self.straddle[idx],
                          self.end_s[idx], self.files, self.hashes, self.run_class, self.channels, self.rate_hz,
-                         self.length, self.stride, self.joints, self.topics, self.run_arm, self.arms)
+                         self.length, self.stride, self.joints, self.topics, self.run_arm, self.arms,
+                         self.run_source_step)
 
     def class_counts(self) -> np.ndarray:
         return np.bincount(self.y, minlength=N_CLASSES)
@@ -91,10 +98,10 @@ def build_windows(inputs, channels, length: int = DEFAULT_WINDOW, stride: int = 
                     return WindowSet(z["x"], z["y"], z["run"], z["joint"], z["straddle"], z["end_s"],
                                      [str(files[i]) for i in idx], [hashes[i] for i in idx], z["run_class"],
                                      tuple(channels), float(z["rate_hz"]), length, stride, meta["joints"],
-                                     meta["topics"])
+                                     meta["topics"], run_source_step=np.asarray(meta["source_steps"], np.int64))
             except (OSError, ValueError, KeyError):
                 pass  # a damaged cache file is rebuilt
-    parts, run_class, joints, topics, run_file, rate = [], [], [], [], [], rate_hz
+    parts, run_class, joints, topics, run_file, steps, rate = [], [], [], [], [], [], rate_hz
     for i, f in enumerate(tqdm(files, desc="windows", unit="log", disable=not progress or None, leave=False)):
         for log in read_arm_logs(f, **read_options):
             require_signals(log, channels)
@@ -109,18 +116,21 @@ def build_windows(inputs, channels, length: int = DEFAULT_WINDOW, stride: int = 
             joints.append(list(log.names))
             topics.append(log.topic)
             run_file.append(i)
+            steps.append(res.source_step)
     cat = [np.concatenate([p[i] for p in parts]) for i in range(6)]
     ws = WindowSet(cat[0].astype(np.float32), cat[1].astype(np.int64), cat[2].astype(np.int64),
                    cat[3].astype(np.int64), cat[4].astype(bool), cat[5].astype(np.float64),
                    [str(files[i]) for i in run_file], [hashes[i] for i in run_file], np.asarray(run_class, np.int64),
-                   tuple(channels), float(rate), length, stride, joints, topics)
+                   tuple(channels), float(rate), length, stride, joints, topics,
+                   run_source_step=np.asarray(steps, np.int64))
     if cache is not None:
         try:
             cache.parent.mkdir(parents=True, exist_ok=True)
             with atomic_output(cache) as fh:
                 np.savez(fh, x=ws.x, y=ws.y, run=ws.run, joint=ws.joint, straddle=ws.straddle, end_s=ws.end_s,
                          run_class=ws.run_class, rate_hz=ws.rate_hz,
-                         meta=json.dumps({"joints": joints, "topics": topics, "run_file": run_file}))
+                         meta=json.dumps({"joints": joints, "topics": topics, "run_file": run_file,
+                                          "source_steps": steps}))
         except OSError:
             pass  # an unwritable cache only costs time
     return ws

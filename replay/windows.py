@@ -116,10 +116,17 @@ class Resampled:
     valid: np.ndarray  # bool [M, J]: False inside gaps
     labels: np.ndarray  # int64 [M, J], -1 where unknown
     gaps: list[tuple[str, float, float]] = field(default_factory=list)  # (joint, start s, end s)
+    source_rate_hz: float | None = None  # the log's own median rate, before resampling (None: rate_hz)
 
     @property
     def time_s(self) -> np.ndarray:
         return (self.time_ns - self.time_ns[0]) / 1e9
+
+    @property
+    def source_step(self) -> int:
+        """Grid samples per sample of the log (1 unless resampled up, 2 for a 50 Hz log on a 100 Hz grid): a grid
+        finer than the log's interpolates between its samples, whose noise is the log's alone."""
+        return max(1, round(self.rate_hz / (self.source_rate_hz or self.rate_hz)))
 
 
 def resample(log: JointLog, rate_hz: float | None = None, gap_periods: float = GAP_PERIODS) -> Resampled:
@@ -167,7 +174,7 @@ def resample(log: JointLog, rate_hz: float | None = None, gap_periods: float = G
             if inside.any():
                 valid[inside, j] = False
                 gaps.append((joint, float(max(a, 0.0) / 1e9), float(min(b, tg[-1]) / 1e9)))
-    return Resampled(grid_ns, rate, list(log.names), signals, valid, log.labels(grid_ns), gaps)
+    return Resampled(grid_ns, rate, list(log.names), signals, valid, log.labels(grid_ns), gaps, log.rate_hz or rate)
 
 
 def input_channels(res: Resampled, channels: tuple[str, ...] | list[str], path=None) -> np.ndarray:

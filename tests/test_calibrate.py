@@ -152,3 +152,20 @@ def test_the_summary_says_what_calibration_logs_with_missing_efforts_or_another_
                              SimulationConfig(duration_s=60.0, rate_hz=50.0, arm=HEAVY), seed=74, progress=False).files
     proc = cli("calibrate", model, *normal, *slower, "--out", tmp_path / "mixed.pt", check_rc=0)
     assert "(1 of 4 log(s) resampled to the model's 100 Hz from 50 Hz)" in proc.stdout, proc.stdout
+
+
+def test_a_log_at_half_the_models_rate_reads_its_noise_as_the_models_own_rate_does(cli, setup, tmp_path):
+    """A 50 Hz log on the model's 100 Hz grid: every other sample is an interpolation, whose second difference is
+    near nil. The reading's noise is read at the log's own samples, so calibration on 50 Hz logs sets about the
+    threshold 100 Hz logs of the same arm set (it came out ten times as high), and a model calibrated at 100 Hz does
+    not call half the windows of a normal 50 Hz log an unknown fault (it did)."""
+    root, model, normal, _ = setup
+    slower = simulate_folder(tmp_path / "slower", [get_fault("F10")], 3,
+                             SimulationConfig(duration_s=60.0, rate_hz=50.0, arm=HEAVY), seed=78, progress=False).files
+    thresholds = {}
+    for name, logs in (("native", normal), ("slower", slower)):
+        cli("calibrate", model, *logs, "--out", tmp_path / f"{name}.pt", check_rc=0)
+        thresholds[name] = Diagnoser.load(tmp_path / f"{name}.pt").calibration["noise_threshold"]
+    assert 0.5 < thresholds["slower"] / thresholds["native"] < 2, thresholds
+    read = json.loads(cli("evaluate", tmp_path / "native.pt", *slower, "--json", check_rc=0).stdout)
+    assert read["health"]["normal_windows_false_alarms"] < 0.1, read["health"]

@@ -530,6 +530,30 @@ def test_a_reading_noisier_over_a_span_than_over_its_window_scores_high_and_one_
     assert (reading_noise_scores(noise[:, :6]) == 0).all()  # shorter than a span (of 4 samples + 1) and its ends
 
 
+def test_a_reading_resampled_to_twice_its_rate_scores_its_noise_as_at_its_own_rate():
+    """Noise sampled at 50 Hz and interpolated onto a 100 Hz grid as ``resample`` does (every other grid sample
+    midway between two of the log's; windows starting on either), scored with the log's step of 2 grid samples,
+    scores as windows of the same time at its own rate score: normal, with a burst, with an outlying sample. Scored
+    sample by sample, as before the step, the interpolation's near-nil second differences made most normal windows
+    score above the 99th percentile of the log's own (and calibration on simulated 50 Hz logs set a threshold ten
+    times as high as on 100 Hz ones)."""
+    rng = np.random.default_rng(4)
+    own = 0.1 * rng.normal(size=(400, 109))  # 2.18 s at 50 Hz
+    grid = np.stack([np.interp(np.arange(217) * 0.01, np.arange(109) * 0.02, row) for row in own])
+    burst, outlier = own.copy(), own.copy()
+    burst[:, 50:60] *= 4  # 0.2 s
+    outlier[:, 40] += 3.0
+    top = np.quantile(reading_noise_scores(own), 0.99)
+    for windows in (grid[:, :216], grid[:, 1:]):  # starting on a sample of the log, or midway
+        assert np.quantile(reading_noise_scores(windows, step=2), 0.99) < 1.5 * top
+        loud, odd = windows.copy(), windows.copy()
+        loud[:, 100:120] *= 4
+        odd[:, 80] += 3.0
+        assert np.median(reading_noise_scores(loud, step=2)) > max(0.8 * np.median(reading_noise_scores(burst)), top)
+        assert np.quantile(reading_noise_scores(odd, step=2), 0.99) < 1.5 * np.quantile(reading_noise_scores(outlier), .99)
+        assert np.median(reading_noise_scores(windows)) > top  # step 1: most normal windows above the 99th percentile
+
+
 def test_a_noisy_reading_is_an_unknown_fault_of_its_own_joint():
     """A window whose reading's noise is over its threshold is a fault, and unknown whatever the network names (none
     of the ten changes a reading's noise); in its arm's group the noisy joint keeps its fault and another joint

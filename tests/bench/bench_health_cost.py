@@ -65,7 +65,7 @@ def main() -> None:
             return (np.zeros((len(res.time_ns), self.joints, len(spans))),
                     np.full((len(res.time_ns), self.joints), NOT_POINTED), np.zeros((len(res.time_ns), self.joints)))
 
-        def without_noise(position):
+        def without_noise(position, step=1):
             return np.zeros(len(position))
 
         _time(runs[:1], diag)  # one-off costs (imports, torch's first call)
