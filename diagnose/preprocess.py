@@ -227,6 +227,15 @@ def _spanned(c: np.ndarray, span: int) -> np.ndarray:
     return c[span:] - c[:-span]
 
 
+def _touches_gap(valid: np.ndarray, span: int) -> np.ndarray:
+    """[M, J] bool: where the ``span`` samples ending at a sample take in one outside ``valid`` [M, J] (inside a
+    gap the grid holds an interpolation, not a reading)."""
+    out = np.zeros(valid.shape, bool)
+    if span <= len(valid):
+        out[span - 1:] = _spanned(_cumulative(~valid), span) > 0
+    return out
+
+
 def _actuator_ratio(n, sc, scc, sa, sac, saa):
     """The F ratio of an offset and a gain on the command, from the sums over n samples of c, c^2, a, a c, a^2."""
     # relative to each diagonal term, so the scores keep no unit; a constant command's gain is its offset
@@ -668,10 +677,17 @@ class RobotModel:
         if self.torque is not None:  # its target's residual is the first torque residual
             spans = (window, SIGNATURE_LONG_WINDOWS * window)
             scores, gain, evidence = self.torque.signature_scores(res, spans, parts[0][..., 0])
+            # A span of several windows across a gap reads the interpolation there (the actuator's called the
+            # 6 s after a normal log's hole a stuck actuator): no say until the log holds it again, as at the
+            # log's start. (A window touching a gap gets no verdict at all.) The signature is the whole arm's.
+            gapped = _touches_gap(res.valid, spans[1])
+            scores[gapped.any(1), :, 1] = NOT_HELD
             parts += [scores, gain[..., None], evidence[..., None]]
             if self.torque.target == "command":
-                parts.append(actuator_span_scores(res.signals["effort"], res.signals["command"],
-                                                  ACTUATOR_LONG_WINDOWS * window)[..., None])
+                actuator = actuator_span_scores(res.signals["effort"], res.signals["command"],
+                                                ACTUATOR_LONG_WINDOWS * window)
+                actuator[_touches_gap(res.valid, ACTUATOR_LONG_WINDOWS * window)] = NOT_HELD
+                parts.append(actuator[..., None])
         return np.concatenate(parts, axis=-1)
 
     def to_dict(self) -> dict:

@@ -169,3 +169,28 @@ def test_a_log_at_half_the_models_rate_reads_its_noise_as_the_models_own_rate_do
     assert 0.5 < thresholds["slower"] / thresholds["native"] < 2, thresholds
     read = json.loads(cli("evaluate", tmp_path / "native.pt", *slower, "--json", check_rc=0).stdout)
     assert read["health"]["normal_windows_false_alarms"] < 0.1, read["health"]
+
+
+def test_the_span_detectors_have_no_say_across_a_hole_in_a_normal_log(cli, setup, tmp_path):
+    """The actuator detector over five windows read effort and command across a hole (5 s of the joint states
+    lost: the grid holds an interpolation there) and called the 6 s after it a stuck actuator. Now the windows
+    touching the hole get no verdict and every other window of the normal log reads normal."""
+    from robots import rewrite_joint_states
+
+    root, model, _, _ = setup
+    logs = simulate_folder(tmp_path / "normal", [get_fault("F10")], 7, SimulationConfig(duration_s=60.0, arm=HEAVY),
+                           seed=79, progress=False).files
+    log, calibration = logs[0], logs[1:]  # six minutes: the actuator's span detector needs 100 held-out windows
+    cli("calibrate", model, *calibration, "--out", tmp_path / "heavy.pt", check_rc=0)
+    assert Diagnoser.load(tmp_path / "heavy.pt").health.actuator_long_threshold is not None
+
+    def hole(t, names, pos, vel, eff):
+        lost = (t >= 25.0) & (t < 30.0)
+        return tuple(np.where(lost[:, None], np.nan, a) for a in (pos, vel, eff))
+
+    holed = rewrite_joint_states(log, tmp_path / "holed.mcap", topic="/joint_states", edit=hole)
+    out = cli("replay", holed, "--model", tmp_path / "heavy.pt", "--save", tmp_path / "r.rrd", "--json", check_rc=0)
+    rep = json.loads(out.stdout.split("\nsaved")[0])
+    joint = rep["summary"]["per_joint"][0]
+    assert joint["no_verdict_windows"] > 0 and joint["verdict"] == "F10", joint
+    assert joint["fault_windows"] == 0, joint
