@@ -31,7 +31,7 @@ import time
 
 import numpy as np
 
-from replay import CLASS_LABELS, NORMAL_CLASS, ConfigError, Resampled, needed_signals
+from replay import CLASS_LABELS, NORMAL_CLASS, ConfigError, Resampled, dead_signals
 
 from .dataset import LogSet
 from .diagnoser import Diagnoser
@@ -82,8 +82,7 @@ def _check_logs(diag: Diagnoser, data: LogSet) -> None:
         if rate < 0.5 * diag.rate_hz:
             raise ConfigError(f"the log runs at {rate:.1f} Hz, the model at {diag.rate_hz:g} Hz: too coarse to "
                               "resample (it would invent signal); train a model at the log's rate", f)
-        dead = [f"{k} of {name}" for k in needed_signals(diag.channels) if k in res.signals
-                for name, finite in zip(res.names, np.isfinite(res.signals[k]).any(0)) if not finite]
+        dead = dead_signals(res.signals, res.names, diag.channels)
         if dead:
             raise ConfigError(f"its {dead[0]} is NaN throughout: nothing to calibrate on; leave the log out, or the "
                               "joint (--joint-names)", f)

@@ -77,6 +77,7 @@ def _snr(value: str) -> float:
 
 
 DEFAULT_ARMS = 8  # with --runs-per-fault 8, every arm gets one run of each fault
+SHOWN_MESSAGES = 5  # batch's errors and warnings printed; all of them are in runs.parquet
 DEFAULT_NORMAL_RUNS = 3  # extra normal runs per drawn arm: 4 in all with its F10 run, ~500 windows to fit its normal on
 
 
@@ -177,7 +178,7 @@ def cmd_simulate(args) -> int:
     added = f" (the folder already held {summary.existing}; new runs are numbered after them)" if summary.existing else ""
     over = f" over {len(arms)} {'outside ' if args.outside else ''}drawn arms ({config.joints} joint(s))" if arms else ""
     extra = f" + {normal_runs} normal run(s){' per arm' if arms else ''}" if normal_runs else ""
-    print(f"wrote {len(summary.files)} logs to {summary.out_dir}{added}: {len(faults)} fault(s) x "
+    print(f"wrote {len(summary.files)} log(s) to {summary.out_dir}{added}: {len(faults)} fault(s) x "
           f"{args.runs_per_fault} run(s){over}{extra}, {config.duration_s:g} s at {config.rate_hz:g} Hz, "
           f"SNR {config.snr_db:g} dB, {summary.samples:,} samples in {summary.seconds:.1f} s")
     return 0
@@ -239,10 +240,12 @@ def cmd_evaluate(args) -> int:
 def _usable(rep: dict, rate_hz: float) -> str:
     """What of the calibration logs' time their usable windows cover, where gaps or missing values took a part,
     and which logs were resampled to the model's rate."""
+    from .dataset import SAME_RATE
+
     usable = rep["usable_seconds"]
     said = "" if usable >= 0.98 * rep["seconds"] else \
         f" (about {usable / 60:.1f} min of it clear of gaps and missing values)"
-    resampled = [r for r in rep["source_rates_hz"] if abs(r - rate_hz) > 0.01 * rate_hz]
+    resampled = [r for r in rep["source_rates_hz"] if abs(r - rate_hz) > SAME_RATE * rate_hz]
     if resampled:
         said += f" ({len(resampled)} of {len(rep['source_rates_hz'])} log(s) resampled to the model's {rate_hz:g} Hz " \
                 f"from {', '.join(f'{r:g}' for r in sorted({round(r, 1) for r in resampled}))} Hz)"
@@ -380,14 +383,18 @@ def cmd_batch(args) -> int:
     else:
         rate = "" if not s.get("runs_per_s") else f" ({s['runs_per_s']:.2f} logs/s" + (
             "" if s.get("windows_per_s") is None else f", {s['windows_per_s']:,.0f} windows/s") + ")"
-        print(f"batch: {r.total} logs: {r.processed} processed, {r.skipped} skipped (already done), "
-              f"{s['errors']} errors, in {r.seconds:.1f} s{rate}")
+        print(f"batch: {r.total} log(s): {r.processed} processed, {r.skipped} skipped (already done), "
+              f"{s['errors']} error(s), in {r.seconds:.1f} s{rate}")
         for name, n in s["verdicts"].items():
             print(f"  {n:6d}  {name}")
-        for msg in s["error_messages"][:5]:
+        for msg in s["error_messages"][:SHOWN_MESSAGES]:
             print(f"  error: {msg}")
-        for msg in s["warning_messages"][:5]:
+        if s["errors"] > SHOWN_MESSAGES:
+            print(f"  ... and {s['errors'] - SHOWN_MESSAGES} more error(s): runs.parquet's message column")
+        for msg in s["warning_messages"][:SHOWN_MESSAGES]:
             print(f"  warning: {msg}")
+        if len(s["warning_messages"]) > SHOWN_MESSAGES:
+            print("  ... and more warnings: runs.parquet's message column")
         if s["beyond_calibration_runs"]:
             print(f"  {s['beyond_calibration_runs']} runs (a log's arm) move beyond their calibration's motion "
                   "(beyond_calibration_s): the health check never saw such motion (where the reference leaves it, "
@@ -398,9 +405,10 @@ def cmd_batch(args) -> int:
             win = "" if s["window_accuracy"] is None else f", window accuracy {100 * s['window_accuracy']:.2f} %"
             print(f"  against ground truth: run verdict accuracy {100 * s['run_accuracy']:.2f} %{win}{delay}")
             if s["faulty_runs"]:
-                print(f"  faulty joint named in {s['localised_runs']} of {s['faulty_runs']} faulty runs; "
-                      f"{s['false_alarm_runs']} normal runs with a fault verdict, {s['pre_onset_alarm_runs']} faulty "
-                      "runs with an alarm before their fault's onset")
+                print(f"  faulty joint named in {s['localised_runs']} of {s['faulty_runs']} faulty run(s), "
+                      f"{s['pre_onset_alarm_runs']} with an alarm before their fault's onset")
+            if s["normal_runs"]:
+                print(f"  {s['false_alarm_runs']} of {s['normal_runs']} normal run(s) with a fault verdict")
             print("  confusion of run verdicts (rows: truth):")
             print("        " + "".join(f"{c:>8}" for c in s["verdict_classes"]))
             for c, row in zip(s["classes"], s["confusion"]):

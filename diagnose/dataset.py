@@ -22,6 +22,7 @@ from replay import (DEFAULT_STRIDE, DEFAULT_WINDOW, INPUTS, NORMAL_CLASS, Config
 from .preprocess import RobotModel, window_channels
 
 ARM_KEY = "arm_id"  # the run metadata key naming a run's robot
+SAME_RATE = 0.01  # logs whose median rates are this share apart run at one rate (a jittered log's median wanders)
 
 
 @dataclass
@@ -121,6 +122,9 @@ def load_windows(data, input_name: str = "multi", window: int = DEFAULT_WINDOW, 
     for f in tqdm(files, desc="read logs", unit="log", disable=not progress or None, leave=False):
         for log in read_arm_logs(f, **read_options):  # every arm of a log is a run of its own
             require_signals(log, channels)
+            if rate_hz is None and rates and abs(log.rate_hz - rates[0]) > SAME_RATE * rates[0]:
+                raise ConfigError(f"it runs at {log.rate_hz:.1f} Hz, the first log ({runs[0]}) at {rates[0]:.1f} Hz: "
+                                  "a model reads one rate; choose it with --rate HZ", f)
             res = resample(log, rate)
             rate = rate or res.rate_hz
             if labelled:

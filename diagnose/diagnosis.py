@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from replay import (FAULT_IDS, N_CLASSES, NO_VERDICT, NO_VERDICT_LABEL, NORMAL_CLASS, UNKNOWN_CLASS, VERDICT_IDS,
-                    VERDICT_LABELS, JointLog, LogError, LogWarning, read_joint_log, require_signals, resample,
-                    stream_windows, verdict_id)
+                    VERDICT_LABELS, JointLog, LogError, LogWarning, dead_signals, read_joint_log, require_signals,
+                    resample, stream_windows, verdict_id)
 
 from .dataset import LogSet
 from .envelope import beyond_envelope
@@ -237,6 +237,10 @@ def check_compatible(log: JointLog, diag: Diagnoser) -> None:
     """Refuse what resampling cannot fix, a log without a signal the model reads, and a robot the model
     was not calibrated for."""
     require_signals(log, diag.channels)
+    dead = dead_signals({k: getattr(log, k) for k in log.signals}, log.names, diag.channels)
+    if dead:
+        raise LogError(f"its {dead[0]} is NaN throughout: nothing of that joint to diagnose; leave the joint out "
+                       "(--joint-names; a calibrated model: calibrate without it)", log.path)
     _check_log(diag, log.names, log.rate_hz, log.duration_s, log.path)
 
 

@@ -68,6 +68,13 @@ def needed_signals(channels) -> list[str]:
     return list(dict.fromkeys(s for c in channels for s in CHANNEL_SIGNALS.get(c, (c,))))
 
 
+def dead_signals(signals, names, channels) -> list[str]:
+    """"SIGNAL of JOINT" for each signal the ``channels`` need that has no finite sample of a joint in
+    ``signals`` ({signal: [M, J]}, joints ``names``): nothing of that joint to read, as if it were not logged."""
+    return [f"{k} of {name}" for k in needed_signals(channels) if signals.get(k) is not None
+            for name, finite in zip(names, np.isfinite(signals[k]).any(0)) if not finite]
+
+
 def require_signals(log: JointLog, channels) -> None:
     """Refuse, naming them, the channels a log cannot give because it lacks their signals, and say what
     would work: the topic flag, or a model trained on the signals the log has."""

@@ -112,6 +112,23 @@ def test_rerun_skips_what_is_done(cli, setup, tmp_path):
     assert pl.read_parquet(out / "runs.parquet").sort("file")["verdict"].to_list() == before["verdict"].to_list()
 
 
+def test_the_summary_counts_false_alarms_of_normal_runs_alone_and_says_how_many_errors_it_leaves_out(cli, setup,
+                                                                                                      tmp_path):
+    """A batch of normal runs only is the false-alarm check: its text summary says how many had a fault verdict (it
+    said nothing without a faulty run beside them). Past five errors it says how many more there are."""
+    model, logs = setup
+    normal = sorted(logs.glob("F10-*.mcap"))
+    for k in range(7):
+        (tmp_path / f"bad{k}.mcap").write_text(f"not a log {k}")  # (a content seen before is skipped)
+    proc = cli("batch", *normal, *sorted(tmp_path.glob("bad*.mcap")), "--model", model, "--out", tmp_path / "b",
+               check_rc=0)
+    s = json.loads(cli("batch", *normal, "--model", model, "--out", tmp_path / "j", "--json", check_rc=0).stdout)
+    assert s["normal_runs"] == len(normal) == 2 and "faulty_runs" in s and not s["faulty_runs"]
+    assert f"  {s['false_alarm_runs']} of 2 normal run(s) with a fault verdict" in proc.stdout, proc.stdout
+    assert "faulty joint named" not in proc.stdout
+    assert proc.stdout.count("  error: ") == 5 and "... and 2 more error(s)" in proc.stdout, proc.stdout
+
+
 def _logs_in_parts(parts) -> int:
     files = list(parts.glob("*.runs.parquet")) if parts.exists() else []
     return pl.scan_parquet(files).select(pl.len()).collect().item() if files else 0
@@ -238,7 +255,7 @@ def test_logs_without_a_judged_window_or_without_a_readable_one_leave_a_summary(
     s = json.loads(cli("batch", nan, good, "--model", model, "--out", tmp_path / "b", "--json", check_rc=0).stdout)
     assert s["ok"] == 2 and sum(s["verdicts"].values()) == 2 and s["verdicts"].get("no verdict") == 1, s["verdicts"]
     proc = cli("batch", logs / "notes.mcap", "--model", model, "--out", tmp_path / "c", check_rc=0)
-    assert "Traceback" not in proc.stderr and "1 errors" in proc.stdout and "not an MCAP file" in proc.stdout
+    assert "Traceback" not in proc.stderr and "1 error(s)" in proc.stdout and "not an MCAP file" in proc.stdout
 
 
 def test_a_log_cut_off_mid_recording_is_diagnosed_and_says_so(cli, setup, tmp_path):
@@ -249,7 +266,7 @@ def test_a_log_cut_off_mid_recording_is_diagnosed_and_says_so(cli, setup, tmp_pa
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(whole[: len(whole) * 4 // 5])
     proc = cli("batch", cut, "--model", model, "--out", tmp_path / "r", check_rc=0)
-    assert f"warning: {cut}: the recording is cut off; read" in proc.stdout and "0 errors" in proc.stdout, proc.stdout
+    assert f"warning: {cut}: the recording is cut off; read" in proc.stdout and "0 error(s)" in proc.stdout, proc.stdout
     run = pl.read_parquet(tmp_path / "r" / "runs.parquet").row(0, named=True)
     assert run["status"] == "ok" and run["windows"] > 0 and "cut off" in run["message"], run
     s = json.loads(cli("batch", cut, "--model", model, "--out", tmp_path / "j", "--json", check_rc=0).stdout)

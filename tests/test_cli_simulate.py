@@ -20,7 +20,7 @@ def test_simulate_every_fault(cli, tmp_path):
     files = sorted(p.name for p in out.glob("*.mcap"))
     assert len(files) == 20
     assert "F3-actuator-stuck-0001.mcap" in files and "F10-normal-0000.mcap" in files
-    assert "wrote 20 logs" in proc.stdout and proc.stdout.count("\n") == 1
+    assert "wrote 20 log(s)" in proc.stdout and proc.stdout.count("\n") == 1
     with open(out / "F3-actuator-stuck-0000.mcap", "rb") as f:
         summary = make_reader(f).get_summary()
     assert summary.statistics.channel_message_counts[1] == 300
@@ -85,7 +85,7 @@ def test_randomize_spreads_the_runs_over_drawn_arms(cli, tmp_path):
     args = ["--randomize", "--arms", 3, "--runs-per-fault", 3, "--faults", "F4,F10", "--normal-runs", 2,
             "--duration", 1, "--joints", 2, "--seed", 5]
     proc = cli("simulate", "--out", out, *args, check_rc=0)
-    assert "wrote 12 logs" in proc.stdout and "over 3 drawn arms" in proc.stdout and proc.stdout.count("\n") == 1
+    assert "wrote 12 log(s)" in proc.stdout and "over 3 drawn arms" in proc.stdout and proc.stdout.count("\n") == 1
     runs = _runs(out)
     assert sorted(runs) == [f"F10-normal-{i:04d}.mcap" for i in range(9)] + \
         [f"F4-actuator-broken-{i:04d}.mcap" for i in range(3)]

@@ -39,7 +39,7 @@ def test_train_then_evaluate_on_other_seeds(cli, data, tmp_path):
 
 
 @pytest.mark.parametrize("case", ["empty", "one-class", "bad-model", "long-window", "corrupt", "missing",
-                                  "no-epochs", "out-is-a-folder"])
+                                  "no-epochs", "out-is-a-folder", "mixed-rates"])
 def test_bad_input_one_line_exit_2_no_checkpoint(cli, data, tmp_path, case):
     model = tmp_path / "m.pt"
     if case == "empty":
@@ -59,6 +59,11 @@ def test_bad_input_one_line_exit_2_no_checkpoint(cli, data, tmp_path, case):
     elif case == "out-is-a-folder":  # refused before the training, not after it
         (tmp_path / "models").mkdir()
         proc, msg = cli("train", data / "train", "--out", tmp_path / "models"), "models: is a folder; give a file name"
+    elif case == "mixed-rates":  # once the first log's rate, the others resampled to it, said nowhere
+        cli("simulate", "--out", tmp_path / "slow", "--faults", "F2,F10", "--runs-per-fault", 1, "--duration", 8,
+            "--rate", 50, check_rc=0)
+        proc, msg = cli("train", data / "train", tmp_path / "slow", "--out", model), "at 50.0 Hz, the first log"
+        assert "choose it with --rate HZ" in proc.stderr
     elif case == "corrupt":
         model.write_bytes(b"\x00" * 100)
         proc, msg = cli("evaluate", model, data / "test"), "not a readable jointdiag checkpoint"

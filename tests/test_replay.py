@@ -141,7 +141,7 @@ def test_multi_joint_and_resampled_logs(cli, model, tmp_path):
     assert proc.returncode == 2 and "give --joint or --joint-names, not both" in proc.stderr, proc.stderr
 
 
-@pytest.mark.parametrize("case", ["no-command", "too-coarse", "missing-model", "bad-out", "short"])
+@pytest.mark.parametrize("case", ["no-command", "too-coarse", "missing-model", "bad-out", "short", "dead-velocity"])
 def test_bad_input(cli, model, onset_log, tmp_path, case):
     t = 10**18 + np.arange(600, dtype=np.int64) * 10_000_000
     if case == "no-command":
@@ -158,10 +158,15 @@ def test_bad_input(cli, model, onset_log, tmp_path, case):
         blocker = tmp_path / "file"
         blocker.write_text("x")
         args, msg = [onset_log, "--model", model, "--save", blocker / "x.rrd"], "is a file, not a folder"
-    else:
+    elif case == "short":
         s = simulate_folder(tmp_path / "short", [get_fault("F10")], 1, SimulationConfig(duration_s=0.5),
                             progress=False)
         args, msg = [s.files[0], "--model", model], "shorter than one window"
+    else:  # once every window "touched a gap" and the run passed with no verdict, exit 0
+        from robots import rewrite_joint_states
+        dead = rewrite_joint_states(onset_log, tmp_path / "dead.mcap", topic="/joint_states",
+                                    edit=lambda t, names, pos, vel, eff: (pos, np.full_like(vel, np.nan), eff))
+        args, msg = [dead, "--model", model], f"{dead}: its velocity of joint_1 is NaN throughout"
     proc = cli("replay", *args)
     assert proc.returncode == 2 and msg in proc.stderr and proc.stderr.count("\n") == 1, proc.stderr
     assert not list(tmp_path.rglob("*.rrd")) and not list(tmp_path.rglob("*.part"))

@@ -51,7 +51,7 @@ def test_help_imports_no_heavy_library(args):
 def test_inspect_and_simulate_import_no_heavy_library(tmp_path):
     proc, rc, loaded = run_traced("simulate", "--out", tmp_path, "--faults", "F3", "--runs-per-fault", 1,
                                   "--duration", 4)
-    assert rc == 0 and "wrote 1 logs" in proc.stdout
+    assert rc == 0 and "wrote 1 log(s)" in proc.stdout
     assert not loaded & HEAVY, sorted(loaded & HEAVY)
     log = next(tmp_path.glob("F3-*.mcap"))
     proc, rc, loaded = run_traced("inspect", log)

@@ -209,5 +209,6 @@ def summarise(runs_path: Path, window_accuracy: float | None) -> dict:
                    mean_detection_delay_s=float(c["delay"]) if c["detected"] else None,
                    detected_runs=int(c["detected"]), missed_faults=int(c["missed"]),
                    localised_runs=int(c["localised"]), faulty_runs=int(c["faulty"]),
+                   normal_runs=int(cm[FAULT_IDS.index(NORMAL.id)].sum()),
                    false_alarm_runs=int(c["false_alarms"]), pre_onset_alarm_runs=int(c["pre_onset_alarms"]))
     return out
