@@ -47,6 +47,7 @@ class Decoded:
     nonfinite: int
     bulk: int
     general: int
+    channel: np.ndarray  # int64 [N]: the channel each row came from (a channel's rows in the order of its file)
 
 
 def general_decoder(channel: ChannelInfo):
@@ -241,6 +242,8 @@ def decode_topic(channels: list[ChannelInfo], scan: ScanResult, fast: bool = Tru
     blocks = [(b, decoders[c.id], bulks[c.id], c.id) for c in channels for b in scan.blocks.get(c.id, [])]
     total = sum(len(b[0].start) for b in blocks)
     time_ns = np.concatenate([b[0].log_time for b in blocks]) if blocks else np.zeros(0, np.int64)
+    channel = np.concatenate([np.full(len(b[0].start), b[3], np.int64) for b in blocks]) if blocks else \
+        np.zeros(0, np.int64)
     base = np.cumsum([0] + [len(b[0].start) for b in blocks])
     seen: dict[int, list[_Bulk]] = {c.id: [] for c in channels}
     columns = _Columns()
@@ -254,7 +257,7 @@ def decode_topic(channels: list[ChannelInfo], scan: ScanResult, fast: bool = Tru
     values, stamp_ns, named, present, nonfinite = _assemble(parts, total, len(columns.names))
     origin = {f: f for f in FIELDS} if joint_state else _controller_origin(channels[0])
     return Decoded(time_ns, stamp_ns, columns.names, values, present, named,
-                   {f: o for f, o in origin.items() if f in present}, nonfinite, bulk, general)
+                   {f: o for f, o in origin.items() if f in present}, nonfinite, bulk, general, channel)
 
 
 def is_joint_type(schema_name: str) -> bool:

@@ -35,6 +35,9 @@ from .topics import JOINT_STATES_TOPIC, RUN_METADATA
 
 SIGNALS = ("position", "velocity", "effort", "reference", "reference_velocity", "command")
 JOINT_SET_SLACK_S = 1.0  # a kept joint must be named within this long of its topic's first and last message
+# Messages a little out of order (written as they arrived from several threads) are sorted; a step back longer than
+# this is a clock set back, whose two spans no sorting makes one signal.
+CLOCK_BACK_S = 0.5
 
 
 class TruncatedLogWarning(LogWarning):
@@ -265,9 +268,19 @@ class Scanned:
         return self._decoded[topic]
 
 
-def _time_order(time_ns: np.ndarray) -> np.ndarray | slice:
-    if np.all(time_ns[1:] >= time_ns[:-1]):  # already in time order (the usual case): no copies
+def _time_order(time_ns: np.ndarray, channel: np.ndarray, which: str, path: Path) -> np.ndarray | slice:
+    """The messages' order in time; refused where a time steps back more than ``CLOCK_BACK_S`` from one message
+    of a channel to its next (``which``: the topic's log times or header stamps), as a clock set back does: sorted,
+    the samples of the two spans would interleave into one signal that no robot made."""
+    step = np.diff(time_ns)
+    if np.all(step >= 0):  # already in time order (the usual case): no copies
         return slice(None)
+    step[channel[1:] != channel[:-1]] = 0  # another channel's rows follow a channel's, in its own time
+    back = int(np.argmin(step))
+    if -step[back] > CLOCK_BACK_S * 1e9:
+        raise LogError(f"the {which} go back {-step[back] / 1e9:.2f} s at {(time_ns[back] - time_ns[0]) / 1e9:.2f} s "
+                       "into the log (a clock set back?): its samples before and after would interleave; read the "
+                       "other time (--time-source log|header) or cut the log there", path)
     return np.argsort(time_ns, kind="stable")
 
 
@@ -318,7 +331,8 @@ def _arm_log(path: Path, arm: ArmTopics, js: Decoded, opts: ReadOptions, several
     if "position" not in js.present:
         raise LogError(f"topic {topic} carries no positions (every position array is empty)", path)
     t = js.stamp_ns if opts.time_source == "header" else js.time_ns
-    order = _time_order(t)
+    order = _time_order(t, js.channel, f"{'header stamps' if opts.time_source == 'header' else 'log times'} of {topic}",
+                        path)
     time_ns = t[order]
     names = js.names
     cols = list(range(len(names)))

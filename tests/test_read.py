@@ -287,6 +287,28 @@ def test_of_two_damaged_chunks_the_first_is_named(tmp_path):
         read_joint_log(bad)
 
 
+def test_messages_a_little_out_of_order_are_sorted_and_a_clock_set_back_is_refused(cli, tmp_path):
+    """Two messages swapped (10 ms) read in time order; log times set back 10 s at 30 s read as one signal of two
+    interleaved spans and gave a normal log a fault verdict: now one line naming the file, the topic and where."""
+    t = 10**18 + np.arange(5000, dtype=np.int64) * 10_000_000
+    t[[100, 101]] = t[[101, 100]]
+    pos = np.sin(np.arange(5000) / 100)[:, None]
+    write_foreign_log(tmp_path / "swapped.mcap", t, [["a"]] * 5000, pos, pos, pos)
+    log = read_joint_log(tmp_path / "swapped.mcap")
+    assert np.all(np.diff(log.time_ns) > 0) and log.position[100, 0] == pos[101, 0]
+    t = 10**18 + np.arange(5000, dtype=np.int64) * 10_000_000
+    t[3000:] -= 10**10
+    path = tmp_path / "set-back.mcap"
+    write_foreign_log(path, t, [["a"]] * 5000, pos, pos, pos)
+    said = "the log times of /joint_states go back 9.99 s at 29.99 s into the log"
+    with pytest.raises(LogError, match=said):
+        read_joint_log(path)
+    assert said in cli("inspect", path, check_rc=0).stdout  # inspect describes what it could not read ...
+    proc = cli("inspect", path, "--joint-topic", "/joint_states")  # ... unless asked to read it
+    assert proc.returncode == 2 and proc.stderr == f"jointdiag inspect: error: {path}: {said}" + proc.stderr.split(said)[1]
+    assert proc.stderr.count("\n") == 1, proc.stderr
+
+
 def test_a_message_naming_no_joint_is_a_hole_not_a_broken_log(cli, tmp_path):
     """Some drivers publish an empty JointState (no names, empty arrays) at start-up: the log reads, and
     inspects, with that message's row empty."""
