@@ -359,7 +359,9 @@ def format_run(summary: dict) -> str:
     counts = [r["no_verdict_windows"] for r in summary["per_joint"]]
     shared = counts[0] if len(set(counts)) == 1 else 0  # a gap in the log's messages: said once, not per joint
     gaps = f" ({shared} touch a gap in the log: no verdict)" if shared else ""
-    lines = [f"replayed {summary['run_id']}{arm}: {summary['windows']} windows{gaps}{acc}"]
+    rate = "" if not summary.get("resampled_from_hz") else \
+        f", resampled from {summary['resampled_from_hz']:.1f} Hz to the model's {summary['rate_hz']:g} Hz"
+    lines = [f"replayed {summary['run_id']}{arm}: {summary['windows']} windows{gaps}{rate}{acc}"]
     for r in summary["per_joint"]:
         first = ""
         if r["first_fault_s"] is not None:  # a joint flagged but never held has no fault verdict to date
@@ -372,7 +374,7 @@ def format_run(summary: dict) -> str:
             if r["onset_s"] is not None:
                 truth += f" from {r['onset_s']:.2f} s"
             if r["detection_delay_s"] is not None:
-                truth += f", detected {r['detection_delay_s']:.2f} s after the onset"
+                truth += f", named right {r['detection_delay_s']:.2f} s after the onset"  # (its first window so)
         verdict = verdict_text(r)
         mine = 0 if shared else r["no_verdict_windows"]
         gaps = f" ({mine} windows touch a gap: no verdict)" if mine else ""

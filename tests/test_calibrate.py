@@ -169,6 +169,8 @@ def test_a_log_at_half_the_models_rate_reads_its_noise_as_the_models_own_rate_do
     assert 0.5 < thresholds["slower"] / thresholds["native"] < 2, thresholds
     read = json.loads(cli("evaluate", tmp_path / "native.pt", *slower, "--json", check_rc=0).stdout)
     assert read["health"]["normal_windows_false_alarms"] < 0.1, read["health"]
+    proc = cli("replay", slower[0], "--model", tmp_path / "native.pt", "--save", tmp_path / "r.rrd", check_rc=0)
+    assert "windows, resampled from 50.0 Hz to the model's 100 Hz, accuracy" in proc.stdout, proc.stdout
 
 
 def test_the_span_detectors_have_no_say_across_a_hole_in_a_normal_log(cli, setup, tmp_path):
