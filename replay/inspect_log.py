@@ -7,9 +7,10 @@ options map (or auto-detection finds) with their signals; and the flags to pass 
 
 Leader and follower: two JointState topics where one's joints are all among the other's, and
 whose positions move together (mean correlation of the joints' positions >= PAIR_CORRELATION
-at the best lag within +-PAIR_MAX_LAG_S, found from the velocities of the first minute). The one whose motion comes
-first leads; at a lag under one sample, names decide (lead, leader, master, desired, command)
-and then which has no effort.
+at the best lag within +-PAIR_MAX_LAG_S, found from the velocities of the first minute). A topic named as
+references are (``joint_command``, ``desired_joint_states``: never an arm) leads; else the one whose motion comes
+first; at a lag under one sample, names decide (lead, leader, master, desired, command) and then which has no
+effort.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from .decode import Decoded, is_joint_type
 from .errors import LogError
 from .faults import FAULTS
 from .joint_log import Scanned, changing_joints, read_scanned
-from .mapping import AUTO, is_controller_state, is_joint_state, read_options
+from .mapping import AUTO, is_controller_state, is_joint_state, is_reference_name, read_options
 from .timing import GAP_PERIODS, median_rate, onto
 from .windows import resample
 
@@ -198,7 +199,10 @@ def _finite_mean(x: np.ndarray) -> np.ndarray:
 
 
 def _direction(a: str, b: str, k: int, da: Decoded, db: Decoded) -> tuple[str, str]:
-    """(leader, follower): who moves first; at no lag, names, then which one has no effort."""
+    """(leader, follower): a topic named as references are (which the reader never takes for an arm) leads; else
+    who moves first; at no lag, names, then which one has no effort."""
+    if is_reference_name(a) != is_reference_name(b):  # (a simulator's command can trail the motion by a sample)
+        return (a, b) if is_reference_name(a) else (b, a)
     if k > 0:
         return a, b
     if k < 0:
@@ -227,7 +231,8 @@ def _controller_pairs(decoded: dict[str, Decoded], topics) -> list[dict]:
 
 def _arm(log) -> dict:
     res = resample(log)
-    return {"joint_topic": log.topic, "reference_topic": log.reference_topic, "joints": log.names,
+    return {"joint_topic": log.topic, "reference_topic": log.reference_topic, "reference_unused": log.reference_unused,
+            "joints": log.names,
             "signals": list(log.signals), "sources": log.sources, "samples": len(log),
             "duration_s": round(log.duration_s, 6), "rate_hz": round(log.rate_hz, 3),
             "gaps": [{"joint": j, "start_s": round(a, 4), "end_s": round(b, 4)} for j, a, b in res.gaps]}
@@ -308,7 +313,9 @@ def format_description(d: dict) -> str:
         lines.append("  arms to diagnose:")
         for a in d["arms"]:
             lines.append(f"    {a['joint_topic']}: {len(a['joints'])} joints, signals {', '.join(a['signals'])}"
-                         + (f" (reference from {a['reference_topic']})" if a["reference_topic"] else " (no reference)"))
+                         + (f" (reference from {a['reference_topic']})" if a["reference_topic"] else
+                            f" (no reference: {a['reference_unused']})" if a["reference_unused"] else
+                            " (no reference)"))
             if a["gaps"]:
                 lines.append("      gaps: " + ", ".join(f"{g['joint']} {g['start_s']:.2f}-{g['end_s']:.2f} s"
                                                        for g in a["gaps"][:6])

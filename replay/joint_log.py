@@ -82,6 +82,7 @@ class JointLog:
     decoded_bulk: int = 0
     decoded_general: int = 0
     warnings: list[str] = field(default_factory=list)
+    reference_unused: str | None = None  # why the conventional reference topic was not used (it lacks a joint)
 
     def __len__(self) -> int:
         return len(self.time_ns)
@@ -395,12 +396,13 @@ def _attach_reference(log: JointLog, ref: Decoded, arm: ArmTopics, time_source: 
     topic = arm.reference_topic
     missing = [n for n in log.names if n not in ref.names]
     if missing:
-        if arm.reference_auto:  # a convention that does not fit this log: no reference, said so
-            log.warnings.append(f"{topic} does not name {', '.join(missing)} of {log.topic}: not used as reference")
-            return
         common = [n for n in log.names if n in ref.names]
         hint = (f"; keep the joints both have with --joint-names {','.join(common)}" if common else
                 "; its joints are other joints than the arm's")
+        if arm.reference_auto:  # a convention that does not fit this log: no reference, said so
+            log.warnings.append(f"{topic} does not name {', '.join(missing)} of {log.topic}: not used as reference")
+            log.reference_unused = f"{topic} does not name {', '.join(missing)} of {log.topic}{hint}"
+            return
         raise MissingJointError(f"the reference topic {topic} lacks joint(s) {', '.join(missing)} of the arm "
                                 f"{log.topic} (it has: {', '.join(ref.names)}){hint}", log.path)
     t = ref.stamp_ns if time_source == "header" else ref.time_ns

@@ -117,6 +117,11 @@ def _last(topic: str) -> str:
     return topic.rsplit("/", 1)[-1]
 
 
+def is_reference_name(topic: str) -> bool:
+    """A topic named as references are (``.../joint_command``, ``.../desired_joint_states``): never an arm."""
+    return _last(topic) in REFERENCE_NAMES
+
+
 def _glob(pattern: str) -> re.Pattern:
     """A topic glob as a regex with one group per wildcard."""
     parts = re.split(r"([*?])", pattern)
@@ -159,7 +164,7 @@ def joint_topics(types: dict[str, str], counts: dict[str, int], spec, path=None)
 
 def _detect_joint_topic(types: dict[str, str], counts: dict[str, int], path) -> str:
     candidates = [t for t in sorted(types) if is_joint_state(types[t]) and counts.get(t, 0)
-                  and _last(t) not in REFERENCE_NAMES]
+                  and not is_reference_name(t)]
     if len(candidates) == 1:
         return candidates[0]
     named = [t for t in candidates if _last(t) == "joint_states"]

@@ -86,6 +86,9 @@ def require_signals(log: JointLog, channels) -> None:
     if log.reference_topic:
         have += f"; its reference topic {log.reference_topic} gives {', '.join(s for s in _REFERENCE_SIGNALS if s in log.signals) or 'nothing'}"
     works = f"a model trained with --signals {','.join(robot_signals(log.signals))} would read it"
+    if set(missing) <= set(_REFERENCE_SIGNALS) and log.reference_unused:
+        raise LogError(f"input channels {', '.join(chans)} need the reference and command topic: "
+                       f"{log.reference_unused}", log.path)
     if set(missing) <= set(_REFERENCE_SIGNALS) and not log.reference_topic:
         raise LogError(f"input channels {', '.join(chans)} need the reference and command topic, which this log "
                        f"lacks ({have}); name it with --reference-topic, or {works}", log.path)

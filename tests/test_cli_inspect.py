@@ -23,6 +23,17 @@ def test_inspect_text_and_json(cli, tmp_path):
     assert d["flags"] == "" and d["counts_checked_against_summary"]
 
 
+def test_a_topic_named_as_references_are_leads_its_arm(cli, tmp_path):
+    """The reference topic leads, as its name says, though on this simulated log its positions trail the arm's by a
+    sample (the arm "led" its command by 10 ms, and a log of two such arms got the flags to read each arm's command
+    as the arm)."""
+    cli("simulate", "--out", tmp_path, "--faults", "F10", "--runs-per-fault", 1, "--duration", 60, "--seed", 500,
+        check_rc=0)
+    d = json.loads(cli("inspect", next(tmp_path.glob("*.mcap")), "--json", check_rc=0).stdout)
+    pairs = [(p["leader"], p["follower"]) for p in d["pairs"] if p["kind"] == "leader/follower"]
+    assert pairs == [("/joint_command", "/joint_states")], d["pairs"]
+
+
 def test_inspect_reports_gaps_and_jitter(cli, tmp_path):
     t = np.concatenate([np.arange(0, 2, 0.01), np.arange(2.5, 4, 0.01)])
     path = tmp_path / "gappy.mcap"

@@ -9,7 +9,7 @@ from foreign import write_foreign_log
 
 from replay import (CorruptLogError, LogError, MissingJointError, MissingTopicError, NotMcapError, RunSpec,
                     SimulationConfig, get_fault, simulate_runs, write_run_log)
-from replay import TruncatedLogWarning, read_joint_log
+from replay import MULTI_CHANNELS, TruncatedLogWarning, read_joint_log, require_signals
 
 
 @pytest.fixture(scope="module")
@@ -307,6 +307,26 @@ def test_messages_a_little_out_of_order_are_sorted_and_a_clock_set_back_is_refus
     proc = cli("inspect", path, "--joint-topic", "/joint_states")  # ... unless asked to read it
     assert proc.returncode == 2 and proc.stderr == f"jointdiag inspect: error: {path}: {said}" + proc.stderr.split(said)[1]
     assert proc.stderr.count("\n") == 1, proc.stderr
+
+
+def test_a_gripper_the_command_topic_does_not_name_is_said_with_the_flag_that_reads_the_rest(cli, tmp_path):
+    """/joint_states names a gripper that /joint_command does not: the command topic is no reference of that arm,
+    and a model that needs one is told which joints both name (it was told the log lacks the topic)."""
+    from robots import Topic, _Log
+
+    t = 10**18 + np.arange(500, dtype=np.int64) * 10_000_000
+    q = np.sin(np.arange(500) / 50)[:, None]
+    log = _Log()
+    log.joint_states("/joint_states", Topic(["joint_1", "gripper"], t, t, np.hstack([q, 0 * q]), 0 * q.repeat(2, 1),
+                                            0 * q.repeat(2, 1)))
+    log.joint_states("/joint_command", Topic(["joint_1"], t, t, q, 0 * q, 0 * q))
+    path = tmp_path / "gripper.mcap"
+    log.write(path)
+    said = "/joint_command does not name gripper of /joint_states; keep the joints both have with --joint-names joint_1"
+    assert f"(no reference: {said})" in cli("inspect", path, check_rc=0).stdout
+    with pytest.raises(LogError, match="need the reference and command topic: " + said):
+        require_signals(read_joint_log(path), MULTI_CHANNELS)
+    assert read_joint_log(path, joints=["joint_1"]).reference_topic == "/joint_command"
 
 
 def test_a_message_naming_no_joint_is_a_hole_not_a_broken_log(cli, tmp_path):
