@@ -305,7 +305,7 @@ def test_messages_a_little_out_of_order_are_sorted_and_a_clock_set_back_is_refus
         read_joint_log(path)
     assert said in cli("inspect", path, check_rc=0).stdout  # inspect describes what it could not read ...
     proc = cli("inspect", path, "--joint-topic", "/joint_states")  # ... unless asked to read it
-    assert proc.returncode == 2 and proc.stderr == f"jointdiag inspect: error: {path}: {said}" + proc.stderr.split(said)[1]
+    assert proc.returncode == 2 and proc.stderr.startswith(f"jointdiag inspect: error: {path}: {said}")
     assert proc.stderr.count("\n") == 1, proc.stderr
 
 

@@ -550,7 +550,8 @@ def test_a_reading_resampled_to_twice_its_rate_scores_its_noise_as_at_its_own_ra
         loud[:, 100:120] *= 4
         odd[:, 80] += 3.0
         assert np.median(reading_noise_scores(loud, step=2)) > max(0.8 * np.median(reading_noise_scores(burst)), top)
-        assert np.quantile(reading_noise_scores(odd, step=2), 0.99) < 1.5 * np.quantile(reading_noise_scores(outlier), .99)
+        own_odd = np.quantile(reading_noise_scores(outlier), 0.99)
+        assert np.quantile(reading_noise_scores(odd, step=2), 0.99) < 1.5 * own_odd
         assert np.median(reading_noise_scores(windows)) > top  # step 1: most normal windows above the 99th percentile
 
 
