@@ -14,10 +14,10 @@ from pathlib import Path
 import numpy as np
 
 from replay import (FAULT_IDS, N_CLASSES, NO_VERDICT, NO_VERDICT_LABEL, NORMAL_CLASS, UNKNOWN_CLASS, VERDICT_IDS,
-                    VERDICT_LABELS, JointLog, LogError, LogWarning, dead_signals, read_joint_log, require_signals,
-                    resample, stream_windows, verdict_id)
+                    VERDICT_LABELS, JointLog, LogError, LogWarning, arm_name, dead_signals, read_joint_log,
+                    require_signals, resample, stream_windows, verdict_id)
 
-from .dataset import LogSet
+from .dataset import ARM_KEY, LogSet
 from .envelope import beyond_envelope
 from .diagnoser import Diagnoser, ModelError
 from .embeddings import place
@@ -251,21 +251,24 @@ def check_log_set(data: LogSet, diag: Diagnoser) -> None:
         _check_log(diag, res.names, rate, (len(res.time_ns) - 1) / diag.rate_hz, path)
         if diag.preprocess.robot is not None:
             diag.prepare(res, path)  # a robot model of as many joints, and the signals it reads
-    _warn_if_other_arm(diag, data.topics, data.files[0] if len(data) == 1 else None)
+    _warn_if_other_arm(diag, data.topics, data.arm, data.files[0] if len(data) == 1 else None)
 
 
-def _warn_if_other_arm(diag: Diagnoser, topics: list[str], path) -> None:
+def _warn_if_other_arm(diag: Diagnoser, topics: list[str], arms: list[str], path) -> None:
     """Warn where logs are of another arm than the calibration's: the other arm of a rig names its joints alike,
-    and the joint check lets it through. A warning, not a refusal: a remapped topic may be the same robot."""
-    calibrated = diag.calibration.get("topic")
-    other = [t for t in topics if t and calibrated and t != calibrated]
+    and the joint check lets it through; another simulated arm (its ``arm_id``) has the same topic. A warning, not
+    a refusal: a remapped topic may be the same robot. ``arms``: each log's arm_id, else its arm's name."""
+    topic, arm = diag.calibration.get("topic"), diag.calibration.get("arm")
+    other = [(t, f"{t} ({a})" if a and a != arm_name(t or "") else t) for t, a in zip(topics, arms)
+             if (t and topic and t != topic) or (a and arm and a != arm)]
     if not other:
         return
-    which = f"{path}: its arm is {other[0]}" if path else \
-        f"{len(other)} of {len(topics)} arms read are of the arm(s) {', '.join(sorted(set(other)))}"
+    which = f"{path}: its arm is {other[0][1]}" if path else \
+        f"{len(other)} of {len(topics)} arms read are of the arm(s) {', '.join(sorted({o[1] for o in other}))}"
+    calibrated = f"{topic} ({arm})" if arm and arm != arm_name(topic or "") else topic
     warnings.warn(OtherArmWarning(f"{which}; the model was calibrated on {calibrated}, whose normal need not be this "
                                   "arm's: calibrate it on this arm's normal logs (jointdiag calibrate)",
-                                  other[0] if path else None), stacklevel=3)
+                                  other[0][0] if path else None), stacklevel=3)
 
 
 def _check_log(diag: Diagnoser, names, rate_hz: float, duration_s: float, path) -> None:
@@ -289,7 +292,7 @@ def diagnose_log(path, diag: Diagnoser, *, sink=None, speed: float | None = None
     """Replay one log window by window through ``diag``; ``sink`` (a RerunSink factory) records it."""
     log = log or read_joint_log(path, joints=joints, **read_options)
     check_compatible(log, diag)
-    _warn_if_other_arm(diag, [log.topic], log.path)
+    _warn_if_other_arm(diag, [log.topic], [log.run.get(ARM_KEY) or log.arm], log.path)
     res = resample(log, diag.rate_hz)
     resampled_from = None if abs(log.rate_hz - diag.rate_hz) < 1e-3 * diag.rate_hz else log.rate_hz
     rec = sink(log, res) if sink else None  # the signals as logged

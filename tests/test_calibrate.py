@@ -65,6 +65,11 @@ def test_calibrated_model_reads_the_heavier_arm_at_least_as_well(cli, setup, tmp
     rep = json.loads(cli("replay", test[0], "--model", out, "--save", tmp_path / "r.rrd", "--json", check_rc=0)
                      .stdout.split("\nsaved")[0])
     assert rep["summary"]["per_joint"][0]["joint"] == "joint_1"
+    # a log of another simulated arm, on the same topic, is warned of by its metadata's arm_id
+    other = simulate_folder(tmp_path / "other", [get_fault("F10")], 1, SimulationConfig(duration_s=16.0), seed=73,
+                            arms=draw_arms(1, 1, 7), progress=False).files[0]
+    proc = cli("batch", other, "--model", out, "--out", tmp_path / "b", check_rc=0)
+    assert f"warning: {other}: its arm is /joint_states (arm-" in proc.stdout, proc.stdout
 
 
 @pytest.mark.parametrize("case", ["too-little", "faulty", "too-coarse", "nan-effort", "other-robot", "other-joints",
