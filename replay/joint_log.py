@@ -38,6 +38,7 @@ JOINT_SET_SLACK_S = 1.0  # a kept joint must be named within this long of its to
 # Messages a little out of order (written as they arrived from several threads) are sorted; a step back longer than
 # this is a clock set back, whose two spans no sorting makes one signal.
 CLOCK_BACK_S = 0.5
+MISSING_WARN_SHARE = 0.1  # of a joint's messages without a velocity or an effort where they carry its position
 
 
 class TruncatedLogWarning(LogWarning):
@@ -357,7 +358,26 @@ def _arm_log(path: Path, arm: ArmTopics, js: Decoded, opts: ReadOptions, several
                    velocity=signal("velocity"), effort=signal("effort"), header_stamp_ns=js.stamp_ns[order][keep],
                    topic=topic, nonfinite=js.nonfinite, decoded_bulk=js.bulk, decoded_general=js.general)
     log.sources = {f: f"{topic} {js.origin[f]}" for f in ("position", "velocity", "effort") if f in js.present}
+    _warn_of_missing(log)
     return log
+
+
+def _warn_of_missing(log: JointLog) -> None:
+    """Warn where a joint's velocity or effort is missing from more than ``MISSING_WARN_SHARE`` of the messages that
+    carry its position (empty arrays in some messages): resampling interpolates over each such short hole, and the
+    diagnosis reads the interpolation (a normal log whose effort was empty in every other message read unknown)."""
+    read = np.isfinite(log.position)
+    for signal in ("velocity", "effort"):
+        values = getattr(log, signal)
+        if values is None:
+            continue
+        share = (read & ~np.isfinite(values)).sum(0) / np.maximum(read.sum(0), 1)
+        j = int(np.argmax(share))
+        if share[j] > MISSING_WARN_SHARE:
+            msg = (f"{log.path}: its {signal} of {log.names[j]} is missing from {100 * share[j]:.0f} % of the messages "
+                   f"of {log.topic} that carry its position: interpolated over, which the diagnosis reads")
+            warnings.warn(msg, LogWarning, stacklevel=5)
+            log.warnings.append(msg)
 
 
 def joint_spans(time_ns: np.ndarray, named: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

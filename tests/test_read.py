@@ -1,13 +1,14 @@
 """read_joint_log on our logs and on logs written the way real robots and other tools write them."""
 
 import math
+import warnings
 
 import numpy as np
 import pytest
 import yaml
 from foreign import write_foreign_log
 
-from replay import (CorruptLogError, LogError, MissingJointError, MissingTopicError, NotMcapError, RunSpec,
+from replay import (CorruptLogError, LogError, LogWarning, MissingJointError, MissingTopicError, NotMcapError, RunSpec,
                     SimulationConfig, get_fault, simulate_runs, write_run_log)
 from replay import MULTI_CHANNELS, TruncatedLogWarning, read_joint_log, require_signals
 
@@ -327,6 +328,24 @@ def test_a_gripper_the_command_topic_does_not_name_is_said_with_the_flag_that_re
     with pytest.raises(LogError, match="need the reference and command topic: " + said):
         require_signals(read_joint_log(path), MULTI_CHANNELS)
     assert read_joint_log(path, joints=["joint_1"]).reference_topic == "/joint_command"
+
+
+def test_an_effort_missing_from_many_messages_is_warned_of(tmp_path):
+    """Every other message with an empty effort array: the log reads (resampling interpolates over each hole), with
+    a warning naming the joint and the share; a few such messages are no news."""
+    t = 10**18 + np.arange(400, dtype=np.int64) * 10_000_000
+    pos = [[0.01 * i, -0.01 * i] for i in range(400)]
+    for every, warned in ((2, True), (50, False)):
+        eff = [[] if i % every == 0 else [1.0, 2.0] for i in range(400)]
+        path = tmp_path / f"every{every}.mcap"
+        write_foreign_log(path, t, [["a", "b"]] * 400, pos, pos, eff)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            log = read_joint_log(path)
+        said = [str(w.message) for w in caught if issubclass(w.category, LogWarning)]
+        assert log.effort is not None and np.isnan(log.effort[::every]).all()
+        assert said == ([f"{path}: its effort of a is missing from 50 % of the messages of /joint_states that carry "
+                         "its position: interpolated over, which the diagnosis reads"] if warned else []), said
 
 
 def test_a_message_naming_no_joint_is_a_hole_not_a_broken_log(cli, tmp_path):
