@@ -181,6 +181,9 @@ def cmd_simulate(args) -> int:
     print(f"wrote {len(summary.files)} log(s) to {summary.out_dir}{added}: {len(faults)} fault(s) x "
           f"{args.runs_per_fault} run(s){over}{extra}, {config.duration_s:g} s at {config.rate_hz:g} Hz, "
           f"SNR {config.snr_db:g} dB, {summary.samples:,} samples in {summary.seconds:.1f} s")
+    if config.duration_s * config.rate_hz < replay.DEFAULT_WINDOW:
+        print(f"note: a run is shorter than the default window ({replay.DEFAULT_WINDOW} samples): train with a "
+              "shorter --window to read these logs")
     return 0
 
 

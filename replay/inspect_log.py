@@ -84,7 +84,8 @@ def describe_log(path: str | Path, **options) -> dict:
 
 
 def _periods(time_ns: np.ndarray) -> tuple[float, float, list[tuple[float, float]]]:
-    """Period jitter (std, ms), the longest period (ms) and the holes longer than GAP_PERIODS periods (s)."""
+    """Period jitter (std, ms, of the periods outside holes: a hole is reported as one), the longest period (ms)
+    and the holes longer than GAP_PERIODS periods (s)."""
     if len(time_ns) < 2:
         return 0.0, 0.0, []
     t = np.sort(time_ns)
@@ -93,7 +94,8 @@ def _periods(time_ns: np.ndarray) -> tuple[float, float, list[tuple[float, float
     wide = np.flatnonzero(dt > GAP_PERIODS * 1e9 / rate) if rate else []
     t0 = int(t[0])
     holes = [((int(t[k]) - t0) / 1e9, (int(t[k + 1]) - t0) / 1e9) for k in wide]
-    return float(dt.std() / 1e6), float(dt.max() / 1e6), holes
+    steady = np.delete(dt, wide)
+    return float((steady if len(steady) else dt).std() / 1e6), float(dt.max() / 1e6), holes
 
 
 def _topic_stats(topic: str, typ: str, d: Decoded, time_source: str) -> dict:

@@ -42,6 +42,7 @@ def test_inspect_reports_gaps_and_jitter(cli, tmp_path):
     d = json.loads(cli("inspect", path, "--json", check_rc=0).stdout)
     (js,) = d["joint_topics"]
     assert len(js["gaps"]) == 1 and js["max_period_ms"] > 490 and len(d["arms"][0]["gaps"]) == 1
+    assert js["period_jitter_ms"] < 0.01  # the steady periods' (the hole counted in it once: 26 ms)
     assert {t["topic"] for t in d["topics"]} == {"/joint_states", "/rosout_text"}
 
 

@@ -85,7 +85,8 @@ def test_randomize_spreads_the_runs_over_drawn_arms(cli, tmp_path):
     args = ["--randomize", "--arms", 3, "--runs-per-fault", 3, "--faults", "F4,F10", "--normal-runs", 2,
             "--duration", 1, "--joints", 2, "--seed", 5]
     proc = cli("simulate", "--out", out, *args, check_rc=0)
-    assert "wrote 12 log(s)" in proc.stdout and "over 3 drawn arms" in proc.stdout and proc.stdout.count("\n") == 1
+    assert "wrote 12 log(s)" in proc.stdout and "over 3 drawn arms" in proc.stdout and proc.stdout.count("\n") == 2
+    assert "note: a run is shorter than the default window (216 samples)" in proc.stdout  # (1 s at 100 Hz)
     runs = _runs(out)
     assert sorted(runs) == [f"F10-normal-{i:04d}.mcap" for i in range(9)] + \
         [f"F4-actuator-broken-{i:04d}.mcap" for i in range(3)]
