@@ -34,7 +34,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from replay import (CLASS_LABELS, NO_VERDICT, NO_VERDICT_LABEL, NORMAL_CLASS, VERDICT_LABELS, ConfigError, JointLog,
-                    Resampled, atomic_path, fused_signal, prepare_out_file, read_arm_logs)
+                    LogError, Resampled, atomic_path, fused_signal, prepare_out_file, read_arm_logs)
 
 from .diagnoser import Diagnoser
 from .diagnosis import check_compatible, diagnose_log, load_model, verdict_text
@@ -273,6 +273,8 @@ def replay_to_rerun(log_path, model_path, *, save=None, spawn=False, serve=False
     ``/joints/<arm>/``. Returns the :class:`RunDiagnosis` of each arm, the saved path (or None) and
     the server process (or None). Every arm is checked before anything is written.
     """
+    if not Path(log_path).exists():  # said before the model's load has its say (an uncalibrated model's warning)
+        raise LogError("no such file or folder", Path(log_path))
     diag = model_path if isinstance(model_path, Diagnoser) else load_model(model_path)
     options = dict(read_options or {})
     if joint and options.get("joints") is not None:
