@@ -372,6 +372,7 @@ def _warn_of_missing(log: JointLog) -> None:
         if values is None:
             continue
         share = (read & ~np.isfinite(values)).sum(0) / np.maximum(read.sum(0), 1)
+        share[share == 1] = 0  # missing throughout: a model that reads it refuses the log, saying so
         j = int(np.argmax(share))
         if share[j] > MISSING_WARN_SHARE:
             msg = (f"{log.path}: its {signal} of {log.names[j]} is missing from {100 * share[j]:.0f} % of the messages "

@@ -242,16 +242,20 @@ def test_chunks_keep_the_order_and_share_out_the_log_data(tmp_path, monkeypatch)
 
 
 def test_logs_without_a_judged_window_or_without_a_readable_one_leave_a_summary(cli, setup, tmp_path):
-    """A log whose efforts are all NaN has no window with all its samples (no verdict, counted apart), and
-    a batch of which no log could be read still prints its one-line summary (both once raised tracebacks)."""
+    """A log whose efforts are NaN after its first half second has no window with all its samples (no verdict,
+    counted apart), one whose efforts are all NaN is an error row saying so, and a batch of which no log could be
+    read still prints its one-line summary (all three once raised tracebacks; the all-NaN log was a no verdict)."""
     from robots import rewrite_joint_states
 
     model, logs = setup
     good = sorted(logs.glob("F10-*.mcap"))[0]
     nan = rewrite_joint_states(good, tmp_path / "nan-effort.mcap", topic="/joint_states",
-                               edit=lambda t, names, pos, vel, eff: (pos, vel, np.full_like(eff, np.nan)))
-    proc = cli("batch", nan, good, "--model", model, "--out", tmp_path / "a", check_rc=0)
-    assert "Traceback" not in proc.stderr and "2 processed" in proc.stdout, proc.stderr
+                               edit=lambda t, names, pos, vel, eff: (pos, vel, np.where(t[:, None] > 0.5, np.nan, eff)))
+    dead = rewrite_joint_states(good, tmp_path / "dead-effort.mcap", topic="/joint_states",
+                                edit=lambda t, names, pos, vel, eff: (pos, vel, np.full_like(eff, np.nan)))
+    proc = cli("batch", nan, good, dead, "--model", model, "--out", tmp_path / "a", check_rc=0)
+    assert "Traceback" not in proc.stderr and "3 processed" in proc.stdout, proc.stderr
+    assert f"error: {dead}: its effort of joint_1 is NaN throughout" in proc.stdout, proc.stdout
     s = json.loads(cli("batch", nan, good, "--model", model, "--out", tmp_path / "b", "--json", check_rc=0).stdout)
     assert s["ok"] == 2 and sum(s["verdicts"].values()) == 2 and s["verdicts"].get("no verdict") == 1, s["verdicts"]
     proc = cli("batch", logs / "notes.mcap", "--model", model, "--out", tmp_path / "c", check_rc=0)
