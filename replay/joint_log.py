@@ -30,7 +30,7 @@ from .errors import AmbiguousTopicError, ChangingJointsError, CorruptLogError, L
 from .faults import NORMAL_CLASS, class_of
 from .mapping import ArmTopics, ReadOptions, arm_name, map_arms, read_options
 from .mcap.scan import ChannelInfo, ScanResult, scan_mcap
-from .timing import median_rate, onto
+from .timing import GAP_PERIODS, median_rate, onto
 from .topics import JOINT_STATES_TOPIC, RUN_METADATA
 
 SIGNALS = ("position", "velocity", "effort", "reference", "reference_velocity", "command")
@@ -363,22 +363,30 @@ def _arm_log(path: Path, arm: ArmTopics, js: Decoded, opts: ReadOptions, several
 
 
 def _warn_of_missing(log: JointLog) -> None:
-    """Warn where a joint's velocity or effort is missing from more than ``MISSING_WARN_SHARE`` of the messages that
-    carry its position (empty arrays in some messages): resampling interpolates over each such short hole, and the
-    diagnosis reads the interpolation (a normal log whose effort was empty in every other message read unknown)."""
+    """Warn where a joint's velocity or effort is missing, in holes of at most ``GAP_PERIODS`` messages, from more
+    than ``MISSING_WARN_SHARE`` of the messages that carry its position (empty arrays in some messages): resampling
+    interpolates over such short holes, and the diagnosis reads the interpolation (a normal log whose effort was
+    empty in every other message read unknown). Longer holes are gaps, reported as such."""
     read = np.isfinite(log.position)
     for signal in ("velocity", "effort"):
         values = getattr(log, signal)
         if values is None:
             continue
-        share = (read & ~np.isfinite(values)).sum(0) / np.maximum(read.sum(0), 1)
-        share[share == 1] = 0  # missing throughout: a model that reads it refuses the log, saying so
+        share = np.array([_in_short_holes(~np.isfinite(values[read[:, j], j])) for j in range(len(log.names))])
         j = int(np.argmax(share))
         if share[j] > MISSING_WARN_SHARE:
             msg = (f"{log.path}: its {signal} of {log.names[j]} is missing from {100 * share[j]:.0f} % of the messages "
-                   f"of {log.topic} that carry its position: interpolated over, which the diagnosis reads")
+                   f"of {log.topic} that carry its position, in short holes: interpolated over, which the diagnosis "
+                   "reads")
             warnings.warn(msg, LogWarning, stacklevel=5)
             log.warnings.append(msg)
+
+
+def _in_short_holes(missing: np.ndarray) -> float:
+    """The share of samples [N] in runs of ``missing`` at most ``GAP_PERIODS`` long."""
+    edges = np.diff(np.concatenate([[0], missing.astype(np.int8), [0]]))
+    lengths = np.flatnonzero(edges == -1) - np.flatnonzero(edges == 1)
+    return float(lengths[lengths <= GAP_PERIODS].sum() / max(len(missing), 1))
 
 
 def joint_spans(time_ns: np.ndarray, named: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

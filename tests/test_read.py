@@ -332,20 +332,23 @@ def test_a_gripper_the_command_topic_does_not_name_is_said_with_the_flag_that_re
 
 def test_an_effort_missing_from_many_messages_is_warned_of(tmp_path):
     """Every other message with an empty effort array: the log reads (resampling interpolates over each hole), with
-    a warning naming the joint and the share; a few such messages are no news."""
+    a warning naming the joint and the share; a few such messages are no news, nor a long hole (a gap) or an effort
+    missing throughout (which a model reading it refuses by name)."""
     t = 10**18 + np.arange(400, dtype=np.int64) * 10_000_000
     pos = [[0.01 * i, -0.01 * i] for i in range(400)]
-    for every, warned in ((2, True), (50, False)):
-        eff = [[] if i % every == 0 else [1.0, 2.0] for i in range(400)]
-        path = tmp_path / f"every{every}.mcap"
-        write_foreign_log(path, t, [["a", "b"]] * 400, pos, pos, eff)
+    i = np.arange(400)
+    for name, empty, warned in (("every-other", i % 2 == 0, True), ("every-50th", i % 50 == 0, False),
+                                ("a-second", (i >= 100) & (i < 200), False), ("all", i >= 0, False)):
+        path = tmp_path / f"{name}.mcap"
+        write_foreign_log(path, t, [["a", "b"]] * 400, pos, pos, [[] if e else [1.0, 2.0] for e in empty])
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             log = read_joint_log(path)
         said = [str(w.message) for w in caught if issubclass(w.category, LogWarning)]
-        assert log.effort is not None and np.isnan(log.effort[::every]).all()
+        assert log.effort is None if name == "all" else np.isnan(log.effort[empty]).all()
         assert said == ([f"{path}: its effort of a is missing from 50 % of the messages of /joint_states that carry "
-                         "its position: interpolated over, which the diagnosis reads"] if warned else []), said
+                         "its position, in short holes: interpolated over, which the diagnosis reads"] if warned
+                        else []), said
 
 
 def test_a_message_naming_no_joint_is_a_hole_not_a_broken_log(cli, tmp_path):
