@@ -152,7 +152,7 @@ def calibrate(diag: Diagnoser, data: LogSet, false_alarms_per_hour: float = DEFA
         health, log_check = health_of(slice(None), slice(None), x_held_in, det_out), None
     report = {"files": [str(f) for f in data.files], "hashes": list(data.hashes), "joints": list(data.logs[0].names),
               "topic": data.topics[0],  # the arm's JointState topic: another arm's logs are warned of
-              "arm": data.arm[0],  # the robot: the logs' arm_id, else the arm's name (its topic's): the same
+              "arm": data.arm[0],  # the robot (the logs' arm_id, else the arm's name): another's logs are warned of
               "seconds": float(sum(len(r.time_ns) for r in data.logs) / diag.rate_hz),
               # what the windows clear of gaps and missing values cover (exact where a log has neither)
               "source_rates_hz": [float(r) for r in data.source_rate_hz],  # each log's own, before resampling
