@@ -40,11 +40,15 @@ class LogSet:
     length: int
     stride: int
     onset_s: list[dict] = field(default_factory=list)  # per run: joint -> onset of its fault
-    source_rate_hz: list[float] = field(default_factory=list)  # each log's own median rate, before resampling
     topics: list[str] = field(default_factory=list)  # each run's JointState topic (a log may hold several arms)
 
     def __len__(self) -> int:
         return len(self.files)
+
+    @property
+    def source_rate_hz(self) -> list[float]:
+        """Each log's own median rate, before resampling."""
+        return [res.source_rate_hz or res.rate_hz for res in self.logs]
 
     @property
     def arms(self) -> list[str]:
@@ -118,12 +122,13 @@ def load_windows(data, input_name: str = "multi", window: int = DEFAULT_WINDOW, 
     files = find_logs(data)
     if not files:
         raise LogError("holds no .mcap logs", Path(data if isinstance(data, (str, Path)) else data[0]))
-    runs, logs, arms, classes, onsets, rates, topics, rate = [], [], [], [], [], [], [], rate_hz
+    runs, logs, arms, classes, onsets, topics, rate = [], [], [], [], [], [], rate_hz
     for f in tqdm(files, desc="read logs", unit="log", disable=not progress or None, leave=False):
         for log in read_arm_logs(f, **read_options):  # every arm of a log is a run of its own
             require_signals(log, channels)
-            if rate_hz is None and rates and abs(log.rate_hz - rates[0]) > SAME_RATE * rates[0]:
-                raise ConfigError(f"it runs at {log.rate_hz:.1f} Hz, the first log ({runs[0]}) at {rates[0]:.1f} Hz: "
+            first = logs[0].source_rate_hz if logs else None
+            if rate_hz is None and first and abs(log.rate_hz - first) > SAME_RATE * first:
+                raise ConfigError(f"it runs at {log.rate_hz:.1f} Hz, the first log ({runs[0]}) at {first:.1f} Hz: "
                                   "a model reads one rate; choose it with --rate HZ", f)
             res = resample(log, rate)
             rate = rate or res.rate_hz
@@ -136,8 +141,7 @@ def load_windows(data, input_name: str = "multi", window: int = DEFAULT_WINDOW, 
             logs.append(res)
             arms.append(log.run.get(ARM_KEY) or log.arm)  # a simulated arm's id, else the arm's topic
             onsets.append(log.fault_onsets())
-            rates.append(log.rate_hz)
             topics.append(log.topic)
     hashes = {f: file_hash(f) for f in files}
     return LogSet([str(f) for f in runs], [hashes[f] for f in runs], logs, arms, np.asarray(classes, np.int64),
-                  channels, input_name, float(rate), window, stride, onsets, rates, topics)
+                  channels, input_name, float(rate), window, stride, onsets, topics)

@@ -429,8 +429,9 @@ def _attach_reference(log: JointLog, ref: Decoded, arm: ArmTopics, time_source: 
         hint = (f"; keep the joints both have with --joint-names {','.join(common)}" if common else
                 "; its joints are other joints than the arm's")
         if arm.reference_auto:  # a convention that does not fit this log: no reference, said so
-            log.warnings.append(f"{topic} does not name {', '.join(missing)} of {log.topic}: not used as reference")
-            log.reference_unused = f"{topic} does not name {', '.join(missing)} of {log.topic}{hint}"
+            lacks = f"{topic} does not name {', '.join(missing)} of {log.topic}"
+            log.warnings.append(f"{lacks}: not used as reference")
+            log.reference_unused = lacks + hint
             return
         raise MissingJointError(f"the reference topic {topic} lacks joint(s) {', '.join(missing)} of the arm "
                                 f"{log.topic} (it has: {', '.join(ref.names)}){hint}", log.path)
