@@ -422,6 +422,10 @@ def cmd_batch(args) -> int:
         print(f"jointdiag batch: {r.interrupted}: the {r.processed} logs finished are kept; run the same command "
               "again to do the rest", file=sys.stderr)
         return 130
+    if s["errors"] and not s["ok"]:  # nothing diagnosed: a script's `batch ... && next` must not go on
+        first = s["error_messages"][0] if s["errors"] == 1 else f"all {s['errors']} were error rows (listed above)"
+        print(f"jointdiag batch: error: no log could be diagnosed: {first}", file=sys.stderr)
+        return 2
     return 0
 
 
@@ -680,7 +684,7 @@ def _batch_verb(verbs) -> None:
         Diagnose every log in INPUTS (files, folders, globs) with MODEL and write
         OUT/windows.parquet (one row per window) and OUT/runs.parquet (one row per log: status,
         verdict per joint, first detection, ground truth and detection delay when known). A bad
-        log becomes an error row; an interrupted batch keeps what finished, and the same
+        log becomes an error row (exit 2 if every log is one); an interrupted batch keeps what finished, and the same
         command again only does what is missing (keyed on each log's content, the model, the
         reading options and the precision)."""),
                          epilog=textwrap.dedent("""\

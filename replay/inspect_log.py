@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import re
 import warnings
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -76,7 +77,7 @@ def describe_log(path: str | Path, **options) -> dict:
         "pairs": pairs + controllers,
         "arms": arms,
         "mapping_note": note,
-        "flags": _flags(arms, pairs, controllers, joint_topics, opts),
+        "flags": _flags(arms, pairs, controllers, joint_topics, opts, scanned),
         "ground_truth": faults,
         "metadata": {k: v for s in scanned.scans for k, v in s.metadata.items()},
         "warnings": scanned.notes + [w for lg in logs for w in lg.warnings if w not in scanned.notes],
@@ -240,9 +241,11 @@ def _arm(log) -> dict:
             "gaps": [{"joint": j, "start_s": round(a, 4), "end_s": round(b, 4)} for j, a, b in res.gaps]}
 
 
-def _flags(arms: list[dict], pairs: list[dict], controllers: list[dict], joint_topics: list[dict], opts) -> str:
+def _flags(arms: list[dict], pairs: list[dict], controllers: list[dict], joint_topics: list[dict], opts,
+           scanned: Scanned) -> str:
     """The mapping flags to diagnose the log: none when auto-detection works, those given when they work,
-    else a suggestion from the pairs found (each follower with its best reference, grippers left out)."""
+    else a suggestion from the pairs found (each follower with its best reference, grippers left out), if the
+    log reads with it: no flag mends what else stops a reading (a clock set back), which the note says."""
     if arms:
         if opts.joint_topic == AUTO and opts.reference_topic == AUTO and opts.joints is None:
             return ""
@@ -263,7 +266,16 @@ def _flags(arms: list[dict], pairs: list[dict], controllers: list[dict], joint_t
         refs, common = [best[t]["leader"] for t in followers], [best[t]["joints"] for t in followers]
     keep = list(dict.fromkeys(n for js in common for n in js if not GRIPPER.search(n)))
     every = {n for t in followers for n in own[t]}
-    return _flag_line(followers, refs, keep if set(keep) != every else None)
+    joints = keep if set(keep) != every else None
+    suggested = replace(opts, joint_topic=tuple(followers), reference_topic=tuple(refs) if all(refs) else AUTO,
+                        joints=tuple(joints) if joints else None)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the reading's own warnings are in the description already
+            read_scanned(scanned, suggested)
+    except LogError:
+        return ""
+    return _flag_line(followers, refs, joints)
 
 
 def _flag_line(arms: list[str], refs: list, joints: list[str] | None) -> str:

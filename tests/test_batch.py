@@ -244,7 +244,8 @@ def test_chunks_keep_the_order_and_share_out_the_log_data(tmp_path, monkeypatch)
 def test_logs_without_a_judged_window_or_without_a_readable_one_leave_a_summary(cli, setup, tmp_path):
     """A log whose efforts are NaN after its first half second has no window with all its samples (no verdict,
     counted apart), one whose efforts are all NaN is an error row saying so, and a batch of which no log could be
-    read still prints its one-line summary (all three once raised tracebacks; the all-NaN log was a no verdict)."""
+    read still prints its one-line summary (all three once raised tracebacks; the all-NaN log was a no verdict),
+    and exits 2 (it exited 0: a script went on as if the batch had diagnosed something)."""
     from robots import rewrite_joint_states
 
     model, logs = setup
@@ -258,8 +259,11 @@ def test_logs_without_a_judged_window_or_without_a_readable_one_leave_a_summary(
     assert f"error: {dead}: its effort of joint_1 is NaN throughout" in proc.stdout, proc.stdout
     s = json.loads(cli("batch", nan, good, "--model", model, "--out", tmp_path / "b", "--json", check_rc=0).stdout)
     assert s["ok"] == 2 and sum(s["verdicts"].values()) == 2 and s["verdicts"].get("no verdict") == 1, s["verdicts"]
-    proc = cli("batch", logs / "notes.mcap", "--model", model, "--out", tmp_path / "c", check_rc=0)
+    proc = cli("batch", logs / "notes.mcap", "--model", model, "--out", tmp_path / "c")
     assert "Traceback" not in proc.stderr and "1 error(s)" in proc.stdout and "not an MCAP file" in proc.stdout
+    assert proc.returncode == 2 and proc.stderr.startswith("jointdiag batch: error: no log could be diagnosed: "
+                                                           f"{logs / 'notes.mcap'}: not an MCAP file"), proc.stderr
+    assert (tmp_path / "c" / "runs.parquet").exists()  # the error rows are the table a user reads
 
 
 def test_a_log_cut_off_mid_recording_is_diagnosed_and_says_so(cli, setup, tmp_path):

@@ -304,7 +304,9 @@ def test_messages_a_little_out_of_order_are_sorted_and_a_clock_set_back_is_refus
     said = "the log times of /joint_states go back 9.99 s at 29.99 s into the log"
     with pytest.raises(LogError, match=said):
         read_joint_log(path)
-    assert said in cli("inspect", path, check_rc=0).stdout  # inspect describes what it could not read ...
+    described = cli("inspect", path, check_rc=0).stdout
+    assert said in described and "to diagnose it" not in described  # inspect says what it could not read, and no
+    # flags that would not read it either ...
     proc = cli("inspect", path, "--joint-topic", "/joint_states")  # ... unless asked to read it
     assert proc.returncode == 2 and proc.stderr.startswith(f"jointdiag inspect: error: {path}: {said}")
     assert proc.stderr.count("\n") == 1, proc.stderr
