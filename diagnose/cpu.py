@@ -10,9 +10,16 @@ def cores() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
+def omp_threads() -> int:
+    """OMP_NUM_THREADS when set to a whole number >= 1 (the limit torch and OpenMP read), else 0."""
+    value = os.environ.get("OMP_NUM_THREADS", "").strip()
+    return int(value) if value.isdigit() and int(value) >= 1 else 0
+
+
 def threads_per_worker(workers: int = 1, requested: int = 0) -> int:
-    """``requested`` threads if given, else the cores shared out between ``workers`` processes (at least 1)."""
-    return requested or max(1, cores() // max(1, workers))
+    """``requested`` threads if given, else OMP_NUM_THREADS if set, else the cores shared out between ``workers``
+    processes (at least 1)."""
+    return requested or omp_threads() or max(1, cores() // max(1, workers))
 
 
 # A batch worker runs torch on one thread, and a batch uses more cores through more workers. Its
