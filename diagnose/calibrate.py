@@ -31,7 +31,7 @@ import time
 
 import numpy as np
 
-from replay import CLASS_LABELS, NORMAL_CLASS, ConfigError, Resampled, dead_signals
+from replay import NORMAL_CLASS, ConfigError, Resampled, dead_signals, truth_label
 
 from .dataset import LogSet
 from .diagnoser import Diagnoser
@@ -86,10 +86,10 @@ def _check_logs(diag: Diagnoser, data: LogSet) -> None:
         if dead:
             raise ConfigError(f"its {dead[0]} is NaN throughout: nothing to calibrate on; leave the log out, or the "
                               "joint (--joint-names)", f)
-        truth = res.labels[res.labels >= 0]
-        faulty = truth[truth != NORMAL_CLASS]
+        faulty = res.labels[(res.labels != -1) & (res.labels != NORMAL_CLASS)]  # a fault outside the ten too
         if len(faulty):
-            raise ConfigError(f"its ground truth shows {CLASS_LABELS[int(np.bincount(faulty).argmax())]}; "
+            states, counts = np.unique(faulty, return_counts=True)
+            raise ConfigError(f"its ground truth shows {truth_label(int(states[counts.argmax()]))}; "
                               "calibrate on logs of normal operation only", f)
 
 

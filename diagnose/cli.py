@@ -228,7 +228,7 @@ def cmd_evaluate(args) -> int:
     diag.warn_if_uncalibrated(args.model)
     data = diag.read_logs(args.data, diag.stride, **read_options(args))
     check_log_set(data, diag)
-    ws = diag.windows(data)
+    ws = diag.windows(data, outside=True)
     proba, health, verdict, _ = diag.assess_windows(ws)
     m = evaluate_verdicts(ws.y, verdict, proba, health, diag.health and diag.health.threshold, ws.run, ws.joint)
     m.update(model=str(args.model), identity=diag.identity, runs=len(ws.files), precision=diag.classifier.precision)
@@ -402,6 +402,9 @@ def cmd_batch(args) -> int:
             print(f"  {s['beyond_calibration_runs']} runs (a log's arm) move beyond their calibration's motion "
                   "(beyond_calibration_s): the health check never saw such motion (where the reference leaves it, "
                   "only its physics detectors judge); calibrate on logs that cover it")
+        if s.get("outside_runs"):
+            print(f"  {s['outside_flagged_runs']} of {s['outside_runs']} run(s) of faults outside the ten with a fault "
+                  f"verdict ({s['outside_unknown_runs']} unknown)")
         if "run_accuracy" in s:
             delay = "" if s["mean_detection_delay_s"] is None else \
                 f"; mean detection delay {s['mean_detection_delay_s']:.2f} s over {s['detected_runs']} runs"

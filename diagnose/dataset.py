@@ -16,8 +16,9 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from replay import (DEFAULT_STRIDE, DEFAULT_WINDOW, INPUTS, NORMAL_CLASS, ConfigError, LogError, Resampled, WindowSet,
-                    file_hash, find_logs, multi_channels, read_arm_logs, require_signals, resample, run_class_of, window_log)
+from replay import (DEFAULT_STRIDE, DEFAULT_WINDOW, INPUTS, NORMAL_CLASS, OTHER_FAULT, ConfigError, LogError, Resampled,
+                    WindowSet, file_hash, find_logs, multi_channels, read_arm_logs, require_signals, resample, run_class_of,
+                    window_log)
 
 from .preprocess import RobotModel, window_channels
 
@@ -70,11 +71,11 @@ class LogSet:
         return RobotModel.fit([self.logs[i] for i in normal], self.channels)
 
     def windows(self, robot_of_run: Callable[[int], RobotModel | None], runs=None, labelled_only: bool = True,
-                keep_straddling: bool = False) -> WindowSet:
+                keep_straddling: bool = False, outside: bool = False) -> WindowSet:
         """Windows of ``runs`` (all by default) with each run's residuals (its robot model's) appended.
 
-        Windows with unknown labels (``labelled_only``), touching a gap, or straddling a fault
-        onset are left out.
+        Windows with unknown labels (``labelled_only``; ``outside`` keeps those of a fault outside the ten,
+        labelled ``OTHER_FAULT``), touching a gap, or straddling a fault onset are left out.
         """
         runs = range(len(self)) if runs is None else runs
         parts = []
@@ -85,7 +86,7 @@ class LogSet:
                            extra=None if robot is None else robot.residuals(res, self.length))
             keep = w.usable & (keep_straddling | ~w.straddle)
             if labelled_only:
-                keep &= w.labels >= 0
+                keep &= (w.labels >= 0) | (outside & (w.labels == OTHER_FAULT))
             jj, ww = np.nonzero(keep)
             parts.append((w.x[jj, ww], w.labels[jj, ww], np.full(len(jj), r), jj, w.straddle[jj, ww], w.end_s[ww]))
         if not parts or not sum(len(p[0]) for p in parts):
@@ -135,7 +136,7 @@ def load_windows(data, input_name: str = "multi", window: int = DEFAULT_WINDOW, 
             if labelled:
                 classes.append(run_class_of(log.run.get("fault_id"), res.labels))
             else:  # a robot's own logs: normal operation by the user's word
-                res.labels = np.where(res.labels >= 0, res.labels, NORMAL_CLASS)
+                res.labels = np.where(res.labels == -1, NORMAL_CLASS, res.labels)  # a fault stays one
                 classes.append(NORMAL_CLASS)
             runs.append(f)
             logs.append(res)

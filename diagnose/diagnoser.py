@@ -182,15 +182,16 @@ class Diagnoser:
         groups = np.unique(np.stack([ws.run.astype(np.float64), ws.end_s]), axis=1, return_inverse=True)[1]
         return self.assess(ws.x, groups=np.asarray(groups).reshape(-1), joints=ws.joint, source_steps=ws.source_steps)
 
-    def windows(self, data: LogSet) -> WindowSet:
-        """The labelled windows of ``data`` as this model reads them (with its own robot model)."""
+    def windows(self, data: LogSet, outside: bool = False) -> WindowSet:
+        """The labelled windows of ``data`` as this model reads them (with its own robot model); ``outside``: and
+        those of faults outside the ten."""
         if data.channels != self.channels or data.length != self.window:
             raise ModelError(f"the model reads {self.input_name} windows of {self.window} samples; the data was "
                              f"loaded as {data.input_name} windows of {data.length}")
         if Preprocessor.uses_robot_model(self.channels) and self.preprocess.robot is None:
             raise ModelError("the model has no robot model of this robot (it was trained on arms of several "
                              "sizes); calibrate it on the robot's normal logs first (jointdiag calibrate)")
-        return data.windows(lambda r: self.preprocess.robot)
+        return data.windows(lambda r: self.preprocess.robot, outside=outside)
 
     def check_windows(self, window: int | None = None, stride: int | None = None, path=None) -> None:
         for name, mine, asked in (("window", self.window, window), ("stride", self.stride, stride)):

@@ -13,9 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
-from replay import (FAULT_IDS, N_CLASSES, NO_VERDICT, NO_VERDICT_LABEL, NORMAL_CLASS, UNKNOWN_CLASS, VERDICT_IDS,
-                    VERDICT_LABELS, JointLog, LogError, LogWarning, arm_name, dead_signals, read_joint_log,
-                    require_signals, resample, stream_windows, verdict_id)
+from replay import (FAULT_IDS, N_CLASSES, NO_VERDICT, NO_VERDICT_LABEL, NORMAL_CLASS, OTHER_FAULT, OTHER_FAULT_ID,
+                    OTHER_FAULT_LABEL, UNKNOWN_CLASS, VERDICT_IDS, VERDICT_LABELS, JointLog, LogError, LogWarning,
+                    arm_name, dead_signals, read_joint_log, require_signals, resample, stream_windows, truth_id,
+                    verdict_id)
 
 from .dataset import ARM_KEY, LogSet
 from .envelope import beyond_envelope
@@ -115,7 +116,7 @@ class RunDiagnosis:
         delay = detection_delay(s, end_s, true_class, onset)
         ok = (self.truth[:, j] >= 0) & ~self.straddle[:, j] & (self.verdict[:, j] != NO_VERDICT)
         return {"joint": name, "verdict": verdict_id(verdict), "verdict_name": _name(verdict),
-                "first_fault_s": first, "truth": FAULT_IDS[true_class] if true_class is not None else None,
+                "first_fault_s": first, "truth": None if true_class is None else truth_id(true_class),
                 "onset_s": onset, "detection_delay_s": None if delay is None else round(delay, 6),  # (no float dust)
                 "accuracy": float((self.predicted[ok, j] == self.truth[ok, j]).mean()) if ok.any() else None,
                 "windows": len(voted), "fault_windows": int(faulty.sum()),
@@ -145,7 +146,7 @@ class RunDiagnosis:
                              "class_id": None if none else FAULT_IDS[c], "class_name": None if none else _name(c),
                              "confidence": None if none else float(self.proba[w, j, c]),
                              "health": _float(self.health[w, j]),
-                             "truth": FAULT_IDS[self.truth[w, j]] if self.truth[w, j] >= 0 else None})
+                             "truth": truth_id(self.truth[w, j])})
         return rows
 
 
@@ -214,22 +215,26 @@ def _float(v) -> float | None:
 
 
 def _true_class(truth: np.ndarray) -> int | None:
-    """A joint's true class over the run: its (most common) fault if it has one, else normal; None unknown."""
-    known = truth >= 0
-    if not known.any():
+    """A joint's true class over the run: its (most common) fault if it has one (OTHER_FAULT: one outside the
+    ten), else normal; None unknown."""
+    known = truth[truth != -1]
+    if not len(known):
         return None
-    faulty = truth[known & (truth != NORMAL_CLASS)]
-    return int(np.bincount(faulty if len(faulty) else truth[known], minlength=N_CLASSES).argmax())
+    faulty = known[known != NORMAL_CLASS]
+    states, counts = np.unique(faulty if len(faulty) else known, return_counts=True)
+    return int(states[counts.argmax()])
 
 
 def detection_delay(verdicts: np.ndarray, end_s: np.ndarray, true_class: int | None, onset_s: float | None):
-    """Seconds from the fault's onset to the first window (ending at or after it) with the right verdict.
+    """Seconds from the fault's onset to the first window (ending at or after it) with the right verdict: for a
+    fault outside the ten, which no class names, any fault verdict (known or unknown).
 
     None when the joint is normal, the onset is unknown, or the fault is never named.
     """
     if true_class is None or true_class == NORMAL_CLASS or onset_s is None:
         return None
-    hit = (verdicts == true_class) & (end_s >= onset_s)
+    right = ~np.isin(verdicts, (NORMAL_CLASS, NO_VERDICT)) if true_class == OTHER_FAULT else verdicts == true_class
+    hit = right & (end_s >= onset_s)
     return float(end_s[np.argmax(hit)] - onset_s) if hit.any() else None
 
 
@@ -373,11 +378,12 @@ def format_run(summary: dict) -> str:
                 f", a window flagged at {r['first_fault_s']:.2f} s but no fault held"
         truth = ""
         if r["truth"]:
-            truth = f"; truth {r['truth']}"
+            other = r["truth"] == OTHER_FAULT_ID  # no class names it: a fault verdict is the right one
+            truth = f"; truth {OTHER_FAULT_LABEL if other else r['truth']}"
             if r["onset_s"] is not None:
                 truth += f" from {r['onset_s']:.2f} s"
-            if r["detection_delay_s"] is not None:
-                truth += f", named right {r['detection_delay_s']:.2f} s after the onset"  # (its first window so)
+            if r["detection_delay_s"] is not None:  # (its first window so)
+                truth += f", {'flagged' if other else 'named right'} {r['detection_delay_s']:.2f} s after the onset"
         verdict = verdict_text(r)
         mine = 0 if shared else r["no_verdict_windows"]
         gaps = f" ({mine} windows touch a gap: no verdict)" if mine else ""

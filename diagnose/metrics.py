@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from replay import FAULTS, N_CLASSES, NORMAL_CLASS, UNKNOWN_CLASS, VERDICT_IDS
+from replay import FAULTS, N_CLASSES, NORMAL_CLASS, OTHER_FAULT, UNKNOWN_CLASS, VERDICT_IDS
 
 
 def confusion(y_true: np.ndarray, y_pred: np.ndarray, columns: int = N_CLASSES) -> np.ndarray:
@@ -20,9 +20,17 @@ def evaluate_predictions(y_true: np.ndarray, proba: np.ndarray) -> dict:
 
 def evaluate_verdicts(y_true: np.ndarray, verdict: np.ndarray, proba: np.ndarray, health: np.ndarray,
                       threshold: float | None, run: np.ndarray, joint: np.ndarray) -> dict:
-    """The verdicts' metrics (ten classes and unknown fault) beside the network's, detection and localisation."""
+    """The verdicts' metrics (ten classes and unknown fault) beside the network's, detection and localisation;
+    windows of faults outside the ten (``OTHER_FAULT``) apart: flagged or not, no class is theirs."""
     y_true, verdict = np.asarray(y_true), np.asarray(verdict)
+    other = y_true == OTHER_FAULT
+    outside = {"windows": int(other.sum()), "flagged": float((verdict[other] != NORMAL_CLASS).mean()) if other.any()
+               else None, "unknown": float((verdict[other] == UNKNOWN_CLASS).mean()) if other.any() else None}
+    y_true, verdict, proba, health, run, joint = (a[~other] for a in (y_true, verdict, np.asarray(proba),
+                                                                      np.asarray(health), np.asarray(run),
+                                                                      np.asarray(joint)))
     m = evaluate_classes(y_true, verdict, columns=len(VERDICT_IDS))
+    m["outside"] = outside
     m["network_accuracy"] = evaluate_predictions(y_true, proba)["accuracy"]
     fault, normal = y_true != NORMAL_CLASS, y_true == NORMAL_CLASS
     alarm = verdict != NORMAL_CLASS
@@ -65,7 +73,8 @@ def evaluate_classes(y_true: np.ndarray, y_pred: np.ndarray, columns: int = N_CL
 
 
 def format_metrics(m: dict) -> str:
-    lines = [f"accuracy {100 * m['accuracy']:.2f} % over {m['windows']:,} windows", "",
+    pct = lambda v: "-" if v is None else f"{100 * v:.2f} %"  # noqa: E731
+    lines = [f"accuracy {pct(m['accuracy'])} over {m['windows']:,} windows of the ten classes", "",
              f"{'class':<30} {'precision':>9} {'recall':>7} {'windows':>8}"]
     for fid, c in m["per_class"].items():
         if not c["support"] and not c["precision"]:
@@ -75,13 +84,15 @@ def format_metrics(m: dict) -> str:
         lines.append(f"{fid + ' ' + c['name']:<30} {p:>9} {r:>7} {c['support']:>8,}")
     if "health" in m:
         h, loc = m["health"], m["localisation"]
-        lines[0] += f" (the network alone: {100 * m['network_accuracy']:.2f} %)"
-        pct = lambda v: "-" if v is None else f"{100 * v:.2f} %"  # noqa: E731
+        lines[0] += f" (the network alone: {pct(m['network_accuracy'])})"
+        o = m["outside"]
+        outside = [f"faults outside the ten: {o['windows']:,} windows, {pct(o['flagged'])} with a fault verdict, "
+                   f"{pct(o['unknown'])} unknown fault"] if o["windows"] else []
         lines[1:1] = ["", f"health check (threshold {h['threshold']:.3g}): fault windows detected "
                       f"{pct(h['fault_windows_detected'])}, normal windows with a fault verdict "
                       f"{pct(h['normal_windows_false_alarms'])}, fault windows called unknown "
                       f"{pct(h['fault_windows_unknown'])}",
-                      f"faulty joint named in {loc['joint_named']} of {loc['faulty_runs']} faulty runs"]
+                      f"faulty joint named in {loc['joint_named']} of {loc['faulty_runs']} faulty runs", *outside]
     lines += ["", "confusion (rows: true class, columns: predicted)",
               "       " + "".join(f"{fid:>8}" for fid in m["columns"])]
     for fid, row in zip(m["classes"], m["confusion"]):

@@ -34,7 +34,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from replay import (CLASS_LABELS, NO_VERDICT, NO_VERDICT_LABEL, NORMAL_CLASS, VERDICT_LABELS, ConfigError, JointLog,
-                    LogError, Resampled, atomic_path, fused_signal, prepare_out_file, read_arm_logs)
+                    LogError, Resampled, atomic_path, fused_signal, prepare_out_file, read_arm_logs, truth_label)
 
 from .diagnoser import Diagnoser
 from .diagnosis import check_compatible, diagnose_log, load_model, verdict_text
@@ -140,7 +140,7 @@ class RerunSink:
         for j, entity in [(n, e) for n, e in zip(self.log.names, self.entities) if n in truth]:
             changes = truth[j]
             t = [max(0.0, (t_ns - t0) / 1e9) for t_ns, _ in changes]
-            labels = [CLASS_LABELS[c] for _, c in changes]
+            labels = [truth_label(c) for _, c in changes]  # a custom fault: "a fault outside the ten"
             self.rec.send_columns(f"/joints/{entity}/ground_truth", indexes=_time(t),
                                   columns=rr.StateChange.columns(state=labels))
 

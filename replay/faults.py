@@ -91,6 +91,21 @@ VERDICT_LABELS: tuple[str, ...] = (*CLASS_LABELS, "unknown fault")
 # check's thresholds were set on whole windows, and the network would read the interpolation).
 NO_VERDICT: int = N_CLASSES + 1
 NO_VERDICT_LABEL = "no verdict"
+# Ground truth per sample is a class index, -1 where the log has none, or OTHER_FAULT where it names a state
+# that is none of the ten (``custom_fault``'s "custom"): a fault to be flagged that no class names.
+OTHER_FAULT: int = -2
+OTHER_FAULT_ID = "other"
+OTHER_FAULT_LABEL = "a fault outside the ten"
+
+
+def truth_id(truth: int) -> str | None:
+    """``F1`` ... ``F10``, ``other`` (a fault outside the ten); None where there is no ground truth."""
+    return FAULT_IDS[truth] if truth >= 0 else OTHER_FAULT_ID if truth == OTHER_FAULT else None
+
+
+def truth_label(truth: int) -> str | None:
+    """``F3 actuator stuck``, ``a fault outside the ten``; None where there is no ground truth."""
+    return CLASS_LABELS[truth] if truth >= 0 else OTHER_FAULT_LABEL if truth == OTHER_FAULT else None
 
 
 def verdict_id(verdict: int) -> str | None:

@@ -27,7 +27,7 @@ import yaml
 
 from .decode import Decoded, decode_topic, general_decoder, is_joint_type
 from .errors import AmbiguousTopicError, ChangingJointsError, CorruptLogError, LogError, LogWarning, MissingJointError
-from .faults import NORMAL_CLASS, class_of
+from .faults import NORMAL_CLASS, OTHER_FAULT, class_of
 from .mapping import ArmTopics, ReadOptions, arm_name, map_arms, read_options
 from .mcap.scan import ChannelInfo, ScanResult, scan_mcap
 from .timing import GAP_PERIODS, median_rate, onto
@@ -122,15 +122,16 @@ class JointLog:
         return median_rate(self.time_ns)
 
     def truth_changes(self) -> dict[str, list[tuple[int, int]]]:
-        """joint -> [(time_ns, class index)] of its known ground-truth states, in time order."""
+        """joint -> [(time_ns, class index)] of its ground-truth states in time order; a state that is none of the
+        ten (a custom fault) is ``OTHER_FAULT`` (it was skipped, and the joint read as normal after its onset)."""
         out: dict[str, list[tuple[int, int]]] = {}
         for e in sorted(self.ground_truth, key=lambda e: e.time_ns):  # stable: same-time events keep their order
-            if e.class_index >= 0:
-                out.setdefault(e.joint, []).append((e.time_ns, e.class_index))
+            out.setdefault(e.joint, []).append((e.time_ns, e.class_index if e.class_index >= 0 else OTHER_FAULT))
         return out
 
     def labels(self, time_ns: np.ndarray | None = None) -> np.ndarray:
-        """Ground-truth class index (0..9) per joint at ``time_ns`` [N, J]; -1 where unknown."""
+        """Ground-truth class index (0..9) per joint at ``time_ns`` [N, J]; ``OTHER_FAULT`` (-2) in a fault outside
+        the ten; -1 where unknown."""
         t = self.time_ns if time_ns is None else np.asarray(time_ns)
         out = np.full((len(t), len(self.names)), -1, np.int64)
         changes = self.truth_changes()

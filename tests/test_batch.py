@@ -305,3 +305,29 @@ def test_an_alarm_before_a_faulty_runs_onset_is_counted_a_false_alarm(cli, setup
                                                                  & (pl.col("verdict") != "F10"))
         assert s["pre_onset_alarm_runs"] == int(flagged.filter(pl.col("end_s") < 3.0).height > 0), (s, run)
     assert flagged["end_s"].min() < 2.0 and s["pre_onset_alarm_runs"] == 1  # the kick is flagged, and counted
+
+
+def test_a_fault_outside_the_ten_is_its_own_truth_not_normal(cli, setup, tmp_path):
+    """A custom fault's ground truth ("custom", none of the ten) was skipped, so its joint read as normal after the
+    onset: batch counted the run among the normal ones (a false alarm if flagged), evaluate its windows as F10, and
+    replay scored its verdicts against F10. Now its truth is ``other`` from its onset, apart from the ten."""
+    from replay import custom_fault
+
+    model, logs = setup
+    folder = simulate_folder(tmp_path / "custom", [custom_fault(rho=0.5)], 1, SimulationConfig(duration_s=6.0),
+                             onset_s=3.0, seed=52, progress=False).out_dir
+    (custom,) = folder.glob("*.mcap")
+    normal = sorted(logs.glob("F10-*.mcap"))
+    s = json.loads(cli("batch", custom, *normal, "--model", model, "--out", tmp_path / "b", "--json",
+                       check_rc=0).stdout)
+    assert s["normal_runs"] == len(normal) and s["outside_runs"] == 1, s
+    runs = pl.read_parquet(tmp_path / "b" / "runs.parquet").filter(pl.col("file") == str(custom))
+    assert runs["truth"].to_list() == ["other"] and runs["onset_s"].to_list() == [3.0]
+    windows = pl.read_parquet(tmp_path / "b" / "windows.parquet").filter(pl.col("file") == str(custom))
+    assert set(windows.filter(pl.col("end_s") > 3.1)["truth_id"]) == {"other"}
+    assert set(windows.filter(pl.col("end_s") < 2.9)["truth_id"]) == {"F10"}
+    m = json.loads(cli("evaluate", model, custom, "--json", check_rc=0).stdout)
+    assert m["per_class"]["F10"]["support"] == m["windows"] <= windows.filter(pl.col("truth_id") == "F10").height
+    assert 0 < m["outside"]["windows"] <= windows.filter(pl.col("truth_id") == "other").height
+    out = cli("replay", custom, "--model", model, check_rc=0).stdout
+    assert "truth a fault outside the ten from 3.00 s" in out, out

@@ -12,7 +12,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from replay import FAULT_IDS, FAULTS, NO_VERDICT, NORMAL, JointDiagError, LogWarning, read_arm_logs, verdict_id
+from replay import (FAULT_IDS, FAULTS, NO_VERDICT, NORMAL, JointDiagError, LogWarning, read_arm_logs, truth_id,
+                    verdict_id)
 
 from .parts import PROB_COLUMNS, RUN_SCHEMA, WINDOW_SCHEMA, content_key, write_part
 
@@ -112,7 +113,7 @@ def _fill(run: dict, windows: dict, result) -> None:
                "class_name": [None if c == NO_VERDICT else FAULTS[c].name for c in cls],
                "confidence": p.max(1).astype(np.float64),
                **{c: p[:, k].astype(np.float64) for k, c in enumerate(PROB_COLUMNS)},
-               "truth_id": [FAULT_IDS[t] if t >= 0 else None for t in truth]}
+               "truth_id": [truth_id(t) for t in truth]}
     for name, values in columns.items():  # appended: a log with several arms fills them arm after arm
         windows[name] = np.concatenate([windows[name], values]) if isinstance(values, np.ndarray) else \
             windows[name] + values

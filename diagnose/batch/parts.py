@@ -31,7 +31,8 @@ os.environ.setdefault("_RJEM_MALLOC_CONF", "dirty_decay_ms:0,muzzy_decay_ms:0")
 import numpy as np  # noqa: E402 - after the allocator setting
 import polars as pl  # noqa: E402
 
-from replay import FAULT_IDS, N_CLASSES, NO_VERDICT_LABEL, NORMAL, VERDICT_IDS, VERDICT_LABELS, atomic_path, file_hash
+from replay import (FAULT_IDS, N_CLASSES, NO_VERDICT_LABEL, NORMAL, OTHER_FAULT_ID, VERDICT_IDS, VERDICT_LABELS,
+                    atomic_path, file_hash)
 
 PARTS = "parts"
 RUNS_SUFFIX, WINDOWS_SUFFIX = ".runs.parquet", ".windows.parquet"
@@ -144,7 +145,8 @@ class Tables:
         # a part's columns are the tables' (parts of other code have other keys: never read here)
         rows = {suffix: pl.read_parquet(self.parts / f"{name}{suffix}").filter(pl.col("key").is_in(keys))
                 .select(list(schema)) for suffix, schema in ((RUNS_SUFFIX, RUN_SCHEMA), (WINDOWS_SUFFIX, WINDOW_SCHEMA))}
-        known = rows[WINDOWS_SUFFIX].filter(pl.col("truth_id").is_not_null() & pl.col("verdict").is_not_null())
+        known = rows[WINDOWS_SUFFIX].filter(pl.col("truth_id").is_not_null() & (pl.col("truth_id") != OTHER_FAULT_ID)
+                                            & pl.col("verdict").is_not_null())  # of the ten: a verdict can be right
         for suffix, table in rows.items():
             self._pending[suffix].append(table)
         self._pending_bytes += rows[WINDOWS_SUFFIX].estimated_size()
@@ -187,7 +189,14 @@ def summarise(runs_path: Path, window_accuracy: float | None) -> dict:
            "warning_messages": ok.filter(pl.col("message").is_not_null()).select("message").unique(maintain_order=True)
                                  .head(20).collect()["message"].to_list(),  # ok, with a note: cut off, another arm
            "beyond_calibration_runs": int(ok.filter(pl.col("beyond_calibration_s") > 0).select(pl.len()).collect().item())}
-    labelled = ok.filter(pl.col("truth").is_not_null() & pl.col("verdict").is_not_null())
+    judged = ok.filter(pl.col("truth").is_not_null() & pl.col("verdict").is_not_null())
+    outside = judged.filter(pl.col("truth") == OTHER_FAULT_ID).select(
+        pl.len().alias("runs"), (pl.col("verdict") != NORMAL.id).sum().alias("flagged"),
+        (pl.col("verdict") == "unknown").sum().alias("unknown")).collect().row(0, named=True)
+    if outside["runs"]:  # faults outside the ten (custom faults): flagged or not, no class to be right or wrong
+        out.update(outside_runs=int(outside["runs"]), outside_flagged_runs=int(outside["flagged"]),
+                   outside_unknown_runs=int(outside["unknown"]))
+    labelled = judged.filter(pl.col("truth") != OTHER_FAULT_ID)
     pairs = labelled.group_by("truth", "verdict").len().collect()
     if pairs.height:
         # rows: the ten true classes; columns: the verdicts, unknown fault last
