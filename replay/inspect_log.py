@@ -10,7 +10,8 @@ whose positions move together (mean correlation of the joints' positions >= PAIR
 at the best lag within +-PAIR_MAX_LAG_S, found from the velocities of the first minute). A topic named as
 references are (``joint_command``, ``desired_joint_states``: never an arm) leads; else the one whose motion comes
 first; at a lag under one sample, names decide (lead, leader, master, desired, command) and then which has no
-effort.
+effort. A gripper's own topic (every joint a gripper's) is no arm's reference; of an arm's references, the one
+naming more of its joints is suggested.
 """
 
 from __future__ import annotations
@@ -166,6 +167,8 @@ def _pairs(decoded: dict[str, Decoded], time_source: str) -> list[dict]:
             small, big = sorted((set(da.names), set(db.names)), key=len)
             if not small or not small <= big or "position" not in da.present or "position" not in db.present:
                 continue
+            if all(GRIPPER.search(n) for n in small):  # a gripper's own topic: no arm's reference
+                continue
             rate = min(PAIR_RATE_HZ, median_rate(np.sort(da.time_ns)), median_rate(np.sort(db.time_ns)))
             g = _grid(da, db, time_source, rate) if rate else None
             if g is None:
@@ -235,6 +238,7 @@ def _controller_pairs(decoded: dict[str, Decoded], topics) -> list[dict]:
 def _arm(log) -> dict:
     res = resample(log)
     return {"joint_topic": log.topic, "reference_topic": log.reference_topic, "reference_unused": log.reference_unused,
+            "reference_joints": list(log.reference_joints),
             "joints": log.names,
             "signals": list(log.signals), "sources": log.sources, "samples": len(log),
             "duration_s": round(log.duration_s, 6), "rate_hz": round(log.rate_hz, 3),
@@ -243,30 +247,43 @@ def _arm(log) -> dict:
 
 def _flags(arms: list[dict], pairs: list[dict], controllers: list[dict], joint_topics: list[dict], opts,
            scanned: Scanned) -> str:
-    """The mapping flags to diagnose the log: none when auto-detection works, those given when they work,
-    else a suggestion from the pairs found (each follower with its best reference, grippers left out), if the
-    log reads with it: no flag mends what else stops a reading (a clock set back), which the note says."""
-    if arms:
-        if opts.joint_topic == AUTO and opts.reference_topic == AUTO and opts.joints is None:
-            return ""
-        return _flag_line([a["joint_topic"] for a in arms], [a["reference_topic"] for a in arms],
-                          list(opts.joints) if opts.joints else None)
+    """The mapping flags to diagnose the log: none where auto-detection reads every arm with a reference; else
+    those given, with the reference found for an arm read without one (its best pair, and the joints both name:
+    a gripper left out); where nothing was read, a suggestion from the pairs found (each follower with its best
+    reference, grippers left out). A suggestion is made only where the log reads with it: no flag mends what
+    else stops a reading (a clock set back), which the note says."""
     best: dict[str, dict] = {}
-    for p in pairs + controllers:  # a leader arm beats a controller state, the better correlation wins
+    def rank(p: dict) -> tuple[int, float]:  # more of the arm's joints, then (a leader arm beats a controller
+        return len(p["joints"]), p.get("correlation", 0)  # state) the better correlation
+
+    for p in pairs + controllers:
         q = best.get(p["follower"])
-        if q is None or p.get("correlation", 0) > q.get("correlation", 0):
+        if q is None or rank(p) > rank(q):
             best[p["follower"]] = p
-    leaders = {p["leader"] for p in best.values()}
-    followers = [t for t in best if t not in leaders]
-    own = {j["topic"]: j["joints"] for j in joint_topics}
-    if not followers:  # no reference in sight: every JointState topic an arm of its own
-        followers = [j["topic"] for j in joint_topics if j["kind"] == "joint states"]
-        refs, common = [None] * len(followers), [own[t] for t in followers]
+    asked = opts.joint_topic != AUTO or opts.reference_topic != AUTO or opts.joints is not None
+    if arms:
+        topics = [a["joint_topic"] for a in arms]
+        given = _flag_line(topics, [a["reference_topic"] for a in arms], list(opts.joints) if opts.joints else None)
+        found = [None if a["reference_topic"] or t not in best else best[t] for a, t in zip(arms, topics)]
+        if not any(found) and not any(a["reference_joints"] for a in arms) or opts.joints is not None:
+            return given if asked else ""
+        refs = [a["reference_topic"] or (p["leader"] if p else None) for a, p in zip(arms, found)]
+        named = [a["reference_joints"] or (p["joints"] if p else a["joints"]) for a, p in zip(arms, found)]
+        followers, joints = topics, list(dict.fromkeys(n for js in named for n in js))
+        if set(joints) == {n for a in arms for n in a["joints"]}:
+            joints = None
     else:
-        refs, common = [best[t]["leader"] for t in followers], [best[t]["joints"] for t in followers]
-    keep = list(dict.fromkeys(n for js in common for n in js if not GRIPPER.search(n)))
-    every = {n for t in followers for n in own[t]}
-    joints = keep if set(keep) != every else None
+        given = ""
+        leaders = {p["leader"] for p in best.values()}
+        followers = [t for t in best if t not in leaders]
+        own = {j["topic"]: j["joints"] for j in joint_topics}
+        if not followers:  # no reference in sight: every JointState topic an arm of its own
+            followers = [j["topic"] for j in joint_topics if j["kind"] == "joint states"]
+            refs, common = [None] * len(followers), [own[t] for t in followers]
+        else:
+            refs, common = [best[t]["leader"] for t in followers], [best[t]["joints"] for t in followers]
+        keep = list(dict.fromkeys(n for js in common for n in js if not GRIPPER.search(n)))
+        joints = keep if set(keep) != {n for t in followers for n in own[t]} else None
     suggested = replace(opts, joint_topic=tuple(followers), reference_topic=tuple(refs) if all(refs) else AUTO,
                         joints=tuple(joints) if joints else None)
     try:
@@ -274,7 +291,7 @@ def _flags(arms: list[dict], pairs: list[dict], controllers: list[dict], joint_t
             warnings.simplefilter("ignore")  # the reading's own warnings are in the description already
             read_scanned(scanned, suggested)
     except LogError:
-        return ""
+        return given
     return _flag_line(followers, refs, joints)
 
 

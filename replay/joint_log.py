@@ -84,6 +84,7 @@ class JointLog:
     decoded_general: int = 0
     warnings: list[str] = field(default_factory=list)
     reference_unused: str | None = None  # why the conventional reference topic was not used (it lacks a joint)
+    reference_joints: tuple[str, ...] = ()  # then the joints it names, which --joint-names reads it with
 
     def __len__(self) -> int:
         return len(self.time_ns)
@@ -432,7 +433,7 @@ def _attach_reference(log: JointLog, ref: Decoded, arm: ArmTopics, time_source: 
         if arm.reference_auto:  # a convention that does not fit this log: no reference, said so
             lacks = f"{topic} does not name {', '.join(missing)} of {log.topic}"
             log.warnings.append(f"{lacks}: not used as reference")
-            log.reference_unused = lacks + hint
+            log.reference_unused, log.reference_joints = lacks + hint, tuple(common)
             return
         raise MissingJointError(f"the reference topic {topic} lacks joint(s) {', '.join(missing)} of the arm "
                                 f"{log.topic} (it has: {', '.join(ref.names)}){hint}", log.path)

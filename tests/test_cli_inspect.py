@@ -66,3 +66,34 @@ def test_a_reader_that_stops_early_gets_no_traceback(cli, tmp_path):
     proc.stdout.close()  # the reader is gone before jointdiag prints
     err = proc.stderr.read().decode()
     assert proc.wait() == 141 and "Traceback" not in err and "BrokenPipe" not in err, err
+
+
+def test_a_grippers_own_topic_is_no_reference_and_a_reference_without_the_gripper_is_read_with_joint_names(cli,
+                                                                                                          tmp_path):
+    """A follower of 3 joints and a gripper, its leader of the 3 joints, and the gripper's own 10-Hz topic: the
+    gripper topic (its one joint in step with the follower's gripper) was suggested as the arm's reference, and
+    with --joint-topic given, the line omitted the --joint-names that reads the leader. Now the leader is
+    suggested with the joints both name, and those flags read the log with its reference."""
+    from robots import Topic, _Log
+
+    t = 10**18 + np.arange(2000, dtype=np.int64) * 10_000_000
+    q = np.stack([np.sin(np.arange(2000) / (40 + 9 * k)) for k in range(3)], 1)
+    grip = 0.04 * (1 + np.sin(np.arange(2000) / 70))[:, None]
+    arm = ["joint_1", "joint_2", "joint_3"]
+    log = _Log()
+    log.joint_states("/robot/follower/joint_states", Topic([*arm, "gripper"], t, t, np.hstack([q, grip]),
+                                                           np.zeros((2000, 4)), np.zeros((2000, 4))))
+    lead = np.vstack([q[3:], q[-3:]])  # the leader moves 30 ms first
+    log.joint_states("/robot/leader/joint_states", Topic(arm, t, t, lead, np.zeros((2000, 3)), None))
+    log.joint_states("/robot/gripper/joint_states", Topic(["gripper"], t[::10], t[::10], grip[::10], None, None))
+    path = tmp_path / "teleop.mcap"
+    log.write(path)
+    d = json.loads(cli("inspect", path, "--json", check_rc=0).stdout)
+    assert all(p["leader"] != "/robot/gripper/joint_states" for p in d["pairs"]), d["pairs"]
+    wanted = ("--joint-topic /robot/follower/joint_states --reference-topic /robot/leader/joint_states "
+              "--joint-names joint_1,joint_2,joint_3")
+    assert d["flags"] == wanted, d["flags"]
+    given = cli("inspect", path, "--joint-topic", "/robot/follower/joint_states", check_rc=0).stdout
+    assert "--joint-names joint_1,joint_2,joint_3" in given.split("to diagnose it:")[1], given
+    read = json.loads(cli("inspect", path, "--json", *wanted.split(), check_rc=0).stdout)
+    assert read["arms"][0]["reference_topic"] == "/robot/leader/joint_states" and read["arms"][0]["joints"] == arm
