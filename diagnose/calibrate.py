@@ -28,10 +28,11 @@ from __future__ import annotations
 
 import dataclasses
 import time
+import warnings
 
 import numpy as np
 
-from replay import NORMAL_CLASS, ConfigError, Resampled, dead_signals, truth_label
+from replay import NORMAL_CLASS, ConfigError, LogWarning, Resampled, dead_signals, truth_label
 
 from .dataset import LogSet
 from .diagnoser import Diagnoser
@@ -53,6 +54,11 @@ MIN_HELD_OUT_WINDOWS = 100  # the threshold's tail is fitted on the top 10 % of 
 # each): 0.0 on 1 joint, at most 0.008 on 3 and on 6; one outside 1-joint arm refused (1.0: its fastest log
 # moved twice as fast as the others, and the simulator's noise, a share of each run's own signal, with it).
 FAULTY_SHARE = 0.5
+# Above this share a log is taken but warned of: one with a fault in half its length came to 0.49 and was taken,
+# and the model it made read that fault, and three others, as normal (review, a 7-joint teleop log); normal logs
+# in the tests reach 0.40 (the quick transfer bench's outside 1-joint arm, 5 logs of 12 s: per-run SNR), 0.24 and
+# 0.18 (3 logs), the development arms' 10 logs of 40 s 0.008.
+SUSPECT_SHARE = 0.2
 
 
 def _time_slice(res: Resampled, a: float, b: float) -> Resampled:
@@ -229,7 +235,11 @@ def _refuse_faulty_logs(data: LogSet, parts: tuple[LogSet, LogSet], others: list
         shares.append(np.bincount(joint_of[flagged], minlength=J) / np.maximum(np.bincount(joint_of, minlength=J), 1))
     worst = int(np.argmax([s.max() for s in shares]))  # the log to leave out first
     share, joint = float(shares[worst].max()), data.logs[worst].names[int(shares[worst].argmax())]
+    unlike = f"{100 * share:.0f} % of its windows of {joint} are unlike the other logs' normal operation"
     if share > FAULTY_SHARE:
-        raise ConfigError(f"{100 * share:.0f} % of its windows of {joint} are unlike the other logs' normal "
-                          "operation; calibrate on logs of normal operation only", data.files[worst])
+        raise ConfigError(f"{unlike}; calibrate on logs of normal operation only", data.files[worst])
+    if share > SUSPECT_SHARE:
+        warnings.warn(LogWarning(f"{data.files[worst]}: {unlike}: if it holds a fault, the calibrated model reads "
+                                 "that fault as normal; leave it out, or add normal logs (more logs make the "
+                                 "judgement of each surer)"), stacklevel=2)
     return {"file": str(data.files[worst]), "joint": joint, "share": share, "limit": FAULTY_SHARE}

@@ -15,8 +15,8 @@ import numpy as np
 
 from replay import (FAULT_IDS, N_CLASSES, NO_VERDICT, NO_VERDICT_LABEL, NORMAL_CLASS, OTHER_FAULT, OTHER_FAULT_ID,
                     OTHER_FAULT_LABEL, UNKNOWN_CLASS, VERDICT_IDS, VERDICT_LABELS, JointLog, LogError, LogWarning,
-                    arm_name, dead_signals, read_joint_log, require_signals, resample, stream_windows, truth_id,
-                    verdict_id)
+                    arm_name, dead_signals, is_gripper, read_joint_log, require_signals, resample, stream_windows,
+                    truth_id, verdict_id)
 
 from .dataset import ARM_KEY, LogSet
 from .envelope import beyond_envelope
@@ -262,10 +262,12 @@ def check_log_set(data: LogSet, diag: Diagnoser) -> None:
 def _warn_if_other_arm(diag: Diagnoser, topics: list[str], arms: list[str], path) -> None:
     """Warn where logs are of another arm than the calibration's: the other arm of a rig names its joints alike,
     and the joint check lets it through; another simulated arm (its ``arm_id``) has the same topic. A warning, not
-    a refusal: a remapped topic may be the same robot. ``arms``: each log's arm_id, else its arm's name."""
+    a refusal: a remapped topic may be the same robot. ``arms``: each log's arm_id, else its arm's name (a log
+    without an arm_id, of a model calibrated on one, is judged by its topic alone: nothing says its arm)."""
     topic, arm = diag.calibration.get("topic"), diag.calibration.get("arm")
+    has_id = arm and arm != arm_name(topic or "")
     other = [(t, f"{t} ({a})" if a and a != arm_name(t or "") else t) for t, a in zip(topics, arms)
-             if (t and topic and t != topic) or (a and arm and a != arm)]
+             if (t and topic and t != topic) or (a and arm and a != arm and (a != arm_name(t or "") or not has_id))]
     if not other:
         return
     which = f"{path}: its arm is {other[0][1]}" if path else \
@@ -281,8 +283,12 @@ def _check_log(diag: Diagnoser, names, rate_hz: float, duration_s: float, path) 
     window's length at least."""
     joints = diag.calibration.get("joints")
     if joints and list(names) != list(joints):
+        # the log has them all, and a gripper or another order besides: read them; else another robot
+        extra = set(names) - set(joints)
+        fix = f"read those with --joint-names {','.join(joints)}" if set(joints) <= set(names) and \
+            all(is_gripper(n) for n in extra) else "calibrate it for this robot (jointdiag calibrate)"
         raise ModelError(f"the model is calibrated for the joints {', '.join(joints)}; this log has "
-                         f"{', '.join(names)}: calibrate it for this robot (jointdiag calibrate)", path)
+                         f"{', '.join(names)}: {fix}", path)
     if rate_hz < 0.5 * diag.rate_hz:
         raise LogError(f"the log runs at {rate_hz:.1f} Hz, the model at {diag.rate_hz:g} Hz: too coarse to "
                        "resample (it would invent signal); train a model at the log's rate", path)

@@ -33,7 +33,7 @@ _MODULES = {
                 "RUN_METADATA"),
     ".version": ("__version__",),
     ".joint_log": ("SIGNALS", "GroundTruthEvent", "JointLog", "TruncatedLogWarning", "read_arm_logs", "read_joint_log"),
-    ".mapping": ("AUTO", "OPTION_NAMES", "ReadOptions", "arm_name", "read_options"),
+    ".mapping": ("AUTO", "OPTION_NAMES", "ReadOptions", "arm_name", "is_gripper", "read_options"),
     ".timing": ("GAP_PERIODS",),
     ".inspect_log": ("describe_log", "format_description"),
     ".windows": ("CHANNEL_SIGNALS", "FUSED_A", "FUSED_B", "FUSED_CHANNELS", "INPUTS", "MULTI_CHANNELS", "LogWindows",

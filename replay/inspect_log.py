@@ -16,7 +16,6 @@ naming more of its joints is suggested.
 
 from __future__ import annotations
 
-import re
 import warnings
 from dataclasses import replace
 from pathlib import Path
@@ -27,7 +26,7 @@ from .decode import Decoded, is_joint_type
 from .errors import LogError
 from .faults import FAULTS
 from .joint_log import Scanned, changing_joints, read_scanned
-from .mapping import AUTO, is_controller_state, is_joint_state, is_reference_name, read_options
+from .mapping import AUTO, is_controller_state, is_gripper, is_joint_state, is_reference_name, read_options
 from .timing import GAP_PERIODS, median_rate, onto
 from .windows import resample
 
@@ -36,7 +35,6 @@ PAIR_MAX_LAG_S = 0.5
 PAIR_LAG_SEARCH_S = 60.0
 PAIR_RATE_HZ = 100.0  # the grid pairs are compared on (at most)
 LEADER_WORDS = ("lead", "leader", "master", "desired", "command", "target", "teleop")
-GRIPPER = re.compile(r"grip|finger|hand|claw", re.I)  # a gripper is not an arm joint
 _FIELD_SIGNALS = {"position": "reference", "velocity": "reference_velocity", "effort": "command"}
 
 
@@ -167,7 +165,7 @@ def _pairs(decoded: dict[str, Decoded], time_source: str) -> list[dict]:
             small, big = sorted((set(da.names), set(db.names)), key=len)
             if not small or not small <= big or "position" not in da.present or "position" not in db.present:
                 continue
-            if all(GRIPPER.search(n) for n in small):  # a gripper's own topic: no arm's reference
+            if all(is_gripper(n) for n in small):  # a gripper's own topic: no arm's reference
                 continue
             rate = min(PAIR_RATE_HZ, median_rate(np.sort(da.time_ns)), median_rate(np.sort(db.time_ns)))
             g = _grid(da, db, time_source, rate) if rate else None
@@ -282,7 +280,7 @@ def _flags(arms: list[dict], pairs: list[dict], controllers: list[dict], joint_t
             refs, common = [None] * len(followers), [own[t] for t in followers]
         else:
             refs, common = [best[t]["leader"] for t in followers], [best[t]["joints"] for t in followers]
-        keep = list(dict.fromkeys(n for js in common for n in js if not GRIPPER.search(n)))
+        keep = list(dict.fromkeys(n for js in common for n in js if not is_gripper(n)))
         joints = keep if set(keep) != {n for t in followers for n in own[t]} else None
     suggested = replace(opts, joint_topic=tuple(followers), reference_topic=tuple(refs) if all(refs) else AUTO,
                         joints=tuple(joints) if joints else None)

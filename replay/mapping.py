@@ -35,6 +35,12 @@ AUTO = "auto"
 REFERENCE_NAMES = ("joint_command", "desired_joint_states")  # last name parts of conventional reference topics
 PARTNERS = (("joint_states", "joint_command"), ("measured_joint_states", "desired_joint_states"))
 _WILDCARD = re.compile(r"[*?]")
+_GRIPPER = re.compile(r"grip|finger|hand|claw", re.I)
+
+
+def is_gripper(joint: str) -> bool:
+    """A gripper's joint by its name (``gripper``, ``finger_joint1``): no arm joint."""
+    return bool(_GRIPPER.search(joint))
 
 
 @dataclass(frozen=True)

@@ -64,6 +64,7 @@ def test_bad_input_one_line_exit_2_nothing_written(cli, tmp_path, args, message)
     assert message in proc.stderr and proc.stderr.count("\n") == 1, proc.stderr
     assert "Traceback" not in proc.stderr
     assert not list(tmp_path.rglob("*.mcap")) and not list(tmp_path.rglob("*.part"))
+    assert not out.exists()  # an onset past the end left an empty folder
 
 
 def test_output_path_that_is_a_file_or_cannot_be_written(cli, tmp_path):

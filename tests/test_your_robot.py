@@ -98,6 +98,9 @@ def test_replay_of_a_faulty_log(cli, calibrated, robot, tmp_path):
     assert verdicts.pop(fault.joint) != "F10" and set(verdicts.values()) == {"F10"}, summary
     assert (tmp_path / "r.rrd").stat().st_size > 0
     assert "warning" not in proc.stderr  # calibrated
+    # read with the gripper, the calibrated joints are named with the flag that reads them (it said "calibrate")
+    proc = cli("replay", robot / "today" / f"{fault.kind}.mcap", "--model", calibrated, *MAP[:4])
+    assert proc.returncode == 2 and proc.stderr.rstrip().endswith(f"read those with --joint-names {','.join(ARM_JOINTS)}")
 
 
 def test_noise_bursts_on_a_reading_are_an_unknown_fault_on_its_joint_alone(cli, calibrated, tmp_path):
@@ -284,6 +287,14 @@ def test_a_calibration_log_with_one_joints_reading_faulty_is_refused(cli, teleop
     assert f"{faulty}: " in proc.stderr, proc.stderr
     assert "of its windows of wrist_angle are unlike the other logs' normal" in proc.stderr
     assert not out.exists()
+    # from 56 s of 80 (under half its windows) it was taken without a word, and the model read that fault normal
+    later = write_teleop_log(tmp_path / "bad" / "late.mcap", duration_s=80.0, sides=("left",), seed=22,
+                             fault=("left", Fault("zeroed", "wrist_angle", 56.0))).path
+    proc = cli("calibrate", teleop_model, *sorted((robot / "normal").glob("*.mcap"))[:2], later, "--out", out, *MAP,
+               check_rc=0)
+    assert proc.stderr.startswith(f"jointdiag calibrate: warning: {later}: ") and proc.stderr.count("\n") == 1
+    assert "of its windows of wrist_angle are unlike the other logs' normal operation: if it holds a fault" \
+        in proc.stderr, proc.stderr
 
 
 def test_the_other_arm_of_the_rig_is_warned_of(cli, calibrated, robot, tmp_path):

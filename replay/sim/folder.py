@@ -15,7 +15,7 @@ from ..faults import NORMAL, Fault
 from ..files import prepare_out_dir
 from .arms import DrawnArm, draw_arms
 from .runlog import write_run_log
-from .simulate import RunSpec, SimulationConfig, run_seed, simulate_runs
+from .simulate import RunSpec, SimulationConfig, check_specs, run_seed, simulate_runs
 
 BATCH_RUNS = 128  # runs simulated together: bounds memory (~40 MB a batch at the defaults; up to twice that
 # where runs start their fault mid-run, each simulated beside its healthy twin)
@@ -91,8 +91,8 @@ def simulate_folder(out_dir: str | Path, faults: list[Fault], runs_per_fault: in
     counts = {f: runs_per_fault for f in faults}
     if normal_runs:
         counts[NORMAL] = counts.get(NORMAL, 0) + normal_runs * len(configs)
-    out = prepare_out_dir(out_dir)
-    start = next_indices(out)
+    out = Path(out_dir)
+    start = next_indices(out) if out.is_dir() else {}
     groups: list[list[RunSpec]] = [[] for _ in configs]  # the runs of each arm, simulated together
     for f, count in counts.items():
         for i in range(count):
@@ -104,6 +104,9 @@ def simulate_folder(out_dir: str | Path, faults: list[Fault], runs_per_fault: in
             if onset_s == RANDOM_ONSET:  # a normal run has no onset
                 onset = 0.0 if f == NORMAL else random_onset(s, config.duration_s)
             groups[arm].append(RunSpec(fault=f, fault_joint=joint, onset_s=onset, seed=s, index=index))
+    for arm_config, specs in zip(configs, groups):
+        check_specs(arm_config, specs)  # before the folder: a refusal leaves none behind
+    out = prepare_out_dir(out)
     existing = sum(1 for p in out.glob("*.mcap"))
     t0 = time.perf_counter()
     files: list[Path] = []

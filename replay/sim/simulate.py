@@ -200,7 +200,7 @@ def _bursts(specs: list[RunSpec], rngs: list[np.random.Generator], samples: int,
     return out
 
 
-def _check_specs(config: SimulationConfig, specs: list[RunSpec]) -> None:
+def check_specs(config: SimulationConfig, specs: list[RunSpec]) -> None:
     for spec in specs:
         if not 0 <= spec.fault_joint < config.joints:
             raise ConfigError(f"fault joint {spec.fault_joint + 1} is not one of the {config.joints} joints")
@@ -228,7 +228,7 @@ def _hard_stops(q: np.ndarray, qd: np.ndarray, limit: float) -> tuple[np.ndarray
 
 def simulate_runs(config: SimulationConfig, specs: list[RunSpec]) -> SimulatedRuns:
     """Simulate every run in ``specs`` at once and return the recorded signals."""
-    _check_specs(config, specs)
+    check_specs(config, specs)
     # A run whose fault starts mid-run is simulated beside its healthy twin (its seed, no fault), whose
     # signals set its noise level: the sensors' noise is theirs, not the fault's, before and after the onset.
     twins = [b for b, s in enumerate(specs) if not s.fault.is_normal and s.onset_s > 0]
