@@ -176,7 +176,7 @@ def cmd_simulate(args) -> int:
                                      fault_joint=args.fault_joint, seed=args.seed, arms=arms,
                                      normal_runs=normal_runs)
     added = f" (the folder already held {summary.existing}; new runs are numbered after them)" if summary.existing else ""
-    over = f" over {len(arms)} {'outside ' if args.outside else ''}drawn arms ({config.joints} joint(s))" if arms else ""
+    over = f" over {len(arms)} {'outside ' if args.outside else ''}drawn arm(s) ({config.joints} joint(s))" if arms else ""
     extra = f" + {normal_runs} normal run(s){' per arm' if arms else ''}" if normal_runs else ""
     print(f"wrote {len(summary.files)} log(s) to {summary.out_dir}{added}: {len(faults)} fault(s) x "
           f"{args.runs_per_fault} run(s){over}{extra}, {config.duration_s:g} s at {config.rate_hz:g} Hz, "
@@ -399,7 +399,7 @@ def cmd_batch(args) -> int:
         if len(s["warning_messages"]) > SHOWN_MESSAGES:
             print("  ... and more warnings: runs.parquet's message column")
         if s["beyond_calibration_runs"]:
-            print(f"  {s['beyond_calibration_runs']} runs (a log's arm) move beyond their calibration's motion "
+            print(f"  {s['beyond_calibration_runs']} run(s) (a log's arm) move beyond their calibration's motion "
                   "(beyond_calibration_s): the health check never saw such motion (where the reference leaves it, "
                   "only its physics detectors judge); calibrate on logs that cover it")
         if s.get("outside_runs"):
@@ -442,7 +442,8 @@ def cmd_demo(args) -> int:
 
 def add_read_options(p: argparse.ArgumentParser) -> None:
     """The options that say what to read from a log: every verb that reads logs takes them."""
-    g = p.add_argument_group("reading logs (what the robot logs; by default detected: see jointdiag inspect LOG)")
+    hint = "" if p.prog.endswith(" inspect") else ": jointdiag inspect LOG prints the flags a log needs"
+    g = p.add_argument_group(f"reading logs (what the robot logs; detected by default{hint})")
     g.add_argument("--joint-topic", action="append", metavar="TOPIC[,TOPIC...]|GLOB",
                    help="sensor_msgs/msg/JointState topic(s) of the arm(s), each diagnosed on its own; a glob "
                         "('/robot/*_follow/joint_states', * within one name level) or a comma list "

@@ -59,6 +59,8 @@ def run_demo(out: str | Path, fault_id: str = "F6", onset_s: float = 20.0, runs_
         f"({len(FAULTS)} faults x {runs_per_fault}, 40 s, SNR 10 dB; half of each fault's runs start mid-run) "
         f"in {train_dir}")
     ws = load_windows(train_dir, "multi", DEMO_WINDOW, DEMO_STRIDE)
+    say(f"    training a ResNet (at most {epochs} epochs) and placing its windows on t-SNE maps: about a minute "
+        "on 2 idle cores")  # the longest step: a bar on a terminal, this line where output is a file
     res = fit_on_windows(ws, "resnet", "multi", "run", TrainConfig(epochs=epochs, patience=4, seed=seed))
     res.attach_maps(seed=seed)
     model = root / "demo" / "resnet.pt"

@@ -409,9 +409,11 @@ def format_run(summary: dict) -> str:
 
 
 def load_model(path) -> Diagnoser:
-    """The model at ``path``, to diagnose logs with; it warns where a model of several arms is uncalibrated."""
+    """The model at ``path``, to diagnose logs with; it warns where a model of several arms is uncalibrated, and
+    where it has no t-SNE maps to place windows on (the transfer bench's models: it trains without them)."""
     diag = Diagnoser.load(path)
     if not diag.tsne:
-        raise ModelError("the checkpoint has no t-SNE reference maps (trained with --no-maps?)", path)
+        warnings.warn(f"{path}: the model has no t-SNE reference maps (the transfer bench trains without them): "
+                      "the recording has no t-SNE panel", stacklevel=2)
     diag.warn_if_uncalibrated(path)
     return diag

@@ -164,7 +164,8 @@ def _bag_files(path: Path) -> list[Path]:
         except (yaml.YAMLError, KeyError, TypeError) as err:
             raise LogError(f"metadata.yaml is not a rosbag2 description ({err})", path) from None
         if info.get("storage_identifier", "mcap") != "mcap":
-            raise LogError(f"bag storage is {info.get('storage_identifier')!r}; only mcap is supported", path)
+            raise LogError(f"bag storage is {info.get('storage_identifier')!r}; only mcap is read: convert it "
+                           "(ros2 bag convert -i BAG -o out.yaml, out.yaml naming storage_id: mcap)", path)
     else:
         files = sorted(path.glob("*.mcap"))
     if not files:
@@ -445,6 +446,17 @@ def _attach_reference(log: JointLog, ref: Decoded, arm: ArmTopics, time_source: 
     # equal header stamps pair them exactly, whatever the log times say.
     same = (len(rt) == len(log.time_ns) and np.array_equal(rt, log.time_ns)) or (
         len(ref.stamp_ns) == len(log.header_stamp_ns) and np.array_equal(ref.stamp_ns[o], log.header_stamp_ns))
+    if not same and len(rt) and len(log) and (rt[-1] < log.time_ns[0] or rt[0] > log.time_ns[-1]):
+        apart = abs(int(rt[0]) - int(log.time_ns[0])) / 1e9  # (it read as a reference NaN throughout)
+        other = "log" if time_source == "header" else "header"
+        apart = (f"the {'header stamps' if time_source == 'header' else 'log times'} of {topic} and {log.topic} do "
+                 f"not overlap (they start {apart:,.1f} s apart)")
+        if arm.reference_auto:  # a convention that does not fit this log: no reference, said so
+            log.warnings.append(f"{apart}: not used as reference")
+            log.reference_unused = f"{apart}; read the other time (--time-source {other})"
+            return
+        raise LogError(f"{apart}: read the other time (--time-source {other}), or give the reference that goes "
+                       "with the arm", log.path)
     log.reference_topic = topic
     for attr, f in (("reference", "position"), ("reference_velocity", "velocity"), ("command", "effort")):
         if f not in ref.present:

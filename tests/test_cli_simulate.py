@@ -86,7 +86,7 @@ def test_randomize_spreads_the_runs_over_drawn_arms(cli, tmp_path):
     args = ["--randomize", "--arms", 3, "--runs-per-fault", 3, "--faults", "F4,F10", "--normal-runs", 2,
             "--duration", 1, "--joints", 2, "--seed", 5]
     proc = cli("simulate", "--out", out, *args, check_rc=0)
-    assert "wrote 12 log(s)" in proc.stdout and "over 3 drawn arms" in proc.stdout and proc.stdout.count("\n") == 2
+    assert "wrote 12 log(s)" in proc.stdout and "over 3 drawn arm(s)" in proc.stdout and proc.stdout.count("\n") == 2
     assert "note: a run is shorter than the default window (216 samples)" in proc.stdout  # (1 s at 100 Hz)
     runs = _runs(out)
     assert sorted(runs) == [f"F10-normal-{i:04d}.mcap" for i in range(9)] + \
@@ -136,7 +136,7 @@ def test_fault_joint_random_spreads_over_the_joints(cli, tmp_path):
 def test_outside_arms(cli, tmp_path):
     proc = cli("simulate", "--out", tmp_path, "--randomize", "--outside", 1.5, "--arms", 2, "--faults", "F1",
                "--runs-per-fault", 2, "--normal-runs", 0, "--duration", 1, check_rc=0)
-    assert "over 2 outside drawn arms" in proc.stdout
+    assert "over 2 outside drawn arm(s)" in proc.stdout
     assert all(m["arm_id"].startswith("arm-out-") for m in _runs(tmp_path).values())
 
 

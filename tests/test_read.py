@@ -120,6 +120,10 @@ def test_rosbag2_folder(tmp_path, our_log):
     with pytest.raises(LogError, match="metadata.yaml is not a rosbag2 description") as err:
         read_joint_log(bag)  # YAML's own message spans several lines: the project's is one
     assert "\n" not in str(err.value)
+    (bag / "metadata.yaml").write_text(yaml.safe_dump({"rosbag2_bagfile_information": {
+        "version": 5, "storage_identifier": "sqlite3", "relative_file_paths": ["bag_0.db3"]}}))
+    with pytest.raises(LogError, match="bag storage is 'sqlite3'; only mcap is read: convert it \\(ros2 bag convert"):
+        read_joint_log(bag)  # Humble's default storage: said with the way out
 
 
 def test_bad_files_raise_the_projects_errors(tmp_path, our_log):
@@ -367,3 +371,22 @@ def test_a_message_naming_no_joint_is_a_hole_not_a_broken_log(cli, tmp_path):
         np.testing.assert_allclose(log.position[1:, 0], 0.01 * np.arange(1, 100))
     proc = cli("inspect", path, check_rc=0)
     assert "Traceback" not in proc.stderr and "a, b" in proc.stdout.replace("'", ""), proc.stdout
+
+
+def test_a_reference_whose_stamps_do_not_overlap_the_arms_is_said_so(tmp_path):
+    """The follower's header stamps an hour behind its leader's: read by header stamps, the reference was
+    "NaN throughout" and the refusal's fix was to leave the joint out; now it says the two do not overlap."""
+    from robots import Topic, _Log
+
+    t = 10**18 + np.arange(500, dtype=np.int64) * 10_000_000
+    q = np.sin(np.arange(500) / 50)[:, None]
+    log = _Log()
+    log.joint_states("/follower/joint_states", Topic(["j1"], t, t - 3600 * 10**9, q, 0 * q, 0 * q))
+    log.joint_states("/leader/joint_states", Topic(["j1"], t, t, q, 0 * q, None))
+    path = tmp_path / "far.mcap"
+    log.write(path)
+    opts = dict(joint_topic="/follower/joint_states", reference_topic="/leader/joint_states")
+    assert read_joint_log(path, **opts).reference is not None  # by log times they overlap
+    with pytest.raises(LogError, match="the header stamps of /leader/joint_states and /follower/joint_states do not "
+                                       "overlap \\(they start 3,600.0 s apart\\): read the other time"):
+        read_joint_log(path, time_source="header", **opts)

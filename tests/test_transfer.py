@@ -92,6 +92,9 @@ def test_an_actuator_gain_is_flagged_on_its_joint_of_a_3_joint_arm(quick_bench, 
     faulty = windows.filter(pl.col("joint") == meta["fault_joint"])
     assert faulty.filter(pl.col("verdict") == "F10").height == 0 and faulty.height > 10
     assert windows.filter((pl.col("joint") != meta["fault_joint"]) & (pl.col("verdict") != "F10")).height == 0
+    # the bench's models have no t-SNE maps: replay records without them (it refused such a model)
+    proc = run_cli("replay", runs[0], "--model", tmp_path / "robot.pt", "--save", tmp_path / "r.rrd", check_rc=0)
+    assert "the model has no t-SNE reference maps" in proc.stderr and (tmp_path / "r.rrd").stat().st_size > 0
 
 
 def test_a_ur_logging_amperes_against_its_torque_command_has_its_weak_drive_flagged(quick_bench, tmp_path):
