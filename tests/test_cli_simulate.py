@@ -154,7 +154,10 @@ def test_outside_arms(cli, tmp_path):
     # the range's top, whatever a seed draws (seed 0 draws below 100 rad/s from this one)
     (["--randomize", "--arms", "1", "--arm-range", "bandwidth_rad_s=90:110"], "--arm-range bandwidth_rad_s = 90:110"),
     (["--randomize", "--outside", "1.5", "--arm-range", "bandwidth_rad_s=50:70"], "drawn up to 1.5 times past it"),
-    (["--randomize", "--arm-range", "mass_kg=1e308:1e308"], "torques beyond any number"),
+    (["--randomize", "--arm-range", "mass_kg=1e308:1e308"], "mass_kg = (1e+308, 1e+308): outside a robot's"),
+    (["--randomize", "--arm-range", "length_m=1e-9:1e-8"], "length_m = (1e-09, 1e-08): outside a robot's (0.01 to 10)"),
+    (["--randomize", "--arm-range", "bandwidth_rad_s=1:2"], "a loop slower than the reference's fastest band edge"),
+    (["--randomize", "--arm-range", "band_high_hz=5:10"], "a loop slower than the reference's fastest band edge"),
     (["--randomize", "--arm-range", "mass_kg=1:2", "--arm-range", "mass_kg=2:3"], "--arm-range mass_kg given twice"),
     (["--randomize", "--outside", "1"], "--outside must be > 1"),
     (["--fault-joint", "sometimes"], "or random, got 'sometimes'"),

@@ -81,10 +81,18 @@ class ArmRanges:
                 raise ConfigError(f"{what}: low is above high")
             if lo < 0 or (lo == 0 and name not in _MAY_BE_ZERO):
                 raise ConfigError(f"{what}: must be {'>= 0' if name in _MAY_BE_ZERO else '> 0'}")
+            if name in _ROBOT_SCALE and not _ROBOT_SCALE[name][0] <= lo <= hi <= _ROBOT_SCALE[name][1]:
+                raise ConfigError(f"{what}: outside a robot's ({_ROBOT_SCALE[name][0]:g} to "
+                                  f"{_ROBOT_SCALE[name][1]:g}); the simulated arm would not hold itself up or track")
         if self.com_fraction[1] > 1:
             raise ConfigError(f"{_describe('com_fraction', *self.com_fraction)}: the centre of mass must lie on "
                               f"the link (a fraction in 0..1)")
         _check_band(self.band_low_hz, self.band_high_hz, 1.0)
+        fastest = 2 * math.pi * self.band_high_hz[1]
+        if self.bandwidth_rad_s[0] < fastest:
+            raise ConfigError(f"{_describe('bandwidth_rad_s', *self.bandwidth_rad_s)}: a loop slower than the "
+                              f"reference's fastest band edge ({self.band_high_hz[1]:g} Hz, {fastest:.3g} rad/s) "
+                              "cannot track it")
 
     def items(self) -> list[tuple[str, tuple[float, float]]]:
         return [(f.name, tuple(float(x) for x in getattr(self, f.name))) for f in fields(self)]
@@ -103,6 +111,9 @@ def _check_band(low: tuple[float, float], high: tuple[float, float], beyond: flo
 
 
 _MAY_BE_ZERO = {"payload_kg", "com_fraction"}  # a payload of nothing, a centre of mass at the joint
+# What a robot's links are (a link of 1 cm to 10 m, 10 g to a tonne): a link of a nanometre (inertia ~1e-18)
+# drew logs that tracked nothing, 1e6 kg ones torques of 1e7 N m, and both were written without a word.
+_ROBOT_SCALE = {"mass_kg": (0.01, 1000.0), "length_m": (0.01, 10.0), "payload_kg": (0.0, 1000.0)}
 _PER_LINK = ("mass_kg", "length_m", "com_fraction", "viscous", "coulomb", "armature_ratio")
 _UPPER = {"com_fraction": 1.0}  # physical upper bounds (else none)
 
