@@ -100,7 +100,8 @@ def test_replay_of_a_faulty_log(cli, calibrated, robot, tmp_path):
     assert "warning" not in proc.stderr  # calibrated
     # read with the gripper, the calibrated joints are named with the flag that reads them (it said "calibrate")
     proc = cli("replay", robot / "today" / f"{fault.kind}.mcap", "--model", calibrated, *MAP[:4])
-    assert proc.returncode == 2 and proc.stderr.rstrip().endswith(f"read those with --joint-names {','.join(ARM_JOINTS)}")
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.rstrip().endswith(f"read those with --joint-names {','.join(ARM_JOINTS)}"), proc.stderr
 
 
 def test_noise_bursts_on_a_reading_are_an_unknown_fault_on_its_joint_alone(cli, calibrated, tmp_path):
