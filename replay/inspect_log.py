@@ -26,7 +26,8 @@ from .decode import Decoded, is_joint_type
 from .errors import LogError
 from .faults import FAULTS
 from .joint_log import Scanned, changing_joints, read_scanned
-from .mapping import AUTO, is_controller_state, is_gripper, is_joint_state, is_reference_name, read_options
+from .mapping import (AUTO, SUGGESTED, is_controller_state, is_gripper, is_joint_state, is_reference_name,
+                      read_options)
 from .timing import GAP_PERIODS, median_rate, onto
 from .windows import resample
 
@@ -58,9 +59,10 @@ def describe_log(path: str | Path, **options) -> dict:
     except LogError as err:
         if asked:
             raise  # the mapping asked for does not fit: bad input
-        logs, note = [], str(err).removeprefix(f"{path}: ")
+        logs, note = [], str(err).removeprefix(f"{path}: ").replace(SUGGESTED, "")
     for log in logs:
         arms.append(_arm(log))
+    flags, unread = _flags(arms, pairs, controllers, joint_topics, opts, scanned)
     events = logs[0].ground_truth if logs else []
     t0 = int(logs[0].time_ns[0]) if logs else 0
     faults = [{"joint": e.joint, "fault_id": e.fault_id,
@@ -75,8 +77,8 @@ def describe_log(path: str | Path, **options) -> dict:
         "gap_rule": f"holes longer than {GAP_PERIODS:g} sample periods",
         "pairs": pairs + controllers,
         "arms": arms,
-        "mapping_note": note,
-        "flags": _flags(arms, pairs, controllers, joint_topics, opts, scanned),
+        "mapping_note": note if not unread or unread.endswith(f": {note}") else f"{note}; {unread}",
+        "flags": flags,
         "ground_truth": faults,
         "metadata": {k: v for s in scanned.scans for k, v in s.metadata.items()},
         "warnings": scanned.notes + [w for lg in logs for w in lg.warnings if w not in scanned.notes],
@@ -244,12 +246,13 @@ def _arm(log) -> dict:
 
 
 def _flags(arms: list[dict], pairs: list[dict], controllers: list[dict], joint_topics: list[dict], opts,
-           scanned: Scanned) -> str:
+           scanned: Scanned) -> tuple[str, str | None]:
     """The mapping flags to diagnose the log: none where auto-detection reads every arm with a reference; else
     those given, with the reference found for an arm read without one (its best pair, and the joints both name:
     a gripper left out); where nothing was read, a suggestion from the pairs found (each follower with its best
     reference, grippers left out). A suggestion is made only where the log reads with it: no flag mends what
-    else stops a reading (a clock set back), which the note says."""
+    else stops a reading (a clock set back); where nothing was read, why the suggestion does not read is returned
+    beside it, for the note."""
     best: dict[str, dict] = {}
     def rank(p: dict) -> tuple[int, float]:  # more of the arm's joints, then (a leader arm beats a controller
         return len(p["joints"]), p.get("correlation", 0)  # state) the better correlation
@@ -264,7 +267,7 @@ def _flags(arms: list[dict], pairs: list[dict], controllers: list[dict], joint_t
         given = _flag_line(topics, [a["reference_topic"] for a in arms], list(opts.joints) if opts.joints else None)
         found = [None if a["reference_topic"] or t not in best else best[t] for a, t in zip(arms, topics)]
         if not any(found) and not any(a["reference_joints"] for a in arms) or opts.joints is not None:
-            return given if asked else ""
+            return (given if asked else ""), None
         refs = [a["reference_topic"] or (p["leader"] if p else None) for a, p in zip(arms, found)]
         named = [a["reference_joints"] or (p["joints"] if p else a["joints"]) for a, p in zip(arms, found)]
         followers, joints = topics, list(dict.fromkeys(n for js in named for n in js))
@@ -288,9 +291,10 @@ def _flags(arms: list[dict], pairs: list[dict], controllers: list[dict], joint_t
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the reading's own warnings are in the description already
             read_scanned(scanned, suggested)
-    except LogError:
-        return given
-    return _flag_line(followers, refs, joints)
+    except LogError as err:
+        return given, None if arms else \
+            f"read with {_flag_line(followers, refs, joints)}: {str(err).removeprefix(f'{scanned.path}: ')}"
+    return _flag_line(followers, refs, joints), None
 
 
 def _flag_line(arms: list[str], refs: list, joints: list[str] | None) -> str:

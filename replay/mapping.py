@@ -35,6 +35,7 @@ AUTO = "auto"
 REFERENCE_NAMES = ("joint_command", "desired_joint_states")  # last name parts of conventional reference topics
 PARTNERS = (("joint_states", "joint_command"), ("measured_joint_states", "desired_joint_states"))
 _WILDCARD = re.compile(r"[*?]")
+SUGGESTED = " (jointdiag inspect LOG suggests the flags)"  # said by every verb but inspect, which suggests them
 _GRIPPER = re.compile(r"grip|finger|hand|claw", re.I)
 
 
@@ -180,8 +181,7 @@ def _detect_joint_topic(types: dict[str, str], counts: dict[str, int], path) -> 
         raise MissingTopicError(f"no sensor_msgs/msg/JointState topic with messages to diagnose; the log's "
                                 f"topics: {_all_topics(types)}", path)
     raise AmbiguousTopicError(f"{len(candidates)} JointState topics and no --joint-topic to choose: "
-                              f"{', '.join(candidates)}; name the arm(s) with --joint-topic "
-                              "(jointdiag inspect LOG suggests the flags)", path)
+                              f"{', '.join(candidates)}; name the arm(s) with --joint-topic{SUGGESTED}", path)
 
 
 def _check_topic(topic: str, types, counts, test, wanted: str, path) -> None:

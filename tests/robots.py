@@ -142,14 +142,15 @@ class _Log:
                 "p": [600.0, 0, 320, 0, 0, 600, 240, 0, 0, 0, 1, 0], "binning_x": 0, "binning_y": 0,
                 "roi": {"x_offset": 0, "y_offset": 0, "height": 0, "width": 0, "do_rectify": False}}))
 
-    def write(self, path: Path, chunk_size: int = 256 * 1024) -> dict[str, int]:
+    def write(self, path: Path, chunk_size: int = 256 * 1024, by_time: bool = True) -> dict[str, int]:
+        """``by_time=False``: in the order given, each topic's messages as they came (a clock set back)."""
         counts: dict[str, int] = {}
         path.parent.mkdir(parents=True, exist_ok=True)
         with open(path, "wb") as f:
             w = Ros2Writer(f, chunk_size=chunk_size)
             schemas = {msgdefs.JOINT_STATE_TYPE: w.register_msgdef(msgdefs.JOINT_STATE_TYPE, msgdefs.JOINT_STATE),
                        CAMERA_INFO_TYPE: w.register_msgdef(CAMERA_INFO_TYPE, CAMERA_INFO)}
-            for t, topic, typ, msg in sorted(self.rows, key=lambda r: r[0]):
+            for t, topic, typ, msg in sorted(self.rows, key=lambda r: r[0]) if by_time else self.rows:
                 w.write_message(topic, schemas[typ], msg, log_time=t, publish_time=t)
                 counts[topic] = counts.get(topic, 0) + 1
             w.finish()

@@ -390,3 +390,27 @@ def test_a_reference_whose_stamps_do_not_overlap_the_arms_is_said_so(tmp_path):
     with pytest.raises(LogError, match="the header stamps of /leader/joint_states and /follower/joint_states do not "
                                        "overlap \\(they start 3,600.0 s apart\\): read the other time"):
         read_joint_log(path, time_source="header", **opts)
+
+
+def test_inspect_says_why_the_flags_it_would_suggest_do_not_read_the_log(cli, tmp_path):
+    """A follower and its leader, the follower's log times set back 2 s at 30 s (written as they came): the
+    auto-mapping stops at the choice of arm, and the flags it would suggest stop at the clock, which inspect did not
+    say (and it suggested those flags)."""
+    from robots import Topic, _Log
+
+    t = 10**18 + np.arange(5000, dtype=np.int64) * 10_000_000
+    q = np.sin(np.arange(5000) / 100)[:, None]
+    back = t.copy()
+    back[3000:] -= 2 * 10**9
+    log = _Log()
+    log.joint_states("/follower/joint_states", Topic(["j1"], back, t, q, 0 * q, 0 * q))
+    log.joint_states("/leader/joint_states", Topic(["j1"], t - 30_000_000, t, q, 0 * q, None))
+    path = tmp_path / "clock.mcap"
+    log.write(path, by_time=False)
+    out = cli("inspect", path, check_rc=0).stdout
+    assert "no --joint-topic to choose" in out and "suggests the flags" not in out, out
+    said = out.split("no arm chosen: ")[1].split("\n")[0]
+    assert "; read with --joint-topic /follower/joint_states" in said and "to diagnose it" not in out, out
+    assert said.endswith("the log times of /follower/joint_states go back 1.99 s at 29.99 s into the log (a clock set "
+                         "back?): its samples before and after would interleave; read the other time (--time-source "
+                         "log|header) or cut the log there"), said
