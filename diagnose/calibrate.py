@@ -159,6 +159,7 @@ def calibrate(diag: Diagnoser, data: LogSet, false_alarms_per_hour: float = DEFA
     report = {"files": [str(f) for f in data.files], "hashes": list(data.hashes), "joints": list(data.logs[0].names),
               "topic": data.topics[0],  # the arm's JointState topic: another arm's logs are warned of
               "arm": data.arm[0],  # the robot (the logs' arm_id, else the arm's name): another's logs are warned of
+              "time_source": data.time_source,  # logs read by the other times are warned of: another clock's timing
               "seconds": float(sum(len(r.time_ns) for r in data.logs) / diag.rate_hz),
               # what the windows clear of gaps and missing values cover (exact where a log has neither)
               "source_rates_hz": [float(r) for r in data.source_rate_hz],  # each log's own, before resampling

@@ -42,6 +42,7 @@ class LogSet:
     stride: int
     onset_s: list[dict] = field(default_factory=list)  # per run: joint -> onset of its fault
     topics: list[str] = field(default_factory=list)  # each run's JointState topic (a log may hold several arms)
+    time_source: str = "log"  # the times the logs were read by (the read options', every log's)
 
     def __len__(self) -> int:
         return len(self.files)
@@ -145,4 +146,5 @@ def load_windows(data, input_name: str = "multi", window: int = DEFAULT_WINDOW, 
             topics.append(log.topic)
     hashes = {f: file_hash(f) for f in files}
     return LogSet([str(f) for f in runs], [hashes[f] for f in runs], logs, arms, np.asarray(classes, np.int64),
-                  channels, input_name, float(rate), window, stride, onsets, topics)
+                  channels, input_name, float(rate), window, stride, onsets, topics,
+                  read_options.get("time_source", "log"))

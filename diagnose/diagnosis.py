@@ -257,6 +257,19 @@ def check_log_set(data: LogSet, diag: Diagnoser) -> None:
         if diag.preprocess.robot is not None:
             diag.prepare(res, path)  # a robot model of as many joints, and the signals it reads
     _warn_if_other_arm(diag, data.topics, data.arm, data.files[0] if len(data) == 1 else None)
+    _warn_if_other_times(diag, data.time_source, data.files[0] if len(data) == 1 else None)
+
+
+def _warn_if_other_times(diag: Diagnoser, time_source: str, path) -> None:
+    """Warn where logs are read by other times than the calibration's (log times against header stamps): the
+    two clocks' jitter and lag differ, and two normal logs read by header stamps on a model calibrated by log
+    times came out unknown faults."""
+    calibrated = diag.calibration.get("time_source")
+    if calibrated and time_source != calibrated:
+        said = {"log": "log times", "header": "header stamps"}
+        warnings.warn(LogWarning(f"{f'{path}: ' if path else ''}read by its {said[time_source]}; the model was "
+                                 f"calibrated on logs read by their {said[calibrated]}: read it so (--time-source "
+                                 f"{calibrated}), or calibrate by {said[time_source]}"), stacklevel=3)
 
 
 def _warn_if_other_arm(diag: Diagnoser, topics: list[str], arms: list[str], path) -> None:
@@ -304,6 +317,7 @@ def diagnose_log(path, diag: Diagnoser, *, sink=None, speed: float | None = None
     log = log or read_joint_log(path, joints=joints, **read_options)
     check_compatible(log, diag)
     _warn_if_other_arm(diag, [log.topic], [log.run.get(ARM_KEY) or log.arm], log.path)
+    _warn_if_other_times(diag, log.time_source, log.path)
     res = resample(log, diag.rate_hz)
     resampled_from = None if abs(log.rate_hz - diag.rate_hz) < 1e-3 * diag.rate_hz else log.rate_hz
     rec = sink(log, res) if sink else None  # the signals as logged

@@ -85,6 +85,7 @@ class JointLog:
     warnings: list[str] = field(default_factory=list)
     reference_unused: str | None = None  # why the conventional reference topic was not used (it lacks a joint)
     reference_joints: tuple[str, ...] = ()  # then the joints it names, which --joint-names reads it with
+    time_source: str = "log"  # the times read: the record's log time, or the messages' header stamps
 
     def __len__(self) -> int:
         return len(self.time_ns)
@@ -359,7 +360,8 @@ def _arm_log(path: Path, arm: ArmTopics, js: Decoded, opts: ReadOptions, several
 
     log = JointLog(path=path, time_ns=time_ns, names=[names[c] for c in cols], position=signal("position"),
                    velocity=signal("velocity"), effort=signal("effort"), header_stamp_ns=js.stamp_ns[order][keep],
-                   topic=topic, nonfinite=js.nonfinite, decoded_bulk=js.bulk, decoded_general=js.general)
+                   topic=topic, nonfinite=js.nonfinite, decoded_bulk=js.bulk, decoded_general=js.general,
+                   time_source=opts.time_source)
     log.sources = {f: f"{topic} {js.origin[f]}" for f in ("position", "velocity", "effort") if f in js.present}
     _warn_of_missing(log)
     return log

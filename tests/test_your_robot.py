@@ -102,6 +102,12 @@ def test_replay_of_a_faulty_log(cli, calibrated, robot, tmp_path):
     proc = cli("replay", robot / "today" / f"{fault.kind}.mcap", "--model", calibrated, *MAP[:4])
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.rstrip().endswith(f"read those with --joint-names {','.join(ARM_JOINTS)}"), proc.stderr
+    # read by the header stamps, a model calibrated by log times says so (two normal logs came out unknown)
+    log = robot / "today" / "normal0.mcap"
+    proc = cli("replay", log, "--model", calibrated, *MAP, "--time-source", "header", "--save", tmp_path / "h.rrd",
+               check_rc=0)
+    assert (f"warning: {log}: read by its header stamps; the model was calibrated on logs read by their log times: "
+            "read it so (--time-source log)") in proc.stderr, proc.stderr
 
 
 def test_noise_bursts_on_a_reading_are_an_unknown_fault_on_its_joint_alone(cli, calibrated, tmp_path):
