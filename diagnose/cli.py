@@ -688,9 +688,9 @@ def _batch_verb(verbs) -> None:
         Diagnose every log in INPUTS (files, folders, globs) with MODEL and write
         OUT/windows.parquet (one row per window) and OUT/runs.parquet (one row per log: status,
         verdict per joint, first detection, ground truth and detection delay when known). A bad
-        log becomes an error row (exit 2 if every log is one); an interrupted batch keeps what finished, and the same
-        command again only does what is missing (keyed on each log's content, the model, the
-        reading options and the precision)."""),
+        log becomes an error row (exit 2 if every log is one); an interrupted batch keeps what
+        finished, and the same command again only does what is missing (keyed on each log's
+        content, the model, the reading options and the precision)."""),
                          epilog=textwrap.dedent("""\
         examples:
           jointdiag batch recordings/fleet --model m.pt --out recordings/report --workers 2
