@@ -32,7 +32,7 @@ import warnings
 
 import numpy as np
 
-from replay import NORMAL_CLASS, ConfigError, LogWarning, Resampled, dead_signals, truth_label
+from replay import NO_TRUTH, NORMAL_CLASS, ConfigError, LogWarning, Resampled, dead_signals, truth_label
 
 from .dataset import LogSet
 from .diagnoser import Diagnoser
@@ -92,7 +92,7 @@ def _check_logs(diag: Diagnoser, data: LogSet) -> None:
         if dead:
             raise ConfigError(f"its {dead[0]} is NaN throughout: nothing to calibrate on; leave the log out, or the "
                               "joint (--joint-names)", f)
-        faulty = res.labels[(res.labels != -1) & (res.labels != NORMAL_CLASS)]  # a fault outside the ten too
+        faulty = res.labels[(res.labels != NO_TRUTH) & (res.labels != NORMAL_CLASS)]  # a fault outside the ten too
         if len(faulty):
             states, counts = np.unique(faulty, return_counts=True)
             raise ConfigError(f"its ground truth shows {truth_label(int(states[counts.argmax()]))}; "

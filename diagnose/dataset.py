@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from replay import (DEFAULT_STRIDE, DEFAULT_WINDOW, INPUTS, NORMAL_CLASS, OTHER_FAULT, ConfigError, LogError, Resampled,
-                    WindowSet, file_hash, find_logs, multi_channels, read_arm_logs, require_signals, resample, run_class_of,
-                    window_log)
+from replay import (DEFAULT_STRIDE, DEFAULT_WINDOW, INPUTS, NO_TRUTH, NORMAL_CLASS, OTHER_FAULT, ConfigError,
+                    LogError, Resampled, WindowSet, file_hash, find_logs, multi_channels, read_arm_logs,
+                    require_signals, resample, run_class_of, window_log)
 
 from .preprocess import RobotModel, window_channels
 
@@ -137,7 +137,7 @@ def load_windows(data, input_name: str = "multi", window: int = DEFAULT_WINDOW, 
             if labelled:
                 classes.append(run_class_of(log.run.get("fault_id"), res.labels))
             else:  # a robot's own logs: normal operation by the user's word
-                res.labels = np.where(res.labels == -1, NORMAL_CLASS, res.labels)  # a fault stays one
+                res.labels = np.where(res.labels == NO_TRUTH, NORMAL_CLASS, res.labels)  # a fault stays one
                 classes.append(NORMAL_CLASS)
             runs.append(f)
             logs.append(res)

@@ -13,10 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
-from replay import (FAULT_IDS, N_CLASSES, NO_VERDICT, NO_VERDICT_LABEL, NORMAL_CLASS, OTHER_FAULT, OTHER_FAULT_ID,
-                    OTHER_FAULT_LABEL, UNKNOWN_CLASS, VERDICT_IDS, VERDICT_LABELS, JointLog, LogError, LogWarning,
-                    arm_name, dead_signals, is_gripper, read_joint_log, require_signals, resample, stream_windows,
-                    truth_id, verdict_id)
+from replay import (FAULT_IDS, N_CLASSES, NO_TRUTH, NO_VERDICT, NO_VERDICT_LABEL, NORMAL_CLASS, OTHER_FAULT,
+                    OTHER_FAULT_ID, OTHER_FAULT_LABEL, UNKNOWN_CLASS, VERDICT_IDS, VERDICT_LABELS, JointLog, LogError,
+                    LogWarning, arm_name, dead_signals, is_gripper, read_joint_log, require_signals, resample,
+                    stream_windows, truth_id, verdict_id)
 
 from .dataset import ARM_KEY, LogSet
 from .envelope import beyond_envelope
@@ -217,7 +217,7 @@ def _float(v) -> float | None:
 def _true_class(truth: np.ndarray) -> int | None:
     """A joint's true class over the run: its (most common) fault if it has one (OTHER_FAULT: one outside the
     ten), else normal; None unknown."""
-    known = truth[truth != -1]
+    known = truth[truth != NO_TRUTH]
     if not len(known):
         return None
     faulty = known[known != NORMAL_CLASS]

@@ -17,8 +17,8 @@ import importlib
 
 _MODULES = {
     ".faults": ("BURST_GAP_S", "BURST_S", "CLASS_LABELS", "FAULT_IDS", "FAULTS", "N_CLASSES", "NORMAL",
-                "NORMAL_CLASS", "NO_VERDICT", "NO_VERDICT_LABEL", "OTHER_FAULT", "OTHER_FAULT_ID", "OTHER_FAULT_LABEL",
-                "UNKNOWN_CLASS", "VERDICT_IDS", "VERDICT_LABELS",
+                "NORMAL_CLASS", "NO_TRUTH", "NO_VERDICT", "NO_VERDICT_LABEL", "OTHER_FAULT", "OTHER_FAULT_ID",
+                "OTHER_FAULT_LABEL", "UNKNOWN_CLASS", "VERDICT_IDS", "VERDICT_LABELS",
                 "Fault", "class_index", "class_of", "custom_fault", "fault_catalog", "get_fault", "parse_faults",
                 "truth_id", "truth_label", "verdict_id"),
     ".errors": ("AmbiguousTopicError", "ChangingJointsError", "ConfigError", "CorruptLogError", "JointDiagError",

@@ -91,8 +91,9 @@ VERDICT_LABELS: tuple[str, ...] = (*CLASS_LABELS, "unknown fault")
 # check's thresholds were set on whole windows, and the network would read the interpolation).
 NO_VERDICT: int = N_CLASSES + 1
 NO_VERDICT_LABEL = "no verdict"
-# Ground truth per sample is a class index, -1 where the log has none, or OTHER_FAULT where it names a state
+# Ground truth per sample is a class index, NO_TRUTH where the log has none, or OTHER_FAULT where it names a state
 # that is none of the ten (``custom_fault``'s "custom"): a fault to be flagged that no class names.
+NO_TRUTH: int = -1
 OTHER_FAULT: int = -2
 OTHER_FAULT_ID = "other"
 OTHER_FAULT_LABEL = "a fault outside the ten"

@@ -266,7 +266,7 @@ def _flags(arms: list[dict], pairs: list[dict], controllers: list[dict], joint_t
         topics = [a["joint_topic"] for a in arms]
         given = _flag_line(topics, [a["reference_topic"] for a in arms], list(opts.joints) if opts.joints else None)
         found = [None if a["reference_topic"] or t not in best else best[t] for a, t in zip(arms, topics)]
-        if not any(found) and not any(a["reference_joints"] for a in arms) or opts.joints is not None:
+        if opts.joints is not None or not (any(found) or any(a["reference_joints"] for a in arms)):
             return (given if asked else ""), None
         refs = [a["reference_topic"] or (p["leader"] if p else None) for a, p in zip(arms, found)]
         named = [a["reference_joints"] or (p["joints"] if p else a["joints"]) for a, p in zip(arms, found)]

@@ -27,7 +27,7 @@ import yaml
 
 from .decode import Decoded, decode_topic, general_decoder, is_joint_type
 from .errors import AmbiguousTopicError, ChangingJointsError, CorruptLogError, LogError, LogWarning, MissingJointError
-from .faults import NORMAL_CLASS, OTHER_FAULT, class_of
+from .faults import NO_TRUTH, NORMAL_CLASS, OTHER_FAULT, class_of
 from .mapping import ArmTopics, ReadOptions, arm_name, map_arms, read_options
 from .mcap.scan import ChannelInfo, ScanResult, scan_mcap
 from .timing import GAP_PERIODS, median_rate, onto
@@ -135,7 +135,7 @@ class JointLog:
         """Ground-truth class index (0..9) per joint at ``time_ns`` [N, J]; ``OTHER_FAULT`` (-2) in a fault outside
         the ten; -1 where unknown."""
         t = self.time_ns if time_ns is None else np.asarray(time_ns)
-        out = np.full((len(t), len(self.names)), -1, np.int64)
+        out = np.full((len(t), len(self.names)), NO_TRUTH, np.int64)
         changes = self.truth_changes()
         for j, name in enumerate(self.names):
             if name not in changes:
